@@ -1,0 +1,2 @@
+# No shaping: the baseline. r~_t = r_t
+name: none

@@ -1,0 +1,34 @@
+"""lyapnav's world: TurtleBot3 "stage 2" on two engines behind rsl_rl's VecEnv.
+
+    env = envs.make(cfg, num_envs=64, backend="batched", seed=0)
+    obs = env.get_observations()["policy"]          # [64, 26]
+    obs, rew, done, extras = env.step(actions)      # actions in [-1, 1]^2
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium
+from omegaconf import DictConfig
+
+from envs.batched import BatchedNavEnv
+from envs.config import ConfigError, choose, load_env_cfg
+from envs.nav_env import NavVecEnv
+from envs.pybullet_engine import PybulletNavEnv
+from envs.world import World
+
+BACKENDS: dict[str, type[NavVecEnv]] = {"batched": BatchedNavEnv, "pybullet": PybulletNavEnv}
+
+
+def make(
+    cfg: DictConfig | dict[str, Any], num_envs: int, backend: str = "batched", seed: int = 0, device: str = "cpu"
+) -> NavVecEnv:
+    """Build `num_envs` envs of the composed env config `cfg` on `backend` ("batched" or "pybullet")."""
+    engine = choose(BACKENDS, "backend", backend)
+    return engine(World.from_cfg(cfg), num_envs, seed=seed, device=device)
+
+
+gymnasium.register(id="lyapnav/TurtleBot3Stage2-v0", entry_point="envs.gym_env:TurtleBot3NavEnv")
+
+__all__ = ["BACKENDS", "ConfigError", "NavVecEnv", "World", "load_env_cfg", "make"]

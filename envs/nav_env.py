@@ -1,0 +1,256 @@
+"""The navigation task behind rsl_rl's VecEnv, shared by both engines.
+
+Robot motion, goals, rewards, terminations and observations live here, in torch, for N envs at
+once. An engine only supplies the LiDAR: `_cast(ids)` returns ranges for the envs `ids` at their
+current poses, and `_place(ids)` moves its bodies there (pybullet) or does nothing (batched).
+"""
+
+from __future__ import annotations
+
+import math
+from abc import abstractmethod
+from typing import Any
+
+import torch
+from rsl_rl.env import VecEnv
+from tensordict import TensorDict
+
+from envs.config import require
+from envs.rewards import Reward, StepData, wrap_angle
+from envs.world import World
+
+
+class NavVecEnv(VecEnv):
+    """N TurtleBot3 envs: per-env auto-reset, ROBOTIS goal respawn, collision, goal and timeout."""
+
+    num_actions = 2
+
+    def __init__(self, world: World, num_envs: int, seed: int = 0, device: str = "cpu"):
+        require(isinstance(num_envs, int) and num_envs > 0, "num_envs", num_envs, "must be an integer > 0")
+        c = world.cfg
+        self.world, self.cfg, self.num_envs, self.device = world, c, num_envs, torch.device(device)
+        self.max_episode_length = int(c["max_episode_steps"])
+        self.dt = float(c["control_dt"])
+        r, lid, g = c["robot"], c["lidar"], c["goal"]
+        self.v_min, self.v_max, self.w_max = float(r["v_min"]), float(r["v_max"]), float(r["w_max"])
+        self.beams = int(lid["beams"])
+        self.range_min, self.range_max = float(lid["range_min"]), float(lid["range_max"])
+        self.noise_std, self.mount = float(lid["noise_std"]), float(lid["mount_offset"])
+        self.collision_range, self.reach = float(c["collision_range"]), float(g["reach_distance"])
+        self.respawn_goal = bool(g.get("respawn_on_reach", True))
+        self.obstacle_info = bool(c["observation"]["obstacle_info"])
+        self.num_obs = self.beams + 2 + 2 * self.obstacle_info
+        self.reward = Reward(c["reward"])
+        self.gen = torch.Generator(device=self.device).manual_seed(int(seed))
+
+        kw = {"device": self.device, "dtype": torch.float32}
+        # beam k points at yaw + k * 2*pi / beams (counter-clockwise, k = 0 straight ahead)
+        self.beam_angles = torch.arange(self.beams, **kw) * (2 * math.pi / self.beams)
+        self.spawn = torch.tensor(r["spawn"], **kw)
+        self.first_goal = torch.tensor(g["first"], **kw)
+        self.goal_grid = torch.tensor(world.goal_grid, **kw)  # [M, 2]
+        self.min_sep = float(g["min_separation"])
+        self.random_spawn = bool(r["randomize_spawn"])
+        self.spawn_grid = self._free_positions(float(r["spawn_clearance"])) if self.random_spawn else None
+
+        n = num_envs
+        self.pose = self.spawn.repeat(n, 1)  # [N, 3] x, y, yaw
+        self.goal = self.first_goal.repeat(n, 1)  # [N, 2]
+        self.ranges = torch.zeros(n, self.beams, **kw)
+        self.d0 = torch.zeros(n, **kw)  # distance when the current goal was spawned
+        self.d_prev = torch.zeros(n, **kw)  # distance at the previous step
+        self.episode_length_buf = torch.zeros(n, dtype=torch.long, device=self.device)
+        self.ep_return = torch.zeros(n, **kw)
+        self.ep_goals = torch.zeros(n, **kw)
+        self.obs = torch.zeros(n, self.num_obs, **kw)
+        # returned as extras["episode"] on steps where no episode ends (read-only)
+        self._no_episode = {k: torch.zeros(n, **kw) for k in ("return", "length", "goals", "collision")}
+        self._initialised = False
+
+    # ---- engine hooks -------------------------------------------------------------------------
+    @abstractmethod
+    def _cast(self, ids: torch.Tensor | None) -> torch.Tensor:
+        """Ranges [len(ids), beams] (raw hit distances, range_max where none) at the current poses."""
+
+    def _place(self, ids: torch.Tensor | None) -> None:
+        """Move the engine's bodies (robot, goal marker) to the current poses and goals."""
+
+    # ---- rsl_rl VecEnv --------------------------------------------------------------------------
+    def get_observations(self) -> TensorDict:
+        if not self._initialised:
+            self.reset()
+        return TensorDict({"policy": self.obs}, batch_size=[self.num_envs], device=self.device)
+
+    def reset(self) -> TensorDict:
+        """Reset every env: spawn pose, first goal (the ROBOTIS first goal at (0.6, 0))."""
+        poses = self._spawn_poses(self.num_envs) if self.random_spawn else self.spawn.repeat(self.num_envs, 1)
+        return self.reset_to(poses, self.first_goal.repeat(self.num_envs, 1))
+
+    def reset_to(self, poses: torch.Tensor, goals: torch.Tensor) -> TensorDict:
+        """Put env i at pose poses[i] = (x, y, yaw) with goal goals[i]; returns the observations there."""
+        poses = torch.as_tensor(poses, dtype=torch.float32, device=self.device)
+        goals = torch.as_tensor(goals, dtype=torch.float32, device=self.device)
+        n = self.num_envs
+        require(tuple(poses.shape) == (n, 3), "poses", tuple(poses.shape), f"must have shape ({n}, 3)")
+        require(tuple(goals.shape) == (n, 2), "goals", tuple(goals.shape), f"must have shape ({n}, 2)")
+        self.pose.copy_(poses)
+        self.goal.copy_(goals)
+        self.episode_length_buf.zero_()
+        self.ep_return.zero_()
+        self.ep_goals.zero_()
+        self._place(None)
+        self.ranges = self._read_lidar(None)
+        d, _ = self._goal_geometry(self.pose, self.goal)
+        self.d0.copy_(d)
+        self.d_prev.copy_(d)
+        self.obs = self._observe(self.pose, self.goal, self.ranges)
+        self._initialised = True
+        return TensorDict({"policy": self.obs}, batch_size=[n], device=self.device)
+
+    def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict[str, Any]]:
+        """One 0.2 s control step for every env. actions [N, 2] in [-1, 1] (clipped); NaN is an error."""
+        if not self._initialised:
+            self.reset()
+        actions = torch.as_tensor(actions, dtype=torch.float32, device=self.device)
+        if torch.isnan(actions).any():
+            raise ValueError("actions contain NaN: every action must be a number in [-1, 1].")
+        a = actions.clamp(-1.0, 1.0)
+        # a0 in [-1, 1] -> v in [v_min, v_max];  a1 in [-1, 1] -> omega in [-w_max, w_max]
+        v = self.v_min + (a[:, 0] + 1.0) * (0.5 * (self.v_max - self.v_min))
+        w = a[:, 1] * self.w_max
+        self._integrate(v, w)
+        self._place(None)
+        self.ranges = self._read_lidar(None)
+
+        d, heading = self._goal_geometry(self.pose, self.goal)
+        collision = self.ranges.amin(1) < self.collision_range
+        reached = d < self.reach
+        s = StepData(heading, d, self.d_prev, self.d0, w, reached, collision, self.v_max, self.dt)
+        rewards, parts = self.reward(s)
+
+        self.episode_length_buf += 1
+        self.ep_return += rewards
+        self.ep_goals += reached.float()
+        terminated = collision | (reached & (not self.respawn_goal))
+        time_outs = (self.episode_length_buf >= self.max_episode_length) & ~terminated
+        dones = terminated | time_outs
+        self.d_prev = d
+        self.obs = self._observe(self.pose, self.goal, self.ranges, d, heading)
+        terminal_obs, episode = self.obs, self._no_episode
+        respawn = reached & ~dones
+        if bool((dones | respawn).any()):
+            terminal_obs = self.obs.clone()
+            # the totals of the episodes that end here (0 for envs that go on)
+            episode = {
+                "return": torch.where(dones, self.ep_return, 0.0),
+                "length": torch.where(dones, self.episode_length_buf.float(), 0.0),
+                "goals": torch.where(dones, self.ep_goals, 0.0),
+                "collision": (dones & collision).float(),
+            }
+            self._respawn_goals(respawn.nonzero().squeeze(1))
+            self._reset_envs(dones.nonzero().squeeze(1))
+        extras = {
+            "time_outs": time_outs,
+            "goal_reached": reached,
+            "collision": collision,
+            "terminal_obs": terminal_obs,
+            "episode": episode,
+            "log": {f"/reward/{k}": v.mean() for k, v in parts.items()},
+        }
+        obs = TensorDict({"policy": self.obs}, batch_size=[self.num_envs], device=self.device)
+        return obs, rewards, dones, extras
+
+    # ---- task internals -------------------------------------------------------------------------
+    def _integrate(self, v: torch.Tensor, w: torch.Tensor) -> None:
+        # exact unicycle arc over dt: chord = v dt sinc(w dt / 2) along yaw + w dt / 2
+        # (torch.sinc(x) = sin(pi x) / (pi x), hence the 2*pi)
+        half_turn = w * (0.5 * self.dt)
+        chord = v * self.dt * torch.sinc(half_turn / math.pi)
+        mid = self.pose[:, 2] + half_turn
+        self.pose[:, 0] += chord * torch.cos(mid)
+        self.pose[:, 1] += chord * torch.sin(mid)
+        self.pose[:, 2] = wrap_angle(self.pose[:, 2] + 2 * half_turn)
+
+    def _read_lidar(self, ids: torch.Tensor | None) -> torch.Tensor:
+        ranges = self._cast(ids)
+        if self.noise_std > 0:
+            ranges = ranges + self.noise_std * torch.randn(ranges.shape, generator=self.gen, device=self.device)
+        # readings below range_min clamp to range_min (so a very close obstacle still reads as collision)
+        return ranges.clamp(self.range_min, self.range_max)
+
+    def lidar_origins(self, pose: torch.Tensor) -> torch.Tensor:
+        """Where the beams start: the robot centre moved `mount_offset` along its heading. [N, 2]"""
+        yaw = pose[:, 2]
+        return pose[:, :2] + self.mount * torch.stack((torch.cos(yaw), torch.sin(yaw)), 1)
+
+    def beam_world_angles(self, pose: torch.Tensor) -> torch.Tensor:
+        """World-frame angle of every beam. [N, beams]"""
+        return pose[:, 2:3] + self.beam_angles
+
+    @staticmethod
+    def _goal_geometry(pose: torch.Tensor, goal: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        # distance |g - p|; heading = wrap(atan2(gy - y, gx - x) - yaw)
+        dx, dy = goal[:, 0] - pose[:, 0], goal[:, 1] - pose[:, 1]
+        return torch.hypot(dx, dy), wrap_angle(torch.atan2(dy, dx) - pose[:, 2])
+
+    def _observe(self, pose, goal, ranges, d=None, heading=None) -> torch.Tensor:
+        if d is None:
+            d, heading = self._goal_geometry(pose, goal)
+        parts = [ranges, heading.unsqueeze(1), d.unsqueeze(1)]
+        if self.obstacle_info:
+            # ROBOTIS's extra state: the minimum range and the bearing of its beam (radians, robot frame)
+            m, k = ranges.min(1)
+            parts += [m.unsqueeze(1), wrap_angle(self.beam_angles[k]).unsqueeze(1)]
+        return torch.cat(parts, 1)
+
+    def _sample_goals(self, previous: torch.Tensor) -> torch.Tensor:
+        """ROBOTIS respawnGoal: uniform over the static grid, rejecting |dx| < 1 and |dy| < 1 from the previous goal.
+
+        Sampling uniformly among the candidates that pass is rejection sampling without the loop.
+        """
+        near = ((self.goal_grid[None] - previous[:, None]).abs() < self.min_sep - 1e-9).all(-1)  # [K, M]
+        weights = (~near).float()
+        # a previous goal that rules out every candidate (tiny arenas) falls back to the static grid
+        weights[weights.sum(1) == 0] = 1.0
+        return self.goal_grid[torch.multinomial(weights, 1, generator=self.gen).squeeze(1)]
+
+    def _respawn_goals(self, ids: torch.Tensor) -> None:
+        if ids.numel() == 0:
+            return
+        self.goal[ids] = self._sample_goals(self.goal[ids])
+        self._place(ids)
+        d, heading = self._goal_geometry(self.pose[ids], self.goal[ids])
+        self.d0[ids] = d
+        self.d_prev[ids] = d
+        self.obs[ids] = self._observe(self.pose[ids], self.goal[ids], self.ranges[ids], d, heading)
+
+    def _reset_envs(self, ids: torch.Tensor) -> None:
+        if ids.numel() == 0:
+            return
+        self.goal[ids] = self._sample_goals(self.goal[ids])
+        self.pose[ids] = self._spawn_poses(len(ids)) if self.random_spawn else self.spawn
+        self.episode_length_buf[ids] = 0
+        self.ep_return[ids] = 0.0
+        self.ep_goals[ids] = 0.0
+        self._place(ids)
+        self.ranges[ids] = self._read_lidar(ids)
+        d, heading = self._goal_geometry(self.pose[ids], self.goal[ids])
+        self.d0[ids] = d
+        self.d_prev[ids] = d
+        self.obs[ids] = self._observe(self.pose[ids], self.goal[ids], self.ranges[ids], d, heading)
+
+    def _free_positions(self, clearance: float) -> torch.Tensor:
+        """Grid points (5 cm) at least `clearance` from every cylinder surface and wall face. [K, 2]"""
+        half = self.world.half
+        axis = torch.arange(-half + clearance, half - clearance + 1e-9, 0.05, device=self.device)
+        pts = torch.cartesian_prod(axis, axis).float()
+        ok = torch.ones(len(pts), dtype=torch.bool, device=self.device)
+        for c in self.world.cylinders:
+            ok &= torch.hypot(pts[:, 0] - c.x, pts[:, 1] - c.y) >= c.r + clearance
+        require(bool(ok.any()), "env.robot.spawn_clearance", clearance, "leaves no free spawn position")
+        return pts[ok]
+
+    def _spawn_poses(self, k: int) -> torch.Tensor:
+        idx = torch.randint(len(self.spawn_grid), (k,), generator=self.gen, device=self.device)
+        yaw = (torch.rand(k, generator=self.gen, device=self.device) * 2 - 1) * math.pi
+        return torch.cat([self.spawn_grid[idx], yaw.unsqueeze(1)], 1)

@@ -1,0 +1,85 @@
+"""The pybullet engine (the reference): real bodies, LiDAR by `rayTestBatch`.
+
+All N envs share one DIRECT client, each arena at its own spatial offset (collision-mask isolation
+runs out past ~30 bodies in 32-bit masks; offsets do not). Robots are moved kinematically each
+control step and sit in collision group 0, so the LiDAR's rays, cast from the robot centre,
+never hit the robot's own body.
+"""
+
+from __future__ import annotations
+
+import math
+import tempfile
+
+import numpy as np
+import pybullet
+import torch
+from pybullet_utils.bullet_client import BulletClient
+
+from envs.nav_env import NavVecEnv
+from envs.urdf import write_urdfs
+from envs.world import World
+
+# pybullet returns nothing for a batch of 16384 rays or more (MAX_RAY_INTERSECTION_BATCH_SIZE)
+RAY_BATCH_LIMIT = 16383
+
+
+class PybulletNavEnv(NavVecEnv):
+    """N envs in one pybullet client; same task logic as the batched engine."""
+
+    def __init__(self, world: World, num_envs: int, seed: int = 0, device: str = "cpu"):
+        super().__init__(world, num_envs, seed, device)
+        self.client = BulletClient(connection_mode=pybullet.DIRECT)
+        spacing = float(world.cfg["pybullet"]["env_spacing"])
+        cols = math.ceil(math.sqrt(num_envs))
+        i = np.arange(num_envs)
+        self.offsets = np.stack([(i % cols) * spacing, (i // cols) * spacing], 1).astype(np.float64)
+        self.lidar_z = float(world.cfg["lidar"]["height"])
+        with tempfile.TemporaryDirectory() as tmp:
+            urdf = write_urdfs(world, tmp)
+            load = self.client.loadURDF
+            self.arenas = [load(str(urdf["arena.urdf"]), [*o, 0], useFixedBase=True) for o in self.offsets]
+            self.robots = [load(str(urdf["robot.urdf"]), [*o, 0], useFixedBase=True) for o in self.offsets]
+            self.goals = [load(str(urdf["goal.urdf"]), [*o, 0], useFixedBase=True) for o in self.offsets]
+        for body in self.robots:
+            self.client.setCollisionFilterGroupMask(body, -1, 0, 0)
+        self._placed_goals = np.full((num_envs, 2), np.nan)
+
+    def close(self) -> None:
+        """Disconnect the pybullet client."""
+        self.client.disconnect()
+
+    def _place(self, ids: torch.Tensor | None) -> None:
+        idx = range(self.num_envs) if ids is None else ids.tolist()
+        pose, goal = self.pose.cpu().numpy(), self.goal.cpu().numpy()
+        reset = self.client.resetBasePositionAndOrientation
+        for i in idx:
+            x, y, yaw = pose[i]
+            ox, oy = self.offsets[i]
+            reset(self.robots[i], [ox + x, oy + y, 0.0], [0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2)])
+            # the goal marker only moves when the goal does
+            if not np.array_equal(self._placed_goals[i], goal[i]):
+                reset(self.goals[i], [ox + goal[i, 0], oy + goal[i, 1], 0.0], [0.0, 0.0, 0.0, 1.0])
+                self._placed_goals[i] = goal[i]
+
+    def _cast(self, ids: torch.Tensor | None) -> torch.Tensor:
+        pose = self.pose if ids is None else self.pose[ids]
+        idx = np.arange(self.num_envs) if ids is None else ids.cpu().numpy()
+        origin = self.lidar_origins(pose).cpu().numpy().astype(np.float64) + self.offsets[idx]  # [K, 2]
+        ang = self.beam_world_angles(pose).cpu().numpy().astype(np.float64)  # [K, B]
+        k, b = ang.shape
+        start = np.empty((k, b, 3))
+        start[..., :2] = origin[:, None, :]
+        start[..., 2] = self.lidar_z
+        end = start.copy()
+        end[..., 0] += self.range_max * np.cos(ang)
+        end[..., 1] += self.range_max * np.sin(ang)
+        start, end = start.reshape(-1, 3), end.reshape(-1, 3)
+        hits = []
+        for lo in range(0, len(start), RAY_BATCH_LIMIT):
+            hits += self.client.rayTestBatch(start[lo : lo + RAY_BATCH_LIMIT], end[lo : lo + RAY_BATCH_LIMIT])
+        if len(hits) != k * b:
+            raise RuntimeError(f"pybullet returned {len(hits)} ray results for {k * b} rays.")
+        # each hit: (body id, link, hit fraction, position, normal); body id -1 means no hit
+        frac = np.array([h[2] if h[0] >= 0 else 1.0 for h in hits], dtype=np.float32).reshape(k, b)
+        return torch.from_numpy(frac * self.range_max).to(self.device)

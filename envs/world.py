@@ -1,0 +1,122 @@
+"""The world description both engines build from: arena walls, cylinders, goal grid, robot and LiDAR."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+from omegaconf import DictConfig
+
+from envs.config import require, to_dict
+
+
+@dataclass(frozen=True)
+class Box:
+    """An axis-aligned wall: centre (x, y), half extents (hx, hy), height h."""
+
+    x: float
+    y: float
+    hx: float
+    hy: float
+    h: float
+
+
+@dataclass(frozen=True)
+class Cylinder:
+    """A static obstacle: centre (x, y), radius r, height h."""
+
+    x: float
+    y: float
+    r: float
+    h: float
+
+
+@dataclass(frozen=True)
+class World:
+    """Geometry and limits read from an env config; checked once, here, for both engines."""
+
+    name: str
+    half: float  # half of the arena interior side
+    walls: tuple[Box, ...]
+    cylinders: tuple[Cylinder, ...]
+    goal_grid: tuple[tuple[float, float], ...]  # goals allowed by the static rules (obstacles, origin)
+    cfg: dict[str, Any]  # the full env config as a plain dict
+
+    @classmethod
+    def from_cfg(cls, cfg: DictConfig | dict[str, Any]) -> World:
+        """Build and check the world; raises ConfigError naming the first bad key."""
+        c = to_dict(cfg)
+        a, o, g, r, lid = c["arena"], c["obstacles"], c["goal"], c["robot"], c["lidar"]
+        require(a["interior"] > 0, "env.arena.interior", a["interior"], "must be > 0 m")
+        require(a["wall_thickness"] > 0, "env.arena.wall_thickness", a["wall_thickness"], "must be > 0 m")
+        require(
+            isinstance(lid["beams"], int) and lid["beams"] > 0, "env.lidar.beams", lid["beams"],
+            "must be an integer > 0",
+        )
+        require(lid["range_min"] >= 0, "env.lidar.range_min", lid["range_min"], "must be >= 0 m")
+        require(
+            lid["range_min"] < lid["range_max"], "env.lidar.range_min", lid["range_min"],
+            f"must be below env.lidar.range_max = {lid['range_max']}",
+        )
+        require(lid["noise_std"] >= 0, "env.lidar.noise_std", lid["noise_std"], "must be >= 0 m")
+        require(r["v_min"] <= r["v_max"], "env.robot.v_min", r["v_min"], f"must be <= v_max = {r['v_max']}")
+        require(r["w_max"] > 0, "env.robot.w_max", r["w_max"], "must be > 0 rad/s")
+        require(c["control_dt"] > 0, "env.control_dt", c["control_dt"], "must be > 0 s")
+        require(
+            isinstance(c["max_episode_steps"], int) and c["max_episode_steps"] > 0, "env.max_episode_steps",
+            c["max_episode_steps"], "must be an integer > 0",
+        )
+        require(g["grid"]["step"] > 0, "env.goal.grid.step", g["grid"]["step"], "must be > 0 m")
+        half = a["interior"] / 2
+        for i, (x, y) in enumerate(o["positions"]):
+            require(
+                max(abs(x), abs(y)) + o["radius"] <= half, f"env.obstacles.positions[{i}]", [x, y],
+                f"the cylinder (radius {o['radius']}) must lie inside the arena |x|, |y| <= {half}",
+            )
+        for key, (x, y) in (("env.goal.first", g["first"]), ("env.robot.spawn", r["spawn"][:2])):
+            require(max(abs(x), abs(y)) < half, key, [x, y], f"must lie inside the arena |x|, |y| < {half}")
+
+        # Walls: four boxes whose inner faces bound the interior; long enough to close the corners.
+        t, h = a["wall_thickness"], a["wall_height"]
+        c_off, long_half = half + t / 2, half + t
+        walls = (
+            Box(c_off, 0.0, t / 2, long_half, h), Box(-c_off, 0.0, t / 2, long_half, h),
+            Box(0.0, c_off, long_half, t / 2, h), Box(0.0, -c_off, long_half, t / 2, h),
+        )
+        cylinders = tuple(Cylinder(float(x), float(y), o["radius"], o["height"]) for x, y in o["positions"])
+        grid = _static_goal_grid(g, o["positions"])
+        require(len(grid) > 0, "env.goal.grid", g["grid"], "leaves no goal clear of the obstacles and origin")
+        return cls(c["name"], half, walls, cylinders, grid, c)
+
+    def to_json(self, path: str | Path) -> None:
+        """Write the geometry (and the config it came from) as JSON."""
+        doc = {
+            "name": self.name,
+            "half": self.half,
+            "walls": [asdict(w) for w in self.walls],
+            "cylinders": [asdict(cy) for cy in self.cylinders],
+            "goal_grid": [list(p) for p in self.goal_grid],
+            "cfg": self.cfg,
+        }
+        Path(path).write_text(json.dumps(doc, indent=2) + "\n")
+
+
+def _static_goal_grid(g: dict[str, Any], obstacles: list[list[float]]) -> tuple[tuple[float, float], ...]:
+    """ROBOTIS respawnGoal's candidates: x, y on the grid, not within clearance (per axis) of obstacles/origin.
+
+    Grid values are counted in whole steps so 0.1-spaced values compare exactly.
+    """
+    step, low, high = g["grid"]["step"], g["grid"]["low"], g["grid"]["high"]
+    n = int(math.floor((high - low) / step + 1e-9)) + 1
+    values = [round(low + k * step, 10) for k in range(n)]
+    eps = 1e-9  # ROBOTIS rejects |dx| <= 0.4 and |dy| <= 0.4: keep the boundary rejected under float error
+    centres = [(c, g["obstacle_clearance"]) for c in obstacles] + [((0.0, 0.0), g["origin_clearance"])]
+    return tuple(
+        (x, y)
+        for x in values
+        for y in values
+        if not any(abs(x - cx) <= cl + eps and abs(y - cy) <= cl + eps for (cx, cy), cl in centres)
+    )

@@ -1,0 +1,1 @@
+"""lyapnav pipeline stages: build_world -> train -> evaluate -> report."""

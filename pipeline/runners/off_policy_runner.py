@@ -1,0 +1,231 @@
+"""Off-policy runner for DDPG over rsl_rl's VecEnv, parallel to rsl_rl's OnPolicyRunner.
+
+Building and running it for our env::
+
+    import envs
+    from pipeline.algorithms.ddpg import build_ddpg_train_cfg
+    from pipeline.runners import OffPolicyRunner
+
+    env = envs.make(env_cfg, num_envs=1, seed=0)
+    torch.manual_seed(seed)  # networks, noise, warm-up actions and sampling all draw from torch's RNG
+    runner = OffPolicyRunner(env, build_ddpg_train_cfg(algo_cfg, shaping_cfg), log_dir=None)
+    runner.add_episode_callback(lambda record: print(record))  # return False to stop learning
+    runner.learn(num_episodes=1000)  # or num_env_steps=...; both count from where the runner stands
+    runner.save("ddpg.pt")
+
+Train cfg keys (``conf/algo/ddpg.yaml``): ``algorithm`` (class_name + DDPG arguments, ``batch_size``
+and ``buffer_size`` build the replay buffer), ``actor`` / ``critic`` (network arguments),
+``obs_groups``, ``num_warmup_steps`` (env steps of uniform random actions before the policy acts and
+updates start), ``updates_per_step`` (gradient updates per vector env step, i.e. per env step with
+one env), ``save_interval`` (episodes between ``model_<episodes>.pt`` files; only with a log_dir).
+"""
+
+from __future__ import annotations
+
+import copy
+import os
+from collections.abc import Callable
+
+import torch
+from rsl_rl.env import VecEnv
+from rsl_rl.utils import check_nan, resolve_callable
+
+from pipeline.algorithms.ddpg import DDPG
+
+EpisodeCallback = Callable[[dict], "bool | None"]
+"""Called once per finished episode with its record; returning False stops learning after this step."""
+
+
+class OffPolicyRunner:
+    """Off-policy runner: warm-up, acting with exploration noise, replay updates, episode records."""
+
+    alg: DDPG
+    """The off-policy algorithm."""
+
+    def __init__(self, env: VecEnv, train_cfg: dict, log_dir: str | None = None, device: str = "cpu") -> None:
+        """Construct the runner and the algorithm named by ``train_cfg["algorithm"]["class_name"]``."""
+        self.env = env
+        self.cfg = train_cfg
+        self.log_dir = log_dir
+        self.device = device
+        obs = self.env.get_observations()
+        alg_class = resolve_callable(self.cfg["algorithm"]["class_name"])
+        self.alg = alg_class.construct_algorithm(obs, self.env, self.cfg, self.device)
+        self.num_warmup_steps = int(self.cfg.get("num_warmup_steps", 0))
+        self.updates_per_step = int(self.cfg.get("updates_per_step", 1))
+        self.save_interval = int(self.cfg.get("save_interval", 0))
+
+        # Counters (saved in checkpoints)
+        self.env_steps = 0
+        """Transitions collected so far (vector steps x num_envs)."""
+        self.num_episodes = 0
+        """Episodes finished so far."""
+        self.num_updates = 0
+        """Gradient updates so far."""
+
+        # Running episode totals per env and loss sums since the last episode record
+        self.episode_callbacks: list[EpisodeCallback] = []
+        n = self.env.num_envs
+        self._ep_return = torch.zeros(n, device=device)
+        self._ep_length = torch.zeros(n, device=device)
+        self._ep_goals = torch.zeros(n, device=device)
+        self._loss_sums: dict[str, torch.Tensor] = {}
+        self._loss_count = 0
+
+    def add_episode_callback(self, callback: EpisodeCallback) -> None:
+        """Register ``callback(record)``, called per finished episode.
+
+        The record holds ``episode`` (0-based index), ``env_steps`` (total at the episode's end),
+        ``return``, ``length``, ``goals``, ``collision`` and ``losses`` (mean per update since the
+        previous record, ``{}`` before updates start).
+        """
+        self.episode_callbacks.append(callback)
+
+    def learn(self, num_env_steps: int | None = None, num_episodes: int | None = None) -> None:
+        """Collect and learn for ``num_env_steps`` more env steps or ``num_episodes`` more episodes.
+
+        Raises:
+            ValueError: Unless exactly one budget is given and it is positive.
+        """
+        budgets = {"num_env_steps": num_env_steps, "num_episodes": num_episodes}
+        given = {k: v for k, v in budgets.items() if v is not None}
+        if len(given) != 1 or next(iter(given.values())) <= 0:
+            raise ValueError(f"learn() got {budgets}; allowed: exactly one of them, a positive integer.")
+        stop_steps = self.env_steps + num_env_steps if num_env_steps is not None else None
+        stop_episodes = self.num_episodes + num_episodes if num_episodes is not None else None
+
+        obs = self.env.get_observations().to(self.device)
+        self.alg.train_mode()
+        while True:
+            # Act: uniform random during warm-up, then the policy with exploration noise
+            with torch.no_grad():
+                act = self.alg.act_random if self.env_steps < self.num_warmup_steps else self.alg.act
+                actions = act(obs)
+                obs, rewards, dones, extras = self.env.step(actions.to(self.env.device))
+                if self.cfg.get("check_for_nan", True):
+                    check_nan(obs, rewards, dones)
+                obs, rewards, dones = obs.to(self.device), rewards.to(self.device), dones.to(self.device)
+                self.alg.process_env_step(obs, rewards, dones, extras)
+            self.env_steps += self.env.num_envs
+
+            # Learn: updates_per_step updates once warm-up is over and the buffer holds a batch
+            if self.env_steps >= self.num_warmup_steps and self.alg.can_update:
+                for _ in range(self.updates_per_step):
+                    for key, value in self.alg.update().items():
+                        self._loss_sums[key] = self._loss_sums.get(key, 0.0) + value
+                    self._loss_count += 1
+                    self.num_updates += 1
+
+            keep_going = self._record_episodes(rewards, dones, extras, stop_episodes)
+            if not keep_going:
+                break
+            if stop_steps is not None and self.env_steps >= stop_steps:
+                break
+            if stop_episodes is not None and self.num_episodes >= stop_episodes:
+                break
+        if self.log_dir is not None:
+            self.save(os.path.join(self.log_dir, f"model_{self.num_episodes}.pt"))
+
+    def _record_episodes(
+        self, rewards: torch.Tensor, dones: torch.Tensor, extras: dict, stop_episodes: int | None
+    ) -> bool:
+        """Update per-env episode totals, emit a record per finished episode; False if a callback stops."""
+        goal_reached = extras.get("goal_reached", torch.zeros_like(dones, dtype=torch.bool)).to(self.device)
+        time_outs = extras.get("time_outs", torch.zeros_like(dones, dtype=torch.bool)).to(self.device).bool()
+        collision = extras.get("collision", dones.bool() & ~time_outs).to(self.device)
+        self._ep_return += rewards
+        self._ep_length += 1
+        self._ep_goals += goal_reached.float()
+        finished = dones.nonzero(as_tuple=True)[0].tolist()
+        if not finished:
+            return True
+        losses = {k: (v / self._loss_count).item() for k, v in self._loss_sums.items()}
+        self._loss_sums, self._loss_count = {}, 0
+        keep_going = True
+        for i in finished:
+            if stop_episodes is not None and self.num_episodes >= stop_episodes:
+                break
+            record = {
+                "episode": self.num_episodes,
+                "env_steps": self.env_steps,
+                "return": self._ep_return[i].item(),
+                "length": int(self._ep_length[i].item()),
+                "goals": int(self._ep_goals[i].item()),
+                "collision": bool(collision[i].item()),
+                "losses": losses,
+            }
+            self.num_episodes += 1
+            for callback in self.episode_callbacks:
+                keep_going &= callback(record) is not False
+            if self.log_dir is not None and self.save_interval > 0 and self.num_episodes % self.save_interval == 0:
+                self.save(os.path.join(self.log_dir, f"model_{self.num_episodes}.pt"))
+        self._ep_return[finished] = 0.0
+        self._ep_length[finished] = 0.0
+        self._ep_goals[finished] = 0.0
+        return keep_going
+
+    def save(self, path: str, infos: dict | None = None) -> None:
+        """Save models, optimizers, noise, counters and RNG states (not the replay buffer), atomically."""
+        saved_dict = self.alg.save()
+        saved_dict["env_steps"] = self.env_steps
+        saved_dict["num_episodes"] = self.num_episodes
+        saved_dict["num_updates"] = self.num_updates
+        saved_dict["rng_state"] = {
+            "torch": torch.get_rng_state(),
+            "cuda": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else [],
+        }
+        saved_dict["infos"] = infos
+        os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+        # Write to a temporary file, then rename: a killed run never leaves a torn checkpoint
+        tmp_path = f"{path}.tmp"
+        torch.save(saved_dict, tmp_path)
+        os.replace(tmp_path, path)
+
+    def load(
+        self, path: str, load_cfg: dict | None = None, strict: bool = True, map_location: str | None = None
+    ) -> dict | None:
+        """Load a checkpoint written by ``save``; counters and RNG states too unless ``load_cfg`` says no.
+
+        Returns:
+            The ``infos`` stored with the checkpoint.
+        """
+        loaded_dict = torch.load(path, weights_only=False, map_location=map_location)
+        if self.alg.load(loaded_dict, load_cfg, strict):
+            self.env_steps = loaded_dict["env_steps"]
+            self.num_episodes = loaded_dict["num_episodes"]
+            self.num_updates = loaded_dict["num_updates"]
+            torch.set_rng_state(loaded_dict["rng_state"]["torch"])
+            if loaded_dict["rng_state"]["cuda"] and torch.cuda.is_available():
+                torch.cuda.set_rng_state_all(loaded_dict["rng_state"]["cuda"])
+        return loaded_dict["infos"]
+
+    def get_inference_policy(self, device: str | None = None) -> torch.nn.Module:
+        """The deterministic policy mu(s) (a tensor of concatenated obs groups in, actions out)."""
+        self.alg.eval_mode()
+        return self.alg.get_policy().to(device)
+
+    def export_policy_to_jit(self, path: str, filename: str = "policy.pt") -> None:
+        """Export the deterministic policy as TorchScript."""
+        os.makedirs(path, exist_ok=True)
+        policy = torch.jit.script(self._cpu_policy())
+        policy.save(os.path.join(path, filename))
+
+    def export_policy_to_onnx(self, path: str, filename: str = "policy.onnx", verbose: bool = False) -> None:
+        """Export the deterministic policy as ONNX (input "obs" [1, num_obs], output "actions")."""
+        os.makedirs(path, exist_ok=True)
+        policy = self._cpu_policy()
+        num_obs = policy.mlp[0].in_features
+        torch.onnx.export(
+            policy,
+            (torch.zeros(1, num_obs),),
+            os.path.join(path, filename),
+            export_params=True,
+            opset_version=18,
+            verbose=verbose,
+            input_names=["obs"],
+            output_names=["actions"],
+        )
+
+    def _cpu_policy(self) -> torch.nn.Module:
+        """A CPU copy of the policy in eval mode, for export."""
+        return copy.deepcopy(self.alg.get_policy()).cpu().eval()

@@ -1,0 +1,32 @@
+"""Shared test fixtures: tiny constants, env factories."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+import envs
+
+NUM_ENVS = 4
+
+
+@pytest.fixture(autouse=True)
+def _one_thread():
+    # tests compare numbers; one thread keeps reductions in one order
+    torch.set_num_threads(1)
+
+
+@pytest.fixture
+def env_cfg():
+    """The default env config (turtlebot3_stage2, reward=progress) as a DictConfig."""
+    return envs.load_env_cfg()
+
+
+def make_env(cfg, n=NUM_ENVS, backend="batched", seed=0, **overrides):
+    """envs.make with dotted-key overrides, e.g. make_env(cfg, **{"max_episode_steps": 5})."""
+    from omegaconf import OmegaConf
+
+    cfg = OmegaConf.create(OmegaConf.to_container(cfg))
+    for key, value in overrides.items():
+        OmegaConf.update(cfg, key, value, merge=False)
+    return envs.make(cfg, n, backend=backend, seed=seed)

@@ -1,0 +1,70 @@
+"""Bad config: one clear sentence naming the key, the value and what is allowed; nothing written."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import envs
+from tests.conftest import make_env
+
+ROOT = Path(__file__).resolve().parents[2]
+
+BAD = [
+    ({"lidar.beams": 0}, "env.lidar.beams = 0 is invalid: must be an integer > 0"),
+    ({"lidar.beams": -3}, "env.lidar.beams = -3"),
+    ({"lidar.range_min": 4.0}, "env.lidar.range_min = 4.0 is invalid: must be below env.lidar.range_max"),
+    ({"obstacles.positions": [[0.6, 0.6], [1.8, 0.0]]}, "env.obstacles.positions[1] = [1.8, 0.0] is invalid"),
+    ({"reward.terms.goal.fn": "bonus"}, "env.reward.terms.goal.fn = 'bonus' is invalid: must be one of"),
+]
+
+
+@pytest.mark.parametrize("overrides, message", BAD)
+def test_bad_env_config(env_cfg, overrides, message):
+    with pytest.raises(envs.ConfigError) as err:
+        make_env(env_cfg, 1, **overrides)
+    assert message in str(err.value)
+    assert str(err.value).count("\n") == 0
+
+
+def test_bad_backend_and_num_envs(env_cfg):
+    with pytest.raises(envs.ConfigError, match=r"backend = 'gazebo' is invalid: must be one of batched, pybullet"):
+        envs.make(env_cfg, 1, backend="gazebo")
+    for n in (0, -2):
+        with pytest.raises(envs.ConfigError, match=rf"num_envs = {n} is invalid: must be an integer > 0"):
+            envs.make(env_cfg, n)
+
+
+def _build_world(tmp_path, *overrides):
+    out = tmp_path / "world"
+    fig = tmp_path / "fig" / "world.png"
+    cmd = [sys.executable, "-m", "pipeline.build_world", f"build_world.out_dir={out}", f"build_world.figure={fig}"]
+    proc = subprocess.run(cmd + list(overrides), cwd=tmp_path, capture_output=True, text=True,
+                          env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"})
+    return proc, out, fig
+
+
+@pytest.mark.parametrize("override, key", [("env.lidar.beams=0", "env.lidar.beams"),
+                                           ("env.obstacles.positions=[[2.0,0.0]]", "env.obstacles.positions[0]"),
+                                           ("env=stage9", "env")])
+def test_build_world_rejects_bad_config_and_writes_nothing(tmp_path, override, key):
+    proc, out, fig = _build_world(tmp_path, override)
+    assert proc.returncode != 0
+    assert key in proc.stderr
+    assert not out.exists() and not fig.exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
+
+
+def test_build_world_writes_world(tmp_path):
+    proc, out, fig = _build_world(tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert {p.name for p in out.iterdir()} == {"arena.urdf", "goal.urdf", "robot.urdf", "world.json"}
+    assert fig.stat().st_size > 20_000
+    import json
+
+    doc = json.loads((out / "world.json").read_text())
+    assert len(doc["cylinders"]) == 4 and doc["half"] == pytest.approx(1.85)
+    assert len(doc["goal_grid"]) == len(envs.World.from_cfg(envs.load_env_cfg()).goal_grid)

@@ -1,0 +1,147 @@
+"""Collision, goal, timeout and respawn semantics; the goal sampling rule; actions; determinism."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+
+import envs
+from tests.conftest import NUM_ENVS, make_env
+
+FORWARD = torch.tensor([[1.0, 0.0]])  # full speed (0.22 m/s), no turn
+STOP = torch.tensor([[-1.0, 0.0]])  # v_min = 0
+
+
+@pytest.mark.parametrize("backend", ["batched", "pybullet"])
+def test_collision_ends_episode_and_resets(env_cfg, backend):
+    env = make_env(env_cfg, 1, backend)
+    # 0.16 m from the cylinder (0.6, 0.6) surface, facing it; one step of 0.044 m brings it to 0.116 < 0.13
+    env.reset_to(torch.tensor([[0.6 - 0.15 - 0.16, 0.6, 0.0]]), torch.tensor([[-1.0, -1.0]]))
+    obs, rew, done, extras = env.step(FORWARD)
+    assert bool(done[0]) and bool(extras["collision"][0]) and not bool(extras["time_outs"][0])
+    assert float(extras["terminal_obs"][0, 0]) < 0.13
+    # progress away from the goal (-1, -1) is negative, and the collision term adds -150
+    assert float(rew[0]) < -150
+    assert float(extras["episode"]["collision"][0]) == 1.0 and float(extras["episode"]["length"][0]) == 1.0
+    # auto-reset: back at the spawn (origin, yaw 0), step counter 0
+    assert torch.allclose(env.pose[0], torch.zeros(3))
+    assert int(env.episode_length_buf[0]) == 0
+    assert float(obs["policy"][0, 0]) == pytest.approx(1.85, abs=2e-3)
+
+
+def test_goal_reached_respawns_and_episode_goes_on(env_cfg):
+    env = make_env(env_cfg, 1)
+    env.reset_to(torch.tensor([[0.0, 0.0, 0.0]]), torch.tensor([[0.22, 0.0]]))
+    obs, rew, done, extras = env.step(FORWARD)
+    # 0.044 m closer: progress 5 * 0.044 / (0.22 * 0.2) = 5, plus the goal's 200
+    assert float(rew[0]) == pytest.approx(205.0, abs=1e-3)
+    assert bool(extras["goal_reached"][0]) and not bool(done[0])
+    new_goal = env.goal[0]
+    # ROBOTIS rule: on the grid, and not within 1 m on both axes of the previous goal (0.22, 0)
+    assert not (abs(float(new_goal[0]) - 0.22) < 1 and abs(float(new_goal[1])) < 1)
+    assert float(obs["policy"][0, 25]) == pytest.approx(float(torch.hypot(*(new_goal - env.pose[0, :2]))), abs=1e-5)
+    assert float(env.ep_goals[0]) == 1.0 and int(env.episode_length_buf[0]) == 1
+
+
+def test_single_goal_episodes_end_on_reaching(env_cfg):
+    env = make_env(env_cfg, 1, **{"goal.respawn_on_reach": False})
+    env.reset_to(torch.tensor([[0.0, 0.0, 0.0]]), torch.tensor([[0.22, 0.0]]))
+    _, _, done, extras = env.step(FORWARD)
+    assert bool(done[0]) and not bool(extras["time_outs"][0])
+    assert float(extras["episode"]["goals"][0]) == 1.0
+
+
+def test_timeout_is_a_time_out_not_a_termination(env_cfg):
+    env = make_env(env_cfg, NUM_ENVS, **{"max_episode_steps": 5})
+    env.reset()
+    for t in range(5):
+        _, _, done, extras = env.step(STOP.repeat(NUM_ENVS, 1))
+        assert bool(done.all()) == (t == 4)
+    assert bool(extras["time_outs"].all())
+    assert torch.equal(extras["episode"]["length"], torch.full((NUM_ENVS,), 5.0))
+    assert bool((env.episode_length_buf == 0).all())
+
+
+def test_goal_sampling_rule(env_cfg):
+    world = envs.World.from_cfg(env_cfg)
+    obstacles = [(0.6, 0.6), (0.6, -0.6), (-0.6, 0.6), (-0.6, -0.6), (0.0, 0.0)]
+    grid = [round(-1.2 + 0.1 * k, 1) for k in range(25)]
+    # the rule written out: grid points not within 0.4 m on both axes of an obstacle centre or the origin
+    expected = {
+        (x, y) for x in grid for y in grid
+        if not any(abs(x - cx) <= 0.4 + 1e-9 and abs(y - cy) <= 0.4 + 1e-9 for cx, cy in obstacles)
+    }
+    assert set(world.goal_grid) == expected
+    env = make_env(env_cfg, 256, seed=1)
+    prev = env.goal_grid[torch.randint(len(env.goal_grid), (256,), generator=torch.Generator().manual_seed(0))]
+    new = env._sample_goals(prev)
+    assert not bool(((new - prev).abs() < 1).all(1).any())
+    grid_t = torch.tensor(sorted(expected))
+    assert bool(((new[:, None] - grid_t[None]).abs() < 1e-6).all(-1).any(1).all())
+
+
+def test_first_goal_and_spawn(env_cfg):
+    env = make_env(env_cfg, NUM_ENVS)
+    obs = env.get_observations()["policy"]
+    assert obs.shape == (NUM_ENVS, 26)
+    assert torch.allclose(env.goal, torch.tensor([[0.6, 0.0]]).repeat(NUM_ENVS, 1))
+    assert torch.allclose(obs[:, 24:], torch.tensor([[0.0, 0.6]]).repeat(NUM_ENVS, 1), atol=1e-6)
+
+
+def test_actions_clipped_and_nan_rejected(env_cfg):
+    a, b = make_env(env_cfg, 1), make_env(env_cfg, 1)
+    oa = a.step(torch.tensor([[5.0, -9.0]]))[0]["policy"]
+    ob = b.step(torch.tensor([[1.0, -1.0]]))[0]["policy"]
+    assert torch.equal(oa, ob)
+    # one step at v = 0.22, w = -2.84 along the exact arc
+    yaw = -2.84 * 0.2
+    assert float(a.pose[0, 2]) == pytest.approx(yaw, abs=1e-6)
+    assert float(a.pose[0, 0]) == pytest.approx(0.22 / 2.84 * math.sin(-yaw), abs=1e-6)
+    with pytest.raises(ValueError, match="NaN"):
+        a.step(torch.tensor([[float("nan"), 0.0]]))
+
+
+@pytest.mark.parametrize("backend", ["batched", "pybullet"])
+def test_determinism_under_seed(env_cfg, backend):
+    def rollout(seed):
+        env = make_env(env_cfg, NUM_ENVS, backend, seed=seed, **{"robot.randomize_spawn": True})
+        gen = torch.Generator().manual_seed(0)
+        out = [env.get_observations()["policy"]]
+        for _ in range(60):
+            obs, rew, _, _ = env.step(torch.rand(NUM_ENVS, 2, generator=gen) * 2 - 1)
+            out += [obs["policy"], rew[:, None]]
+        return torch.cat(out, 1)
+
+    assert torch.equal(rollout(0), rollout(0))
+    assert not torch.equal(rollout(0), rollout(1))
+
+
+def test_robotis_reward_is_farmed_by_stopping_progress_is_not(env_cfg):
+    # facing the goal and standing still: ROBOTIS pays round(5 * 1, 2) * 2^(d/d0) = 10 every step
+    pose, goal = torch.tensor([[0.0, 0.0, 0.0]]), torch.tensor([[1.0, 0.0]])
+    robotis = envs.make(envs.load_env_cfg(reward="robotis"), 1)
+    robotis.reset_to(pose, goal)
+    progress = make_env(env_cfg, 1)
+    progress.reset_to(pose, goal)
+    r_rob = sum(float(robotis.step(STOP)[1][0]) for _ in range(10))
+    r_pro = sum(float(progress.step(STOP)[1][0]) for _ in range(10))
+    assert r_rob == pytest.approx(100.0, abs=1e-4)
+    assert r_pro == 0.0
+
+
+def test_robotis_heading_matches_discrete_rates():
+    # ROBOTIS scores action i (w = 1.5, 0.75, 0, -0.75, -1.5) by 1 - 4|0.5 - frac(0.25 + 0.5 (angle mod 2pi)/pi)|,
+    # angle = -pi/4 + h + i pi/8 + pi/2; our y(wrap(h - w pi/6)) must give the same at those rates
+    from envs.rewards import StepData, robotis_heading
+
+    hs = torch.linspace(-3.0, 3.0, 61)
+    for i, w in enumerate((1.5, 0.75, 0.0, -0.75, -1.5)):
+        angle = -math.pi / 4 + hs + i * math.pi / 8 + math.pi / 2
+        frac = torch.frac(0.25 + 0.5 * torch.remainder(angle, 2 * math.pi) / math.pi)
+        ros = 1 - 4 * (0.5 - frac).abs()
+        one = torch.ones_like(hs)
+        s = StepData(hs, one, one, one, torch.full_like(hs, w), one.bool(), one.bool(), 0.22, 0.2)
+        ours = robotis_heading(s, scale=1.0, decimals=6, turn_gain=math.pi / 6) / 2.0  # 2^(d/d0) = 2
+        assert torch.allclose(ours, ros, atol=1e-5)
