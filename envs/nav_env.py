@@ -37,7 +37,7 @@ class NavVecEnv(VecEnv):
         self.range_min, self.range_max = float(lid["range_min"]), float(lid["range_max"])
         self.noise_std, self.mount = float(lid["noise_std"]), float(lid["mount_offset"])
         self.collision_range, self.reach = float(c["collision_range"]), float(g["reach_distance"])
-        self.respawn_goal = bool(g.get("respawn_on_reach", True))
+        self.respawn_goal = bool(g["respawn_on_reach"])
         self.obstacle_info = bool(c["observation"]["obstacle_info"])
         self.num_obs = self.beams + 2 + 2 * self.obstacle_info
         self.reward = Reward(c["reward"])
@@ -136,10 +136,10 @@ class NavVecEnv(VecEnv):
         dones = terminated | time_outs
         self.d_prev = d
         self.obs = self._observe(self.pose, self.goal, self.ranges, d, heading)
-        terminal_obs, episode = self.obs, self._no_episode
+        terminal_obs, terminal_pose, episode = self.obs, self.pose, self._no_episode
         respawn = reached & ~dones
         if bool((dones | respawn).any()):
-            terminal_obs = self.obs.clone()
+            terminal_obs, terminal_pose = self.obs.clone(), self.pose.clone()
             # the totals of the episodes that end here (0 for envs that go on)
             episode = {
                 "return": torch.where(dones, self.ep_return, 0.0),
@@ -154,6 +154,7 @@ class NavVecEnv(VecEnv):
             "goal_reached": reached,
             "collision": collision,
             "terminal_obs": terminal_obs,
+            "terminal_pose": terminal_pose,
             "episode": episode,
             "log": {f"/reward/{k}": v.mean() for k, v in parts.items()},
         }
@@ -203,7 +204,7 @@ class NavVecEnv(VecEnv):
             parts += [m.unsqueeze(1), wrap_angle(self.beam_angles[k]).unsqueeze(1)]
         return torch.cat(parts, 1)
 
-    def _sample_goals(self, previous: torch.Tensor) -> torch.Tensor:
+    def sample_goals(self, previous: torch.Tensor) -> torch.Tensor:
         """ROBOTIS respawnGoal: uniform over the static grid, rejecting |dx| < 1 and |dy| < 1 from the previous goal.
 
         Sampling uniformly among the candidates that pass is rejection sampling without the loop.
@@ -217,7 +218,7 @@ class NavVecEnv(VecEnv):
     def _respawn_goals(self, ids: torch.Tensor) -> None:
         if ids.numel() == 0:
             return
-        self.goal[ids] = self._sample_goals(self.goal[ids])
+        self.goal[ids] = self.sample_goals(self.goal[ids])
         self._place(ids)
         d, heading = self._goal_geometry(self.pose[ids], self.goal[ids])
         self.d0[ids] = d
@@ -227,7 +228,7 @@ class NavVecEnv(VecEnv):
     def _reset_envs(self, ids: torch.Tensor) -> None:
         if ids.numel() == 0:
             return
-        self.goal[ids] = self._sample_goals(self.goal[ids])
+        self.goal[ids] = self.sample_goals(self.goal[ids])
         self.pose[ids] = self._spawn_poses(len(ids)) if self.random_spawn else self.spawn
         self.episode_length_buf[ids] = 0
         self.ep_return[ids] = 0.0

@@ -121,7 +121,12 @@ def _lyapunov_rewards(steps: Steps, gamma: float, params: dict) -> torch.Tensor:
 def _potential_rewards(steps: Steps, gamma: float, params: dict) -> torch.Tensor:
     # r~_t = r_t + gamma * (1 - b_t) * Phi(s'_t) - Phi(s_t)
     shaping = potential(
-        steps.obs[:-1], steps.next_obs[:-1], steps.absorbing[:-1], gamma, params["scale"], params["distance_index"]
+        steps.obs[:-1],
+        steps.next_obs[:-1],
+        steps.absorbing[:-1],
+        gamma,
+        params["scale"],
+        params["distance_index"],
     )
     return steps.rewards[:-1] + shaping
 
@@ -189,7 +194,7 @@ class Shaping:
         return self._reward_fn(steps, self.gamma, self.params)
 
     def values(self, values: torch.Tensor, dones: torch.Tensor) -> torch.Tensor:
-        """Shaped critic estimates L_t for t = 0..T-1 from V_0..V_T and d_0..d_T. Shape [T, N]."""
+        """Shaped critic estimates L_t for t = 0..T-1 from V_0..V_T and d_0..d_{T-1}. Shape [T, N]."""
         return self._value_fn(values, dones, self.gamma, self.params)
 
     def __repr__(self) -> str:

@@ -15,6 +15,7 @@ obstacles:
 
 goal:
   reach_distance: 0.20   # m, goal reached when distance < this
+  respawn_on_reach: true # ROBOTIS: a new goal and the episode goes on; false: reaching ends the episode
   marker_size: 0.5       # m, red square, visual only
   first: [0.6, 0.0]      # the first goal of every env (ROBOTIS respawnGoal init)
   grid: {low: -1.2, high: 1.2, step: 0.1}   # candidate x, y values

@@ -88,12 +88,19 @@ class ReplayBuffer:
     """
 
     def __init__(
-        self, capacity: int, batch_size: int, num_obs: int, num_actions: int, lookahead: bool, device: str = "cpu"
+        self,
+        capacity: int,
+        batch_size: int,
+        num_obs: int,
+        num_actions: int,
+        lookahead: bool,
+        device: str = "cpu",
     ) -> None:
         """Allocate ``capacity`` transitions and one batch of ``batch_size``."""
         if capacity < batch_size or batch_size < 1:
             raise ValueError(
-                f"algorithm.buffer_size is {capacity} with batch_size {batch_size}; allowed: 1 <= batch_size <= buffer_size."
+                f"algorithm.buffer_size is {capacity} with batch_size {batch_size};"
+                " allowed: 1 <= batch_size <= buffer_size."
             )
         shapes = {
             "obs": (num_obs,),
@@ -172,7 +179,9 @@ class OrnsteinUhlenbeckNoise:
     def sample(self) -> torch.Tensor:
         """Advance and return the noise state [num_envs, num_actions]."""
         # x <- x + theta * (mu - x) * dt + sigma * sqrt(dt) * N(0, 1)
-        self.x += self.theta * (self.mu - self.x) * self.dt + self.sigma * math.sqrt(self.dt) * torch.randn_like(self.x)
+        self.x += self.theta * (self.mu - self.x) * self.dt + self.sigma * math.sqrt(
+            self.dt
+        ) * torch.randn_like(self.x)
         return self.x.clone()
 
     def reset(self, dones: torch.Tensor) -> None:
@@ -192,7 +201,9 @@ NOISES: dict[str, type] = {"gaussian": GaussianNoise, "ou": OrnsteinUhlenbeckNoi
 """Exploration noises by ``noise.type``."""
 
 
-def make_noise(cfg: dict | None, num_envs: int, num_actions: int, device: str) -> GaussianNoise | OrnsteinUhlenbeckNoise:
+def make_noise(
+    cfg: dict | None, num_envs: int, num_actions: int, device: str
+) -> GaussianNoise | OrnsteinUhlenbeckNoise:
     """Exploration noise from ``{"type": ..., <params>}`` (default Gaussian, std 0.1).
 
     Raises:
@@ -202,7 +213,11 @@ def make_noise(cfg: dict | None, num_envs: int, num_actions: int, device: str) -
     kind = params.pop("type", "gaussian")
     if kind not in NOISES:
         raise ValueError(f"algorithm.noise.type is {kind!r}; allowed: {', '.join(NOISES)}.")
-    allowed = [p for p in inspect.signature(NOISES[kind]).parameters if p not in ("num_envs", "num_actions", "device")]
+    allowed = [
+        p
+        for p in inspect.signature(NOISES[kind]).parameters
+        if p not in ("num_envs", "num_actions", "device")
+    ]
     unknown = sorted(set(params) - set(allowed))
     if unknown:
         raise ValueError(f"algorithm.noise has {unknown} for type {kind!r}; allowed: {allowed}.")
@@ -267,7 +282,9 @@ class DDPG:
         self.batch_size = buffer.batch_size
         self.shaping = Shaping(shaping, gamma)
         if self.shaping.shapes_values and "next_next_obs" not in buffer.data:
-            raise ValueError(f"shaping {self.shaping.name!r} needs a replay buffer built with lookahead=True.")
+            raise ValueError(
+                f"shaping {self.shaping.name!r} needs a replay buffer built with lookahead=True."
+            )
         self.noise = make_noise(noise, num_envs, actor.action_scale.numel(), device)
         self._action_low = self.actor.action_bias - self.actor.action_scale
         self._action_high = self.actor.action_bias + self.actor.action_scale
@@ -307,7 +324,9 @@ class DDPG:
         """Uniform random actions in the action bounds (warm-up); records s_t and a_t."""
         self._obs = self._flat_obs(obs)
         # a ~ U(bias - scale, bias + scale)
-        uniform = 2.0 * torch.rand(self._obs.shape[0], self.actor.action_scale.numel(), device=self.device) - 1.0
+        uniform = (
+            2.0 * torch.rand(self._obs.shape[0], self.actor.action_scale.numel(), device=self.device) - 1.0
+        )
         self._actions = uniform * self.actor.action_scale + self.actor.action_bias
         return self._actions
 
@@ -321,18 +340,24 @@ class DDPG:
     ) -> None:
         """Record one env step; store the previous step, now that its look-ahead is known."""
         if self._obs is None:
-            raise RuntimeError("DDPG.process_env_step() was called before act() or act_random() for this step.")
+            raise RuntimeError(
+                "DDPG.process_env_step() was called before act() or act_random() for this step."
+            )
         no_flags = torch.zeros_like(dones, dtype=torch.bool, device=self.device)
         dones = dones.to(self.device).bool()
         time_outs = extras.get("time_outs", no_flags).to(self.device).bool()
         goal_reached = extras.get("goal_reached", no_flags).to(self.device).bool()
         # Terminated: the episode ended and not by its time limit (collision)
         terminated = dones & ~time_outs
-        next_obs = extras.get("terminal_obs", obs[self.terminal_obs_group]).to(self.device)
+        # s'_t: the pre-reset observation where the episode ended, the returned one elsewhere (after a
+        # goal respawn the episode goes on from the new goal)
+        returned_obs = obs[self.terminal_obs_group].to(self.device)
+        terminal_obs = extras.get("terminal_obs", returned_obs).to(self.device)
+        next_obs = torch.where(dones.unsqueeze(-1), terminal_obs, returned_obs)
         step = {
             "obs": self._obs,
             "actions": self._actions,
-            "rewards": rewards.to(self.device).float(),
+            "rewards": rewards.to(self.device, torch.float32, copy=True),
             "dones": dones.float(),
             "terminated": terminated.float(),
             "absorbing": (terminated | goal_reached).float(),
@@ -346,7 +371,12 @@ class DDPG:
 
     def _store(self, prev: dict[str, torch.Tensor], cur: dict[str, torch.Tensor]) -> None:
         """Shape step t with step t + 1 as look-ahead and add it to the replay buffer."""
-        steps = Steps(**{k: torch.stack((prev[k], cur[k])) for k in ("rewards", "dones", "absorbing", "obs", "next_obs")})
+        steps = Steps(
+            **{
+                k: torch.stack((prev[k], cur[k]))
+                for k in ("rewards", "dones", "absorbing", "obs", "next_obs")
+            }
+        )
         transition = {
             "obs": prev["obs"],
             "actions": prev["actions"],
@@ -368,7 +398,7 @@ class DDPG:
     def update(self) -> dict[str, torch.Tensor]:
         """One critic step, one actor step and a Polyak update on a sampled batch; losses as 0-d tensors."""
         b = self.buffer.sample()
-        # Critic estimates along the trajectory: V_t = Q(s_t, a_t), V_{t+1} = Q'(s'_t, mu'(s'_t)), V_{t+2} likewise
+        # Critic estimates: V_t = Q(s_t, a_t), V_{t+1} = Q'(s'_t, mu'(s'_t)), V_{t+2} = Q'(s'_{t+1}, ...)
         with torch.no_grad():
             if self.shaping.shapes_values:
                 next_obs = torch.cat((b["next_obs"], b["next_next_obs"]))
@@ -377,7 +407,7 @@ class DDPG:
                 # V_{t+2} is not read by shapings that leave the critic's estimates alone
                 next_q = next_next_q = self.target_critic(b["next_obs"], self.target_actor(b["next_obs"]))
         q = self.critic(b["obs"], b["actions"])
-        # L_t, L_{t+1}: V_t, V_{t+1}, or their Lyapunov shaping L_t = V_t + eta * (gamma * (1 - d_t) * V_{t+1} - V_t)
+        # L_t, L_{t+1}: V_t, V_{t+1} or Lyapunov-shaped, L_t = V_t + eta * (gamma * (1 - d_t) * V_{t+1} - V_t)
         shaped_q, shaped_next_q = self.shaping.values(torch.stack((q, next_q, next_next_q)), b["dones"].T)
         # TD target: y = r~_t + gamma * (1 - terminated_t) * L_{t+1}; critic loss: mean (L_t - y)^2
         target = b["rewards"] + self.gamma * (1.0 - b["terminated"]) * shaped_next_q
@@ -428,7 +458,14 @@ class DDPG:
     def load(self, loaded_dict: dict, load_cfg: dict | None = None, strict: bool = True) -> bool:
         """Load the parts selected by ``load_cfg`` (all by default); return whether to load counters too."""
         if load_cfg is None:
-            load_cfg = {"actor": True, "critic": True, "target": True, "optimizer": True, "noise": True, "iteration": True}
+            load_cfg = {
+                "actor": True,
+                "critic": True,
+                "target": True,
+                "optimizer": True,
+                "noise": True,
+                "iteration": True,
+            }
         if load_cfg.get("actor"):
             self.actor.load_state_dict(loaded_dict["actor_state_dict"], strict=strict)
         if load_cfg.get("critic"):
@@ -451,8 +488,8 @@ class DDPG:
         groups = cfg["obs_groups"]["actor"]
         if cfg["obs_groups"]["critic"] != groups:
             raise ValueError(
-                f"obs_groups.critic is {cfg['obs_groups']['critic']} and obs_groups.actor {groups}; allowed: the same"
-                " groups (the replay buffer stores one observation)."
+                f"obs_groups.critic is {cfg['obs_groups']['critic']} and obs_groups.actor {groups};"
+                " allowed: the same groups (the replay buffer stores one observation)."
             )
         num_obs = sum(obs[group].shape[-1] for group in groups)
         actor_cfg, critic_cfg = dict(cfg.get("actor", {})), dict(cfg.get("critic", {}))
@@ -487,7 +524,9 @@ def build_ddpg_train_cfg(algo_cfg: dict, shaping_cfg: dict | None) -> dict:
     """
     cfg = copy.deepcopy(to_dict(algo_cfg))
     if cfg.pop("name", "ddpg") != "ddpg" or "algorithm" not in cfg:
-        raise ValueError(f"algo is {to_dict(algo_cfg).get('name')!r}; allowed: 'ddpg' with an 'algorithm' section.")
+        raise ValueError(
+            f"algo is {to_dict(algo_cfg).get('name')!r}; allowed: 'ddpg' with an 'algorithm' section."
+        )
     shaping = to_dict(shaping_cfg) if shaping_cfg is not None else {"name": "none"}
     # Fail on a bad shaping now rather than inside the runner
     Shaping(shaping, cfg["algorithm"].get("gamma", 0.99))

@@ -14,7 +14,7 @@ Building and running it for our env::
     train_cfg = build_ppo_train_cfg(algo_cfg, shaping_cfg)  # conf/algo/ppo.yaml + conf/shaping/*.yaml
     runner = OnPolicyRunner(env, train_cfg, log_dir=None, device="cpu")  # log_dir=None: no writer, no saves
     runner.learn(num_learning_iterations=100)
-    runner.save("model.pt")  # {"actor_state_dict", "critic_state_dict", "optimizer_state_dict", "iter", "infos"}
+    runner.save("model.pt")  # actor/critic/optimizer state dicts, "iter", "infos"
 
 The train cfg is rsl_rl's nested dict:
 
@@ -75,8 +75,9 @@ class PaperMLPModel(MLPModel):
             return
         if self.distribution is not None and type(self.distribution) is not GaussianDistribution:
             raise ValueError(
-                f"actor.last_activation is {last_activation!r} with {type(self.distribution).__name__}; allowed:"
-                " null, or any activation with GaussianDistribution (it would squash the distribution's parameters)."
+                f"actor.last_activation is {last_activation!r} with {type(self.distribution).__name__};"
+                " allowed: null, or any activation with GaussianDistribution (it would squash the"
+                " distribution's parameters)."
             )
         self.mlp.append(resolve_nn_activation(last_activation))
 
@@ -130,7 +131,7 @@ class ShapedPPO(PPO):
             storage: Storage sized by the runner to ``num_steps_per_env``; replaced by one of
                 ``num_steps_per_env - 1`` steps (the last env step is look-ahead).
             shaping: Shaping config, ``{"name": ..., <params>}`` (see ``pipeline.shaping``).
-            betas: Adam's (beta1, beta2); rsl_rl's PPO builds Adam with torch's defaults and no way to pass them.
+            betas: Adam's (beta1, beta2); rsl_rl's PPO builds Adam with torch's defaults, no way to pass them.
             obs_group: Observation group that ``extras["terminal_obs"]`` and the shaping's obs refer to.
             **kwargs: rsl_rl ``PPO`` arguments (clip_param, gamma, lam, learning_rate, ...).
 
@@ -138,14 +139,22 @@ class ShapedPPO(PPO):
             ValueError: For num_steps_per_env < 2, an RND config, or a bad shaping config.
         """
         if kwargs.get("rnd_cfg"):
-            raise ValueError("algorithm.rnd_cfg is set; allowed: null (ShapedPPO does not shape intrinsic rewards).")
+            raise ValueError(
+                "algorithm.rnd_cfg is set; allowed: null (ShapedPPO does not shape intrinsic rewards)."
+            )
         num_steps = storage.num_transitions_per_env
         if num_steps < 2:
             raise ValueError(
-                f"num_steps_per_env is {num_steps}; allowed: 2 or more (the last env step of a rollout is look-ahead)."
+                f"num_steps_per_env is {num_steps};"
+                " allowed: 2 or more (the last env step of a rollout is look-ahead)."
             )
         storage = RolloutStorage(
-            "rl", storage.num_envs, num_steps - 1, storage.observations[0], storage.actions_shape, storage.device
+            "rl",
+            storage.num_envs,
+            num_steps - 1,
+            storage.observations[0],
+            storage.actions_shape,
+            storage.device,
         )
         super().__init__(actor, critic, storage, **kwargs)
         # Adam's betas, set on the optimizer rsl_rl built (Adam reads them from its param groups every step)
@@ -174,13 +183,17 @@ class ShapedPPO(PPO):
         t = self._step
         if t >= self.num_env_steps_per_rollout:
             raise RuntimeError(
-                f"ShapedPPO got env step {t + 1} of a rollout of num_steps_per_env = {self.num_env_steps_per_rollout};"
+                f"ShapedPPO got env step {t + 1} of a rollout of"
+                f" num_steps_per_env = {self.num_env_steps_per_rollout};"
                 " call compute_returns() after each rollout."
             )
         no_flags = torch.zeros_like(dones, dtype=torch.bool)
         time_outs = extras.get("time_outs", no_flags).to(self.device).bool()
         goal_reached = extras.get("goal_reached", no_flags).to(self.device).bool()
-        next_obs = extras.get("terminal_obs", obs[self.obs_group]).to(self.device)
+        # s'_t: the pre-reset observation where the episode ended, the returned one elsewhere
+        returned_obs = obs[self.obs_group].to(self.device)
+        terminal_obs = extras.get("terminal_obs", returned_obs).to(self.device)
+        next_obs = torch.where(dones.to(self.device).bool().unsqueeze(-1), terminal_obs, returned_obs)
 
         # Raw step record: r_t, d_t, b_t = terminated or goal reached, s_t, s'_t, V(s_t)
         self._rewards[t] = rewards
@@ -191,12 +204,15 @@ class ShapedPPO(PPO):
         self._values[t] = self.transition.values.squeeze(-1)
 
         # Time-out bootstrap: gamma * V(s'_t) on truncated steps (V(s_t), as rsl_rl, without terminal_obs)
-        if "terminal_obs" in extras:
-            next_values = self.critic(TensorDict({self.obs_group: next_obs}, batch_size=[next_obs.shape[0]]))
-            next_values = next_values.detach().squeeze(-1)
-        else:
+        self._timeout_bootstrap[t] = 0.0
+        if time_outs.any():
             next_values = self._values[t]
-        self._timeout_bootstrap[t] = self.gamma * time_outs.float() * next_values
+            if "terminal_obs" in extras:
+                next_values = self.critic(
+                    TensorDict({self.obs_group: next_obs}, batch_size=[next_obs.shape[0]])
+                )
+                next_values = next_values.detach().squeeze(-1)
+            self._timeout_bootstrap[t] = self.gamma * time_outs.float() * next_values
 
         # Store the transition (its reward is replaced by the shaped one in compute_returns)
         if t < self.num_env_steps_per_rollout - 1:
@@ -254,7 +270,9 @@ def build_ppo_train_cfg(algo_cfg: dict, shaping_cfg: dict | None) -> dict:
     """
     cfg = copy.deepcopy(to_dict(algo_cfg))
     if cfg.pop("name", "ppo") != "ppo" or "algorithm" not in cfg:
-        raise ValueError(f"algo is {to_dict(algo_cfg).get('name')!r}; allowed: 'ppo' with an 'algorithm' section.")
+        raise ValueError(
+            f"algo is {to_dict(algo_cfg).get('name')!r}; allowed: 'ppo' with an 'algorithm' section."
+        )
     shaping = to_dict(shaping_cfg) if shaping_cfg is not None else {"name": "none"}
     # Fail on a bad shaping now rather than inside the runner
     Shaping(shaping, cfg["algorithm"].get("gamma", 0.99))

@@ -157,7 +157,11 @@ class OffPolicyRunner:
             self.num_episodes += 1
             for callback in self.episode_callbacks:
                 keep_going &= callback(record) is not False
-            if self.log_dir is not None and self.save_interval > 0 and self.num_episodes % self.save_interval == 0:
+            if (
+                self.log_dir is not None
+                and self.save_interval > 0
+                and self.num_episodes % self.save_interval == 0
+            ):
                 self.save(os.path.join(self.log_dir, f"model_{self.num_episodes}.pt"))
         self._ep_return[finished] = 0.0
         self._ep_length[finished] = 0.0

@@ -76,7 +76,7 @@ def test_goal_sampling_rule(env_cfg):
     assert set(world.goal_grid) == expected
     env = make_env(env_cfg, 256, seed=1)
     prev = env.goal_grid[torch.randint(len(env.goal_grid), (256,), generator=torch.Generator().manual_seed(0))]
-    new = env._sample_goals(prev)
+    new = env.sample_goals(prev)
     assert not bool(((new - prev).abs() < 1).all(1).any())
     grid_t = torch.tensor(sorted(expected))
     assert bool(((new[:, None] - grid_t[None]).abs() < 1e-6).all(-1).any(1).all())

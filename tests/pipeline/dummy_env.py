@@ -14,7 +14,8 @@ class DummyVecEnv(VecEnv):
     Env ``goal_env`` reaches a goal at t = ``goal_step`` (r += 2, distance to goal jumps up by 0.5);
     env ``collision_env`` collides at t = ``collision_step`` (r = -1, episode ends, not a time-out);
     every episode times out at t = ``max_episode_length``. Obs: 24 "ranges" 0.5 + 0.1 i + 0.01 t,
-    heading 0.1 t, distance 1.5 - 0.1 t + 0.5 * goals.
+    heading 0.1 t, distance 1.5 - 0.1 t + 0.5 * goals. ``terminal_obs`` is the observation before any
+    reset or goal respawn.
     """
 
     num_obs = 26
@@ -63,14 +64,17 @@ class DummyVecEnv(VecEnv):
         no = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
         goal = (self._env_ids == self.goal_env) & (t == self.goal_step) if self.goal_env is not None else no
         collision = (
-            (self._env_ids == self.collision_env) & (t == self.collision_step) if self.collision_env is not None else no
+            (self._env_ids == self.collision_env) & (t == self.collision_step)
+            if self.collision_env is not None
+            else no
         )
         rewards = torch.where(goal, rewards + 2.0, rewards)
         rewards = torch.where(collision, torch.full_like(rewards, -1.0), rewards)
-        self._goals += goal.float()
         time_outs = (t >= self.max_episode_length) & ~collision
         dones = collision | time_outs
+        # Before any reset or goal respawn (as envs.NavVecEnv: on a goal step it still shows the old goal)
         terminal_obs = self._obs()
+        self._goals += goal.float()
         self._return += rewards
         done_f = dones.float()
         episode = {

@@ -1,0 +1,169 @@
+"""Stage evaluate: a trained policy, deterministic, on the pybullet engine, in single-goal episodes.
+
+    python -m pipeline.evaluate algo=ppo shaping=lyapunov seed=0 [evaluate.run_dir=<a train run dir>]
+
+Episodes are drawn from the seed evaluate.seed_offset + seed, a range training never uses (training
+seeds are small integers). Writes eval.json and trajectories.png into evaluate.out_dir and logs
+eval/* into the run's MLflow run.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import hydra
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.patches as mpatches  # noqa: E402
+import matplotlib.pyplot as plt  # noqa: E402
+import torch  # noqa: E402
+from omegaconf import DictConfig, OmegaConf  # noqa: E402
+
+import envs  # noqa: E402
+from envs.config import require  # noqa: E402
+from pipeline.cli import run_stage  # noqa: E402
+from pipeline.tracking import Tracker, check_uri  # noqa: E402
+
+
+def rollout(policy: torch.nn.Module, env_cfg: DictConfig, episodes: int, seed: int, backend: str = "pybullet"):
+    """Run `episodes` single-goal episodes at once (one per env) with the deterministic `policy`.
+
+    Returns per-episode tensors: success, collision, timeout, steps, path length, straight-line
+    distance start -> goal, return; and the [T, episodes, 2] paths.
+    """
+    cfg = OmegaConf.merge(env_cfg, {"goal": {"respawn_on_reach": False}})
+    env = envs.make(cfg, episodes, backend=backend, seed=seed)
+    obs = env.reset()["policy"]
+    # goals uniform over ROBOTIS's goal grid (no previous goal to keep away from), from this evaluation's seed
+    goals = env.sample_goals(torch.full_like(env.goal, math.inf))
+    obs = env.reset_to(env.pose.clone(), goals)["policy"]
+    start = env.pose[:, :2].clone()
+    d_start = torch.hypot(*(goals - start).T)
+    alive = torch.ones(episodes, dtype=torch.bool)
+    result = {k: torch.zeros(episodes) for k in ("success", "collision", "timeout", "steps", "path", "return")}
+    paths, pos = [start.clone()], start.clone()
+    with torch.inference_mode():
+        while bool(alive.any()):
+            obs_td, rewards, dones, extras = env.step(policy(obs))
+            obs = obs_td["policy"]
+            # where each robot got to this step (before an auto-reset moved it back to the spawn)
+            reached_pos = extras["terminal_pose"][:, :2]
+            result["path"] += torch.where(alive, torch.hypot(*(reached_pos - pos).T), 0.0)
+            result["return"] += torch.where(alive, rewards, 0.0)
+            result["steps"] += alive.float()
+            ended = alive & dones
+            result["success"] += (ended & extras["goal_reached"]).float()
+            result["collision"] += (ended & extras["collision"] & ~extras["goal_reached"]).float()
+            result["timeout"] += (ended & extras["time_outs"]).float()
+            pos = torch.where(alive[:, None], reached_pos, pos)
+            alive &= ~dones
+            paths.append(pos.clone())
+    if hasattr(env, "close"):
+        env.close()
+    result["d_start"] = d_start
+    result["goals"] = goals
+    return result, torch.stack(paths)
+
+
+def metrics(r: dict[str, torch.Tensor], dt: float, reach: float) -> dict[str, float]:
+    """Rates, SPL, time to goal and return statistics over the episodes."""
+    s = r["success"]
+    # SPL (Anderson et al. 2018): mean of S_i * l_i / max(p_i, l_i); l_i is the straight line from the start
+    # to the goal's reach circle, a lower bound of the shortest path, so this SPL is if anything strict
+    shortest = (r["d_start"] - reach).clamp_min(1e-6)
+    spl = s * shortest / torch.maximum(r["path"], shortest)
+    time_to_goal = (r["steps"] * dt)[s > 0]
+    return {
+        "eval/success_rate": float(s.mean()),
+        "eval/collision_rate": float(r["collision"].mean()),
+        "eval/timeout_rate": float(r["timeout"].mean()),
+        "eval/spl": float(spl.mean()),
+        "eval/time_to_goal_s": float(time_to_goal.mean()) if len(time_to_goal) else math.nan,
+        "eval/return_mean": float(r["return"].mean()),
+        "eval/return_min": float(r["return"].min()),
+        "eval/return_max": float(r["return"].max()),
+        "eval/episodes": float(len(s)),
+    }
+
+
+def draw_trajectories(world: envs.World, r: dict[str, torch.Tensor], paths: torch.Tensor, count: int, path: Path,
+                      title: str) -> None:
+    """Paths of the first `count` episodes over the arena map (walls, cylinders, goal squares)."""
+    fig, ax = plt.subplots(figsize=(9.0, 6.2), dpi=110)
+    h = world.half
+    ax.add_patch(mpatches.Rectangle((-h, -h), 2 * h, 2 * h, fill=False, lw=3, color="0.4"))
+    for c in world.cylinders:
+        ax.add_patch(mpatches.Circle((c.x, c.y), c.r, facecolor="white", edgecolor="black"))
+    size = world.cfg["goal"]["marker_size"]
+    colours = plt.cm.tab10.colors
+    for i in range(min(count, paths.shape[1])):
+        g = r["goals"][i]
+        ax.add_patch(mpatches.Rectangle((g[0] - size / 2, g[1] - size / 2), size, size, color="red", alpha=0.18))
+        xy = paths[:, i]
+        steps = int(r["steps"][i]) + 1
+        outcome = next(k for k in ("success", "collision", "timeout") if r[k][i] > 0)
+        ax.plot(xy[:steps, 0], xy[:steps, 1], color=colours[i % 10], lw=1.6,
+                label=f"episode {i}: {outcome} after {steps - 1} steps")
+        ax.plot(*xy[0], "o", color=colours[i % 10], ms=4)
+        ax.plot(*g, "x", color=colours[i % 10], ms=7, mew=2)
+    ax.set_xlim(-h - 0.1, h + 0.1)
+    ax.set_ylim(-h - 0.1, h + 0.1)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_title(title)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def run(cfg: DictConfig) -> dict[str, Any]:
+    """Evaluate the run in evaluate.run_dir (default: this config's train.run_dir)."""
+    e = cfg.evaluate
+    run_dir = Path(e.run_dir or cfg.train.run_dir)
+    policy_file = run_dir / "policy.pt"
+    require(policy_file.exists(), "evaluate.run_dir", str(run_dir), "must hold a finished training run (policy.pt)")
+    require(isinstance(e.episodes, int) and e.episodes > 0, "evaluate.episodes", e.episodes, "must be an integer > 0")
+    run_info = json.loads((run_dir / "run.json").read_text()) if (run_dir / "run.json").exists() else {}
+    check_uri(cfg.tracking.uri)
+    policy = torch.jit.load(str(policy_file))
+    torch.set_num_threads(int(cfg.train.torch_threads))
+    seed = int(e.seed_offset) + int(cfg.seed)
+    r, paths = rollout(policy, cfg.env, int(e.episodes), seed, backend=e.backend)
+    m = metrics(r, float(cfg.env.control_dt), float(cfg.env.goal.reach_distance))
+    out = Path(e.out_dir or run_dir)
+    # stage outputs into a temporary folder, then move: nothing half-written on failure
+    with tempfile.TemporaryDirectory() as tmp:
+        t = Path(tmp)
+        doc = {"run_dir": str(run_dir), "seed": seed, "backend": e.backend, **m}
+        (t / "eval.json").write_text(json.dumps(doc, indent=2) + "\n")
+        title = f"{cfg.algo.name} / {cfg.shaping.name} / seed {cfg.seed}: success {m['eval/success_rate']:.0%}"
+        draw_trajectories(envs.World.from_cfg(cfg.env), r, paths, int(e.trajectories), t / "trajectories.png", title)
+        out.mkdir(parents=True, exist_ok=True)
+        for f in ("eval.json", "trajectories.png"):
+            shutil.move(str(t / f), out / f)
+    if run_info.get("run_id"):
+        tracker = Tracker(cfg.tracking.uri, cfg.tracking.experiment)
+        tracker.run_id = run_info["run_id"]
+        tracker.metrics(m, step=0)
+        tracker.flush()
+        tracker.artifacts([out / "eval.json", out / "trajectories.png"])
+    return {"out_dir": str(out), **m}
+
+
+@hydra.main(version_base="1.3", config_path="../conf", config_name="config")
+def main(cfg: DictConfig) -> None:
+    run_stage(run, cfg)
+
+
+if __name__ == "__main__":
+    main()
+
+

@@ -1,0 +1,63 @@
+"""A VecEnv wrapper that records every finished episode, for both algorithms alike."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import torch
+from rsl_rl.env import VecEnv
+from tensordict import TensorDict
+
+COLUMNS = ("episode", "env_steps", "return", "length", "goals", "collision", "wall_time")
+
+
+@dataclass
+class EpisodeLog:
+    """Rows of episodes.csv: episode, env_steps, return, length, goals, collision, wall_time."""
+
+    rows: list[tuple] = field(default_factory=list)
+    env_steps: int = 0
+    wall_time: float = 0.0  # seconds of training before this process (a resumed run)
+
+    @property
+    def episodes(self) -> int:
+        return len(self.rows)
+
+
+class EpisodeRecorder(VecEnv):
+    """Passes everything through to `env`; appends one row per finished episode to `log`.
+
+    The raw (unshaped) environment return is recorded: shaping changes what the learner sees, not
+    what the task pays, so curves of every shaping variant compare on one scale.
+    """
+
+    def __init__(self, env: VecEnv, log: EpisodeLog):
+        self.env, self.log = env, log
+        self.num_envs, self.num_actions, self.device, self.cfg = env.num_envs, env.num_actions, env.device, env.cfg
+        self.max_episode_length = env.max_episode_length
+        self._t0 = time.perf_counter()
+
+    @property
+    def episode_length_buf(self) -> torch.Tensor:
+        return self.env.episode_length_buf
+
+    @episode_length_buf.setter
+    def episode_length_buf(self, value: torch.Tensor) -> None:
+        self.env.episode_length_buf = value
+
+    def get_observations(self) -> TensorDict:
+        return self.env.get_observations()
+
+    def step(self, actions: torch.Tensor):
+        obs, rewards, dones, extras = self.env.step(actions)
+        self.log.env_steps += self.num_envs
+        if bool(dones.any()):
+            ep = extras["episode"]
+            wall = self.log.wall_time + time.perf_counter() - self._t0
+            for i in dones.nonzero().squeeze(1).tolist():
+                self.log.rows.append((
+                    self.log.episodes, self.log.env_steps, float(ep["return"][i]), int(ep["length"][i]),
+                    int(ep["goals"][i]), int(ep["collision"][i]), round(wall, 3),
+                ))
+        return obs, rewards, dones, extras

@@ -1,0 +1,159 @@
+"""MLflow tracking: one run per training, metrics in batches, safe with several processes on one SQLite file.
+
+`MlflowLogWriter` is rsl_rl's LogWriter for the same store, so an OnPolicyRunner can log into a run by
+`cfg["logger"] = {"class_name": "pipeline.tracking:MlflowLogWriter", "tracking_uri": ..., "run_id": ...}`.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import random
+import time
+import urllib.request
+from collections.abc import Callable, Iterable
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any, TypeVar
+
+from mlflow.entities import Metric, Param, RunTag
+from mlflow.exceptions import MlflowException
+from mlflow.tracking import MlflowClient
+from rsl_rl.utils.log_writer import LogWriter
+
+from envs.config import ConfigError, require
+
+T = TypeVar("T")
+BATCH = 1000  # MLflow's limit of metrics per log_batch call
+
+
+def metric_name(tag: str) -> str:
+    """MLflow refuses names starting with "/": rsl_rl's "/reward/goal" becomes "reward/goal"."""
+    return tag.lstrip("/")
+
+
+def _sqlite_path(uri: str) -> Path:
+    return Path(uri.removeprefix("sqlite:///"))
+
+
+def check_uri(uri: str) -> None:
+    """Raise ConfigError unless `uri` is an MLflow store this process can reach (checked before any run)."""
+    key = "tracking.uri"
+    if uri.startswith("sqlite:///"):
+        parent = _sqlite_path(uri).resolve().parent
+        require(parent.is_dir(), key, uri, f"the folder {parent} does not exist")
+    elif uri.startswith(("http://", "https://")):
+        try:
+            with urllib.request.urlopen(uri.rstrip("/") + "/health", timeout=5) as resp:
+                ok = resp.status == 200
+        except OSError as err:
+            ok, why = False, str(err)
+        else:
+            why = "it did not answer /health with 200"
+        require(ok, key, uri, f"no MLflow server answers there ({why})")
+    elif "://" in uri and not uri.startswith("file:"):
+        import sqlalchemy
+
+        try:
+            sqlalchemy.create_engine(uri, connect_args={}).connect().close()
+        except Exception as err:  # any driver error means the store cannot be opened
+            raise ConfigError(f"{key} = {uri!r} is invalid: the database cannot be opened ({err}).") from None
+    else:
+        raise ConfigError(
+            f"{key} = {uri!r} is invalid: use sqlite:///<file>.db, an http(s) MLflow server or a database URL "
+            "(MLflow 3 refuses the plain file store)."
+        )
+
+
+@contextmanager
+def _store_lock(uri: str):
+    """Serialise store creation across processes: two runs creating one fresh SQLite file race in its migration."""
+    if not uri.startswith("sqlite:///"):
+        yield
+        return
+    lock = _sqlite_path(uri).with_suffix(".lock")
+    with open(lock, "w") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+
+
+def _retry(call: Callable[[], T], attempts: int = 8) -> T:
+    """SQLite allows one writer at a time; a parallel run's write can raise "database is locked": retry it."""
+    for i in range(attempts):
+        try:
+            return call()
+        except MlflowException as err:
+            if "locked" not in str(err).lower() or i == attempts - 1:
+                raise
+            time.sleep(0.05 * 2**i * (1 + random.random()))
+    raise AssertionError("unreachable")
+
+
+class Tracker:
+    """One MLflow run, created or resumed; metrics are buffered and written in batches by `flush()`."""
+
+    def __init__(self, uri: str, experiment: str):
+        self.uri = uri
+        with _store_lock(uri):
+            self.client = MlflowClient(tracking_uri=uri)
+            found = self.client.get_experiment_by_name(experiment)
+            self.experiment_id = found.experiment_id if found else self.client.create_experiment(experiment)
+        self.run_id: str | None = None
+        self._pending: list[Metric] = []
+
+    def start(self, run_name: str, tags: dict[str, str], params: dict[str, Any]) -> str:
+        """Create the run with its tags and params (MLflow caps a param value at 6000 characters)."""
+        run = _retry(lambda: self.client.create_run(self.experiment_id, run_name=run_name, tags=tags))
+        self.run_id = run.info.run_id
+        items = [Param(k, str(v)[:6000]) for k, v in sorted(params.items())]
+        for i in range(0, len(items), 100):
+            _retry(lambda i=i: self.client.log_batch(self.run_id, params=items[i : i + 100]))
+        return self.run_id
+
+    def resume(self, run_id: str) -> None:
+        """Continue an existing run (after a kill): mark it RUNNING again."""
+        self.run_id = run_id
+        _retry(lambda: self.client.update_run(run_id, status="RUNNING"))
+
+    def metric(self, key: str, value: float, step: int) -> None:
+        self._pending.append(Metric(metric_name(key), float(value), int(time.time() * 1000), int(step)))
+
+    def metrics(self, values: dict[str, float], step: int) -> None:
+        for k, v in values.items():
+            self.metric(k, v, step)
+
+    def flush(self) -> None:
+        """Write the buffered metrics (called right after each checkpoint, so the store matches it)."""
+        pending, self._pending = self._pending, []
+        for i in range(0, len(pending), BATCH):
+            _retry(lambda i=i: self.client.log_batch(self.run_id, metrics=pending[i : i + BATCH]))
+
+    def tag(self, tags: dict[str, str]) -> None:
+        _retry(lambda: self.client.log_batch(self.run_id, tags=[RunTag(k, v) for k, v in tags.items()]))
+
+    def artifacts(self, paths: Iterable[Path]) -> None:
+        for p in paths:
+            _retry(lambda p=p: self.client.log_artifact(self.run_id, str(p)))
+
+    def finish(self, status: str = "FINISHED") -> None:
+        """Flush and close the run with `status` (FINISHED, FAILED or KILLED)."""
+        self.flush()
+        _retry(lambda: self.client.set_terminated(self.run_id, status=status))
+
+
+class MlflowLogWriter(LogWriter):
+    """rsl_rl LogWriter into an existing MLflow run (`tracking_uri`, `run_id` come from cfg["logger"])."""
+
+    def __init__(self, log_dir: str | None = None, tracking_uri: str = "sqlite:///mlflow.db", run_id: str = ""):
+        self.client, self.run_id = MlflowClient(tracking_uri=tracking_uri), run_id
+
+    def add_scalar(self, tag: str, scalar_value: float, global_step: int) -> None:
+        _retry(lambda: self.client.log_metric(self.run_id, metric_name(tag), float(scalar_value), step=int(global_step)))
+
+    def save_file(self, path: str) -> None:
+        _retry(lambda: self.client.log_artifact(self.run_id, path))
+
+    def save_model(self, model_path: str, it: int) -> None:
+        self.save_file(model_path)
