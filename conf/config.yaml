@@ -5,6 +5,8 @@ defaults:
   - algo: ppo
   - shaping: lyapunov
   - tracking: mlflow
+  - report: default
+  - tune: eta
   - _self_
   - experiment: paper
   - override hydra/job_logging: stdout

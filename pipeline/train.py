@@ -18,6 +18,7 @@ import shutil
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -85,6 +86,10 @@ class PPOTrainer:
         self.runner.export_policy_to_jit(str(out_dir), "policy.pt")
         self.runner.export_policy_to_onnx(str(out_dir), "policy.onnx")
 
+    def policy(self) -> torch.nn.Module:
+        """A deterministic copy of the current policy: obs tensor [N, 26] -> actions [N, 2]."""
+        return self.runner.alg.get_policy().as_jit().eval()
+
 
 class DDPGTrainer:
     """Our OffPolicyRunner, advanced `train.ddpg_chunk_steps` vector steps at a time."""
@@ -118,6 +123,10 @@ class DDPGTrainer:
     def export(self, out_dir: Path) -> None:
         self.runner.export_policy_to_jit(str(out_dir), "policy.pt")
         self.runner.export_policy_to_onnx(str(out_dir), "policy.onnx")
+
+    def policy(self) -> torch.nn.Module:
+        """A deterministic copy of the current policy: obs tensor [N, 26] -> actions [N, 2]."""
+        return self.runner._cpu_policy()
 
 
 TRAINERS = {"ppo": PPOTrainer, "ddpg": DDPGTrainer}
@@ -183,8 +192,16 @@ def _flat(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
     return out
 
 
-def run(cfg: DictConfig) -> dict[str, Any]:
-    """Train one (algo, shaping, seed) run; returns its final figures."""
+Callback = Callable[[int, Callable[[], torch.nn.Module], Tracker], None]
+"""on_checkpoint(episodes, policy, tracker): called after each checkpoint; may raise to stop the run
+(e.g. optuna.TrialPruned, which ends the MLflow run as KILLED and is re-raised)."""
+
+
+def run(cfg: DictConfig, on_checkpoint: Callback | None = None) -> dict[str, Any]:
+    """Train one (algo, shaping, seed) run; returns its final figures.
+
+    `on_checkpoint` lets a caller (the tune stage) evaluate the policy at intermediate points.
+    """
     validate(cfg)
     out = run_dir(cfg)
     ckpt_path = out / "checkpoint.pt"
@@ -257,6 +274,8 @@ def run(cfg: DictConfig) -> dict[str, Any]:
             bar.set_postfix(steps_s=f"{rate:,.0f}", ret=f"{sum(recent) / max(len(recent), 1):.1f}")
             if budget_key == "episodes" and next_ckpt <= log.episodes < budget:
                 checkpoint()
+                if on_checkpoint is not None:
+                    on_checkpoint(log.episodes, trainer.policy, tracker)
                 next_ckpt = (log.episodes // cfg.train.checkpoint_every + 1) * cfg.train.checkpoint_every
         bar.close()
         if budget_key == "episodes":
@@ -269,8 +288,10 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         print(f"error: {err}", file=sys.stderr)
         sys.exit(3)
     except BaseException as err:
-        # the tracker always closes: Ctrl-C marks the run KILLED, any other error FAILED
-        tracker.finish("KILLED" if isinstance(err, KeyboardInterrupt) else "FAILED")
+        # the tracker always closes: Ctrl-C or a caller's stop (a pruned trial) marks the run KILLED,
+        # any other error FAILED
+        stopped = isinstance(err, KeyboardInterrupt) or type(err).__name__ == "TrialPruned"
+        tracker.finish("KILLED" if stopped else "FAILED")
         raise
     tracker.finish("FINISHED")
     returns = [r[2] for r in log.rows]

@@ -1,0 +1,1 @@
+# Report stage settings (filled in by the report stage's issue).
