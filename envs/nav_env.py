@@ -20,6 +20,10 @@ from envs.rewards import Reward, StepData, wrap_angle
 from envs.world import World
 
 
+class NaNActionError(ValueError):
+    """An action was NaN: the policy that produced it has diverged."""
+
+
 class NavVecEnv(VecEnv):
     """N TurtleBot3 envs: per-env auto-reset, ROBOTIS goal respawn, collision, goal and timeout."""
 
@@ -113,7 +117,7 @@ class NavVecEnv(VecEnv):
             self.reset()
         actions = torch.as_tensor(actions, dtype=torch.float32, device=self.device)
         if torch.isnan(actions).any():
-            raise ValueError("actions contain NaN: every action must be a number in [-1, 1].")
+            raise NaNActionError("actions contain NaN: every action must be a number in [-1, 1].")
         a = actions.clamp(-1.0, 1.0)
         # a0 in [-1, 1] -> v in [v_min, v_max];  a1 in [-1, 1] -> omega in [-w_max, w_max]
         v = self.v_min + (a[:, 0] + 1.0) * (0.5 * (self.v_max - self.v_min))

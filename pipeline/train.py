@@ -260,7 +260,10 @@ def run(cfg: DictConfig, on_checkpoint: Callback | None = None) -> dict[str, Any
     try:
         while done_so_far() < budget:
             before = done_so_far()
-            trainer.advance()
+            try:
+                trainer.advance()
+            except envs.NaNActionError:
+                trainer.losses = {"nan": math.nan}  # DDPG diverged between two checks: its actions are NaN
             if not _finite(trainer, trainer.losses):
                 raise NaNError(
                     f"training stopped at episode {log.episodes}: a loss or parameter became NaN; the last good "
