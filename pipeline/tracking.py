@@ -117,6 +117,10 @@ class Tracker:
         self.run_id = run_id
         _retry(lambda: self.client.update_run(run_id, status="RUNNING"))
 
+    def attach(self, run_id: str) -> None:
+        """Log into an existing run and leave its status alone (e.g. tag a finished trial as a child run)."""
+        self.run_id = run_id
+
     def metric(self, key: str, value: float, step: int) -> None:
         self._pending.append(Metric(metric_name(key), float(value), int(time.time() * 1000), int(step)))
 

@@ -4,6 +4,7 @@
 name: ppo
 
 num_steps_per_env: 257   # env steps per rollout and env; the last is look-ahead only: 256 are trained on
+mini_batch_size: null     # set (e.g. 32, the paper's batch) to derive num_mini_batches from num_envs
 save_interval: 50        # iterations between model_<it>.pt (the runner saves only with a log_dir)
 check_for_nan: true
 obs_groups:
@@ -12,7 +13,7 @@ obs_groups:
 
 algorithm:
   class_name: pipeline.algorithms.ppo:ShapedPPO
-  num_learning_epochs: 10
+  num_learning_epochs: 5  # rsl_rl default; the paper gives none. 10 doubles the update time (85% of training)
   num_mini_batches: 8    # 256 transitions x num_envs / 8 = 32 per mini-batch with one env (paper)
   clip_param: 0.2
   gamma: 0.99

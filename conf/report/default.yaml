@@ -1,1 +1,19 @@
-# Report stage settings (filled in by the report stage's issue).
+# Report stage: the variants it compares (the DVC pipeline trains and evaluates exactly these) and how
+# it summarises them. conf/report/matrix/<experiment>.yaml, where one exists, narrows the matrix for
+# that experiment preset (smoke: one seed, so `dvc exp run -S experiment=smoke` takes minutes).
+defaults:
+  - _self_
+  - optional matrix: ${experiment}
+
+matrix:
+  algo: [ppo, ddpg]            # conf/algo/<name>.yaml
+  shaping: [none, lyapunov]    # conf/shaping/<name>.yaml; lyapunov_value, potential may be added
+  seed: [0, 1, 2]
+
+out_dir: ${reports_dir}      # report.md, metrics.json and results/ (figures, tables, plot series)
+window: 20                   # episodes in the trailing moving average of the reward curves and Table 2
+confidence: 0.95             # level of the curve bands (t over seeds) and of the bootstrap intervals
+bootstrap:
+  resamples: 10000           # seed-level resamples
+  seed: 0                    # the bootstrap's generator: the same inputs give the same report
+trajectories_seed: 0         # the seed whose trajectories.png the report shows per variant

@@ -1,0 +1,110 @@
+# The pipeline: params (check) -> build_world, train (algo x shaping x seed) -> evaluate (same) -> report.
+#   dvc repro                          the default experiment (paper: 2 algos x 2 shapings x 3 seeds)
+#   dvc exp run -S experiment=smoke    another preset: DVC recomposes params.yaml from conf/ first
+# params.yaml is composed from conf/ (dvc exp run does it; before a plain `dvc repro` after editing conf/,
+# run `python -m pipeline.params`); never edit it. Every stage gets the config-group choices that
+# params.yaml names and composes conf/ itself, so the first stage checks the two agree.
+# The MLflow store (mlflow.db, mlruns/) is shared state the stages write into, not a DVC output.
+
+stages:
+  params:
+    cmd: python -m pipeline.params --check --token artifacts/params_checked.txt
+    deps:
+      - conf
+      - params.yaml
+      - pipeline/params.py
+    outs:
+      - artifacts/params_checked.txt:
+          cache: false
+
+  build_world:
+    cmd: >-
+      python -m pipeline.build_world env=${env.name} reward=${env.reward.name} experiment=${experiment_name}
+    deps:
+      - artifacts/params_checked.txt
+      - envs
+      - pipeline/build_world.py
+    params:
+      - env
+      - build_world
+    outs:
+      - artifacts/world
+      - reports/figures/world.png:
+          cache: false
+
+  train:
+    matrix:
+      algo: ${report.matrix.algo}
+      shaping: ${report.matrix.shaping}
+      seed: ${report.matrix.seed}
+    cmd: >-
+      python -m pipeline.train env=${env.name} reward=${env.reward.name} experiment=${experiment_name}
+      algo=${item.algo} shaping=${item.shaping} seed=${item.seed} train.progress=false
+    deps:
+      - artifacts/params_checked.txt
+      - envs
+      - pipeline/train.py
+      - pipeline/algorithms
+      - pipeline/runners
+      - pipeline/shaping.py
+      - pipeline/recorder.py
+      - pipeline/tracking.py
+    params:
+      - env
+      - train
+      - backend
+      - device
+      # the variant's own configs and the preset that may override them: a change reruns only these cells
+      - conf/algo/${item.algo}.yaml:
+      - conf/shaping/${item.shaping}.yaml:
+      - conf/experiment/${experiment_name}.yaml:
+    outs:
+      - artifacts/runs/${experiment_name}/${item.algo}-${item.shaping}-s${item.seed}
+
+  evaluate:
+    matrix:
+      algo: ${report.matrix.algo}
+      shaping: ${report.matrix.shaping}
+      seed: ${report.matrix.seed}
+    cmd: >-
+      python -m pipeline.evaluate env=${env.name} reward=${env.reward.name} experiment=${experiment_name}
+      algo=${item.algo} shaping=${item.shaping} seed=${item.seed}
+    deps:
+      - artifacts/params_checked.txt
+      - artifacts/runs/${experiment_name}/${item.algo}-${item.shaping}-s${item.seed}
+      - envs
+      - pipeline/evaluate.py
+    params:
+      - env
+      - evaluate
+    outs:
+      - artifacts/eval/${experiment_name}/${item.algo}-${item.shaping}-s${item.seed}
+
+  report:
+    cmd: >-
+      python -m pipeline.report env=${env.name} reward=${env.reward.name} experiment=${experiment_name}
+    deps:
+      - artifacts/params_checked.txt
+      - artifacts/runs/${experiment_name}
+      - artifacts/eval/${experiment_name}
+      - reports/figures/world.png
+      - pipeline/report.py
+    params:
+      - report
+      - experiment_name
+    outs:
+      - reports/report.md:
+          cache: false
+      - reports/results:
+          cache: false
+    metrics:
+      - reports/metrics.json:
+          cache: false
+
+plots:
+  - reports/results/reward_curves.csv:
+      x: episode
+      y: return_smoothed_mean
+      title: Episode return (moving average, mean over seeds) per variant
+      x_label: episode
+      y_label: return

@@ -1,0 +1,226 @@
+env:
+  name: turtlebot3_stage2
+  arena:
+    interior: 3.7
+    wall_thickness: 0.15
+    wall_height: 0.25
+  obstacles:
+    radius: 0.15
+    height: 0.5
+    positions:
+    - - 0.6
+      - 0.6
+    - - 0.6
+      - -0.6
+    - - -0.6
+      - 0.6
+    - - -0.6
+      - -0.6
+  goal:
+    reach_distance: 0.2
+    respawn_on_reach: true
+    marker_size: 0.5
+    first:
+    - 0.6
+    - 0.0
+    grid:
+      low: -1.2
+      high: 1.2
+      step: 0.1
+    obstacle_clearance: 0.4
+    origin_clearance: 0.4
+    min_separation: 1.0
+  robot:
+    radius: 0.105
+    wheel_separation: 0.16
+    wheel_radius: 0.033
+    v_min: 0.0
+    v_max: 0.22
+    w_max: 2.84
+    spawn:
+    - 0.0
+    - 0.0
+    - 0.0
+    randomize_spawn: false
+    spawn_clearance: 0.35
+  lidar:
+    beams: 24
+    range_min: 0.12
+    range_max: 3.5
+    noise_std: 0.0
+    mount_offset: 0.0
+    height: 0.172
+  control_dt: 0.2
+  max_episode_steps: 500
+  collision_range: 0.13
+  observation:
+    obstacle_info: false
+  pybullet:
+    env_spacing: 5.0
+  reward:
+    name: progress
+    terms:
+      progress:
+        fn: progress
+        weight: 5.0
+        params: {}
+      goal:
+        fn: goal_reached
+        weight: 200.0
+        params: {}
+      collision:
+        fn: collision
+        weight: -150.0
+        params: {}
+algo:
+  name: ppo
+  num_steps_per_env: 257
+  mini_batch_size: null
+  save_interval: 50
+  check_for_nan: true
+  obs_groups:
+    actor:
+    - policy
+    critic:
+    - policy
+  algorithm:
+    class_name: pipeline.algorithms.ppo:ShapedPPO
+    num_learning_epochs: 5
+    num_mini_batches: 8
+    clip_param: 0.2
+    gamma: 0.99
+    lam: 0.95
+    value_loss_coef: 1.0
+    entropy_coef: 0.01
+    learning_rate: 0.0003
+    betas:
+    - 0.9
+    - 0.999
+    schedule: fixed
+    desired_kl: 0.01
+    max_grad_norm: 1.0
+    use_clipped_value_loss: true
+    normalize_advantage_per_mini_batch: false
+  actor:
+    class_name: pipeline.algorithms.ppo:PaperMLPModel
+    hidden_dims:
+    - 512
+    - 256
+    activation: tanh
+    last_activation: tanh
+    obs_normalization: false
+    distribution_cfg:
+      class_name: rsl_rl.modules:GaussianDistribution
+      init_std: 1.0
+      std_type: scalar
+  critic:
+    class_name: pipeline.algorithms.ppo:PaperMLPModel
+    hidden_dims:
+    - 512
+    - 256
+    activation: tanh
+    last_activation: null
+    obs_normalization: false
+shaping:
+  name: lyapunov
+  eta: 0.4
+tracking:
+  uri: sqlite:///mlflow.db
+  experiment: lyapnav-paper
+report:
+  matrix:
+    algo:
+    - ppo
+    - ddpg
+    shaping:
+    - none
+    - lyapunov
+    seed:
+    - 0
+    - 1
+    - 2
+  out_dir: reports
+  window: 20
+  confidence: 0.95
+  bootstrap:
+    resamples: 10000
+    seed: 0
+  trajectories_seed: 0
+tune:
+  name: eta
+  study_name: eta-ppo-lyapunov-paper
+  storage: sqlite:///optuna.db
+  n_trials: 20
+  seed: 0
+  space:
+    eta:
+      key: shaping.eta
+      type: float
+      low: 0.0
+      high: 1.0
+  enqueue:
+  - eta: 0.4
+  sampler:
+    n_startup_trials: 5
+    constant_liar: true
+  pruner:
+    name: median
+    median:
+      n_startup_trials: 4
+      n_warmup_steps: 100
+    hyperband:
+      min_resource: 50
+      max_resource: 300
+      reduction_factor: 3
+    threshold:
+      lower: 0.0
+  budget:
+    episodes: 300
+    report_every: 50
+  eval:
+    episodes: 64
+    backend: batched
+    seed: 200000
+  objective:
+    tie_break: 0.0001
+    return_scale: 1000.0
+  heartbeat:
+    interval_s: 30
+    grace_s: 120
+    max_retry: 1
+  run_dir: artifacts/tune/eta-ppo-lyapunov-paper
+  out_dir: reports/tuning/eta-ppo-lyapunov-paper
+  mlflow_experiment: lyapnav-tune-paper
+seed: 0
+backend: batched
+device: cpu
+artifacts_dir: artifacts
+reports_dir: reports
+experiment_name: paper
+resume: false
+train:
+  episodes: 1000
+  env_steps: null
+  num_envs: 16
+  checkpoint_every: 50
+  ddpg_chunk_steps: 64
+  torch_threads: 1
+  progress: true
+  run_dir: artifacts/runs/paper/ppo-lyapunov-s0
+evaluate:
+  run_dir: null
+  out_dir: null
+  episodes: 200
+  seed_offset: 100000
+  backend: pybullet
+  trajectories: 8
+build_world:
+  out_dir: artifacts/world
+  figure: reports/figures/world.png
+  pose:
+  - -0.2
+  - -0.1
+  - 0.6
+  goal:
+  - 1.0
+  - 1.0
