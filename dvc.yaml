@@ -102,9 +102,10 @@ stages:
           cache: false
 
 plots:
-  - reports/results/reward_curves.csv:
+  # one series per variant: the seed-mean smoothed return and its confidence band
+  - reports/results/curves:
       x: episode
       y: return_smoothed_mean
-      title: Episode return (moving average, mean over seeds) per variant
+      title: Episode return (moving average, mean over seeds)
       x_label: episode
       y_label: return

@@ -145,7 +145,6 @@ report:
   bootstrap:
     resamples: 10000
     seed: 0
-  trajectories_seed: 0
 tune:
   name: eta
   study_name: eta-ppo-lyapunov-paper

@@ -6,6 +6,8 @@ over) that prints one JSON line last; the parent interleaves the sides and print
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import os
 import platform
@@ -44,16 +46,24 @@ def peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
-def run_worker(argv: Sequence[str], timeout: float) -> dict[str, Any]:
+def run_worker(argv: Sequence[str], timeout: float, inprocess: Callable[[list[str]], None] | None = None
+               ) -> dict[str, Any]:
     """Run `python <argv>` in the repository root with pinned threads; return the JSON of its last stdout line.
 
     A worker killed by `timeout` or failing returns {"error": <one line>} rather than raising, so one bad cell
-    leaves the rest of a table standing.
+    leaves the rest of a table standing. With `inprocess` (the script's main), the worker runs in this process
+    instead: for smoke tests, where start-up would cost more than the work (peak RSS is then this process's).
     """
+    if inprocess is not None:
+        buf = io.StringIO()
+        with contextlib.redirect_stdout(buf):
+            inprocess(list(argv[1:]))
+        return json.loads([ln for ln in buf.getvalue().splitlines() if ln.startswith("{")][-1])
     cmd = [sys.executable, *argv]
     env = {**os.environ, **THREAD_ENV, "PYTHONPATH": str(ROOT), "PYTHONWARNINGS": "ignore"}
     try:
-        proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=timeout)
+        proc = subprocess.run(cmd, check=False, cwd=ROOT, env=env, capture_output=True, text=True,
+                              timeout=timeout)
     except subprocess.TimeoutExpired:
         return {"error": f"worker killed after {timeout:.0f} s"}
     lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("{")]
@@ -108,17 +118,18 @@ def machine_line() -> str:
             f"Python {platform.python_version()}, torch {torch.__version__}{sb3}; one torch thread per process")
 
 
-def write_section(name: str, body: str, path: Path = REPORT) -> Path:
+def write_section(name: str, body: str, path: Path | None = None) -> Path:
     """Replace (or append) the section `name` of the report, leaving the other scripts' sections as they are.
 
     Sections sit between `<!-- begin NAME -->` and `<!-- end NAME -->` so each script can be rerun alone.
     """
+    path = path or REPORT
     path.parent.mkdir(parents=True, exist_ok=True)
     text = path.read_text() if path.exists() else (
         "# Benchmarks\n\nWritten by the scripts in `benchmarks/` (see benchmarks/README.md); each section says "
         "the command that produced it. Rerun a script to replace its section.\n")
     block = f"<!-- begin {name} -->\n{body.rstrip()}\n<!-- end {name} -->"
-    pattern = re.compile(rf"<!-- begin {re.escape(name)} -->.*?<!-- end {re.escape(name)} -->", re.S)
+    pattern = re.compile(rf"<!-- begin {re.escape(name)} -->.*?<!-- end {re.escape(name)} -->", re.DOTALL)
     text = pattern.sub(lambda _: block, text) if pattern.search(text) else f"{text.rstrip()}\n\n{block}\n"
     path.write_text(text)
     return path
@@ -133,6 +144,9 @@ def markdown_table(header: Sequence[str], rows: Iterable[Sequence[Any]], align: 
     return "\n".join(lines)
 
 
+_ABSENT = object()
+
+
 class Profile:
     """Exclusive wall time per category, from timers wrapped around library methods.
 
@@ -143,16 +157,31 @@ class Profile:
     def __init__(self) -> None:
         self.totals: dict[str, float] = {}
         self._stack: list[list[float]] = []  # [start, time spent in children]
+        self._patched: list[tuple[Any, str, Any]] = []  # (owner, attr, what was there before)
         self.paused = False
 
     def reset(self) -> None:
         self.totals = {}
 
+    def patch(self, owner: Any, attr: str, new: Any) -> None:
+        """Set `owner.attr = new`, remembering the old value for `restore`."""
+        self._patched.append((owner, attr, vars(owner).get(attr, _ABSENT)))
+        setattr(owner, attr, new)
+
+    def restore(self) -> None:
+        """Undo every patch and wrap, newest first (a method wrapped twice unwinds in order)."""
+        while self._patched:
+            owner, attr, old = self._patched.pop()
+            if old is _ABSENT:
+                delattr(owner, attr)  # it was inherited: uncover the parent's again
+            else:
+                setattr(owner, attr, old)
+
     def wrap(self, owner: Any, attr: str, category: str) -> bool:
         """Time every call of `owner.attr` under `category`; False when the attribute does not exist."""
         fn = getattr(owner, attr, None)
-        if fn is None or getattr(fn, "_bench_wrapped", False):
-            return fn is not None
+        if fn is None:
+            return False
         prof = self
 
         def timed(*args, **kwargs):
@@ -169,9 +198,8 @@ class Profile:
                 if prof._stack:
                     prof._stack[-1][1] += elapsed
 
-        timed._bench_wrapped = True  # type: ignore[attr-defined]
         timed.__wrapped__ = fn  # type: ignore[attr-defined]
-        setattr(owner, attr, timed)
+        self.patch(owner, attr, timed)
         return True
 
     def shares(self, wall: float, categories: Sequence[str]) -> dict[str, float]:

@@ -13,14 +13,23 @@ ratio is taken within one repeat. Writes the section "env" of reports/benchmarks
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import sys
 import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/ is not an installed package
-from benchmarks.common import (  # noqa: E402
-    ENV_ID, emit, machine_line, markdown_table, median, pin_threads, run_worker, spread, write_section,
+from benchmarks.common import (
+    ENV_ID,
     command_line,
+    emit,
+    machine_line,
+    markdown_table,
+    median,
+    pin_threads,
+    run_worker,
+    spread,
+    write_section,
 )
 
 # (column, worker kind, engine): ours are rsl_rl VecEnvs, SB3's a DummyVecEnv of single gym envs
@@ -39,7 +48,6 @@ def measure_gym(backend: str, n: int, seconds: float) -> dict:
     from stable_baselines3.common.vec_env import DummyVecEnv
 
     import envs  # noqa: F401  (registers the gym id)
-
     pin_threads()
     t0 = time.perf_counter()
     venv = make_vec_env(ENV_ID, n_envs=n, seed=0, vec_env_cls=DummyVecEnv, env_kwargs={"backend": backend})
@@ -64,7 +72,7 @@ def measure_vec(backend: str, n: int, seconds: float) -> dict:
     return {"steps_per_s": out["steps_per_s"]}
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--sizes", type=int, nargs="+", default=[1, 16, 64, 256, 1024])
     ap.add_argument("--seconds", type=float, default=1.5, help="measuring time per cell (after building)")
@@ -72,9 +80,13 @@ def main() -> None:
     ap.add_argument("--gym-pybullet-max", type=int, default=64,
                     help="largest N for gym × pybullet: one pybullet client per gym env is ~33 MB")
     ap.add_argument("--quick", action="store_true", help="1 repeat, 0.5 s cells, N in {1, 16, 64}")
-    ap.add_argument("--no-write", action="store_true", help="print only; leave reports/benchmarks.md alone")
+    ap.add_argument("--engines", nargs="+", default=[e[0] for e in ENGINES], choices=[e[0] for e in ENGINES],
+                    metavar="ENGINE", help="columns to measure (default: all four)")
+    ap.add_argument("--no-write", action="store_true", help="print only; leave the report alone")
+    ap.add_argument("--report", type=Path, help="markdown file to write (default reports/benchmarks.md)")
+    ap.add_argument("--inprocess", action="store_true", help="measure in this process (smoke tests; shared RSS)")
     ap.add_argument("--worker", nargs=3, metavar=("KIND", "BACKEND", "N"), help=argparse.SUPPRESS)
-    args = ap.parse_args()
+    args = ap.parse_args(argv)
     if args.worker:
         kind, backend, n = args.worker
         pin_threads()
@@ -82,15 +94,19 @@ def main() -> None:
         return
     if args.quick:
         args.repeats, args.seconds, args.sizes = 1, 0.5, [n for n in args.sizes if n <= 64]
+    engines = [e for e in ENGINES if e[0] in args.engines]
+    if any(kind == "gym" for _, kind, _ in engines) and importlib.util.find_spec("stable_baselines3") is None:
+        raise SystemExit("error: stable-baselines3 is not installed; allowed: install the bench extra "
+                         "(pip install -e '.[bench]'), or --engines 'ours batched' 'ours pybullet'.")
 
     cells: dict[tuple[str, int], list[dict]] = {}
     for _ in range(args.repeats):
         for n in args.sizes:
-            for name, kind, backend in ENGINES:
+            for name, kind, backend in engines:
                 if kind == "gym" and backend == "pybullet" and n > args.gym_pybullet_max:
                     continue
-                argv = [__file__, "--worker", kind, backend, str(n), "--seconds", str(args.seconds)]
-                out = run_worker(argv, timeout=600)
+                cell = [__file__, "--worker", kind, backend, str(n), "--seconds", str(args.seconds)]
+                out = run_worker(cell, timeout=600, inprocess=main if args.inprocess else None)
                 cells.setdefault((name, n), []).append(out)
                 print(f"  {name:34s} N={n:5d}: "
                       + (f"{out['steps_per_s']:>12,.0f} steps/s" if "error" not in out else out["error"]),
@@ -100,7 +116,9 @@ def main() -> None:
         runs = [r for r in cells.get((name, n), []) if "error" not in r]
         if not runs:
             errs = [r["error"] for r in cells.get((name, n), [])]
-            return f"failed: {errs[0]}" if errs else f"not run (N > {args.gym_pybullet_max}: memory)"
+            if errs:
+                return f"failed: {errs[0]}"
+            return "not run" if name not in args.engines else f"not run (N > {args.gym_pybullet_max}: memory)"
         return f"{median(r['steps_per_s'] for r in runs):,.0f}"
 
     def rss(name: str, n: int) -> str:
@@ -129,20 +147,20 @@ def main() -> None:
     body = "\n".join([
         "## 1. Env throughput: our VecEnv engines vs SB3's DummyVecEnv over our gym wrapper", "",
         f"Command: `{command_line()}`  ", f"Machine: {machine_line()}.", "",
-        f"Env-steps/s (median of {args.repeats} interleaved repeat(s), {args.seconds:g} s of stepping per cell "
+        (f"Env-steps/s (median of {args.repeats} interleaved repeat(s), {args.seconds:g} s of stepping per cell "
         "after building; a DummyVecEnv cell steps at least one vector step, so at N = 1024 it runs past that "
         "cap), random actions, auto-reset on. Ratios: median (min–max) over the repeats, each within one "
         f"repeat. Peak RSS: the largest over the repeats, one process per cell. gym × pybullet is capped at "
         f"N ≤ {args.gym_pybullet_max}: each gym env owns a pybullet client (~33 MB), 1024 of them exceed "
-        "this machine's 24 GB.", "", rates, "", memory, "",
-        "SB3 side: `make_vec_env(\"lyapnav/TurtleBot3Stage2-v0\", n_envs=N, vec_env_cls=DummyVecEnv, "
+        "this machine's 24 GB."), "", rates, "", memory, "",
+        ("SB3 side: `make_vec_env(\"lyapnav/TurtleBot3Stage2-v0\", n_envs=N, vec_env_cls=DummyVecEnv, "
         "env_kwargs={\"backend\": ...})`, i.e. gymnasium.make (+ its env checker) and SB3's Monitor per copy, "
         "stepped one after another; its rate is flat in N because each copy costs one full engine step. "
-        "Ours: `envs.make(cfg, N, backend)`, one batched step for all N.",
+        "Ours: `envs.make(cfg, N, backend)`, one batched step for all N."),
     ])
     print(body)
     if not args.no_write:
-        write_section("env", body)
+        write_section("env", body, args.report)
 
 
 if __name__ == "__main__":

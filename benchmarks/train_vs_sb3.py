@@ -7,7 +7,8 @@ same world through our gymnasium wrapper, A/B interleaved, each run in its own s
 Two phases, each interleaved ours, SB3, ours, SB3, ... with seeds 0, 1, 2, ... (pair i: both sides seed i):
 1. throughput: a fixed env-step budget, no evaluation. env-steps/s is taken over a window that skips the
    first update cycle (PPO: one rollout + update; DDPG: the random warm-up), from timestamps the worker
-   takes at the same point of each side's loop (after each PPO update; every 64 DDPG vector steps). A profile
+   takes at the same point of each side's loop (after each PPO update; every train.ddpg_chunk_steps = 64
+   DDPG vector steps, where our trainer hands back control). A profile
    of the same window splits the wall time into env, act, learn, backward, optimizer, logging and other, by
    timers wrapped around the libraries' own methods (exclusive: a nested timer is taken out of its parent).
 2. time-to-solve: train until the deterministic policy's success rate, evaluated every `--eval-every`
@@ -27,25 +28,35 @@ import time
 
 _T_PROCESS = time.perf_counter()  # start-up is measured from here: imports count
 
-import argparse  # noqa: E402
-import json  # noqa: E402
-import math  # noqa: E402
-import shutil  # noqa: E402
-import sys  # noqa: E402
-import tempfile  # noqa: E402
-from pathlib import Path  # noqa: E402
-from typing import Any  # noqa: E402
+import argparse
+import importlib.util
+import json
+import math
+import shutil
+import sys
+import tempfile
+from pathlib import Path
+from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/ is not an installed package
-from benchmarks.common import (  # noqa: E402
-    ENV_ID, ROOT, Profile, command_line, emit, machine_line, markdown_table, median, pin_threads, run_worker,
-    spread, write_section,
+from benchmarks.common import (
+    ENV_ID,
+    ROOT,
+    Profile,
+    command_line,
+    emit,
+    machine_line,
+    markdown_table,
+    median,
+    pin_threads,
+    run_worker,
+    spread,
+    write_section,
 )
 
 CATEGORIES = ("env", "act", "learn", "backward", "optimizer", "logging")
 EVAL_SEED = 100_000  # the evaluate stage's seed_offset: a range no training run uses
 TARGETS = {"ppo": 3.0, "ddpg": 2.0}  # the issue's env-steps/s ratios, ours / SB3
-MARK_EVERY_VECTOR_STEPS = 64  # off-policy timestamps: as often as our DDPG trainer hands back control
 
 # Where each side's time goes: (module, class or None for a module attribute, method, category)
 PROFILE_OURS = [
@@ -121,7 +132,7 @@ def shared_hparams(cfg) -> dict[str, Any]:
 
 
 def _activation(name: str):
-    import torch.nn as nn
+    from torch import nn
 
     table = {"tanh": nn.Tanh, "relu": nn.ReLU, "elu": nn.ELU}
     if name not in table:
@@ -132,9 +143,13 @@ def _activation(name: str):
 def build_sb3(algo: str, hp: dict[str, Any], venv, seed: int):
     """SB3's PPO or DDPG with our numbers: same networks, batch, lr, betas, gamma, clip, epochs, n_steps."""
     import numpy as np
-    import torch.nn as nn
+    from torch import nn
     from stable_baselines3 import DDPG, PPO
-    from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise, VectorizedActionNoise
+    from stable_baselines3.common.noise import (
+        NormalActionNoise,
+        OrnsteinUhlenbeckActionNoise,
+        VectorizedActionNoise,
+    )
     from stable_baselines3.common.policies import ActorCriticPolicy
 
     act = _activation(hp["activation"])
@@ -191,8 +206,11 @@ class Clock:
         self.env_steps = self.episodes = 0
         self.t_begin: float | None = None
         self.eval_time = 0.0
+        self.eval_cpu = 0.0  # CPU seconds of evaluations inside the throughput window
         self.marks: list[tuple[float, int, int]] = []
-        self.window: tuple[float, int] | None = None  # (train time, env steps) where throughput starts
+        # (train time, env steps, CPU time) where throughput starts
+        self.window: tuple[float, int, float] | None = None
+        self.cpu_last = 0.0
         self.evals: list[tuple[float, int, int, float]] = []
         self.next_eval = a.eval_every
         self.stop_reason: str | None = None
@@ -208,8 +226,10 @@ class Clock:
         """A timestamp at the end of an update cycle; opens the throughput window; checks budget and cap."""
         t = self.train_time()
         self.marks.append((t, self.env_steps, self.episodes))
+        # CPU seconds of this process: less sensitive than wall time to other processes on the machine
+        self.cpu_last = time.process_time()
         if self.window is None and self.env_steps >= self.warmup:
-            self.window = (t, self.env_steps)
+            self.window = (t, self.env_steps, self.cpu_last)
             self.prof.reset()
         if self.stop_reason is None and self.env_steps >= self.a.max_env_steps:
             self.stop_reason = "budget"
@@ -221,7 +241,7 @@ class Clock:
         from pipeline.evaluate import metrics, rollout
 
         t = self.train_time()
-        t0 = time.perf_counter()
+        t0, cpu0 = time.perf_counter(), time.process_time()
         self.prof.paused = True
         try:
             r, _ = rollout(policy_fn(), self.env_cfg, self.a.eval_episodes, EVAL_SEED, backend=self.a.eval_backend)
@@ -229,6 +249,8 @@ class Clock:
         finally:
             self.prof.paused = False
             self.eval_time += time.perf_counter() - t0
+            if self.window is not None:
+                self.eval_cpu += time.process_time() - cpu0
         rate = success["eval/success_rate"]
         self.evals.append((round(t, 2), self.env_steps, self.episodes, rate))
         if self.stop_reason is None and rate >= self.a.target:
@@ -246,7 +268,9 @@ class Clock:
                                "eval_time_s": round(self.eval_time, 2)}
         if self.window is not None and last_t > self.window[0]:
             wall, steps = last_t - self.window[0], last_steps - self.window[1]
-            out.update(steps_per_s=steps / wall, window_s=round(wall, 2), window_env_steps=steps,
+            cpu = self.cpu_last - self.window[2] - self.eval_cpu
+            out.update(steps_per_s=steps / wall, steps_per_cpu_s=steps / cpu, window_s=round(wall, 2),
+                       window_env_steps=steps,
                        profile=self.prof.shares(wall, CATEGORIES))
         reached = next((e for e in self.evals if e[3] >= self.a.target), None)
         out["reached"] = None if reached is None else {"t": reached[0], "env_steps": reached[1],
@@ -256,8 +280,6 @@ class Clock:
 
 def instrument(prof: Profile, clock: Clock, table: list[tuple[str, str | None, str, str]]) -> list[str]:
     """Wrap the profiled methods; count training env steps and episodes at our engine's step."""
-    import importlib
-
     from envs.nav_env import NavVecEnv
 
     step = NavVecEnv.step
@@ -269,7 +291,7 @@ def instrument(prof: Profile, clock: Clock, table: list[tuple[str, str | None, s
             clock.episodes += int(out[2].sum())
         return out
 
-    NavVecEnv.step = counted_step
+    prof.patch(NavVecEnv, "step", counted_step)
     missing = []
     for module, owner, attr, category in [*table, *PROFILE_TORCH]:
         mod = importlib.import_module(module)
@@ -284,10 +306,12 @@ def train_ours(a: argparse.Namespace) -> dict[str, Any]:
     from pipeline import train
 
     tmp = Path(tempfile.mkdtemp(prefix="bench-ours-"))
+    # one MLflow store for all runs of a benchmark invocation (as a user's project has one)
+    store = a.store or tmp / "mlflow.db"
     cfg = compose_cfg(a.algo, [f"shaping={a.shaping}", f"seed={a.seed}", f"train.num_envs={a.num_envs}",
                                "train.episodes=1000000000", "train.progress=false", "train.torch_threads=1",
                                f"train.checkpoint_every={a.eval_every or 50}", f"artifacts_dir={tmp}",
-                               f"tracking.uri=sqlite:///{tmp}/mlflow.db", *a.override])
+                               f"tracking.uri=sqlite:///{store}", *a.override])
     prof = Profile()
     clock = Clock(prof, a, cfg.env, warmup=int(cfg.algo.get("num_warmup_steps", 0)))
     missing = instrument(prof, clock, PROFILE_OURS)
@@ -303,7 +327,7 @@ def train_ours(a: argparse.Namespace) -> dict[str, Any]:
             advance(self)
             clock.mark()
 
-        trainer.advance = timed_advance
+        prof.patch(trainer, "advance", timed_advance)
 
     def on_checkpoint(episodes, policy_fn, tracker) -> None:
         if a.eval_every > 0:
@@ -317,6 +341,7 @@ def train_ours(a: argparse.Namespace) -> dict[str, Any]:
         pass
     finally:
         startup = (clock.t_begin or t0) - _T_PROCESS
+        prof.restore()
         shutil.rmtree(tmp, ignore_errors=True)
     return {**clock.result(), "startup_s": round(startup, 2), "not_instrumented": missing}
 
@@ -329,7 +354,6 @@ def train_sb3(a: argparse.Namespace) -> dict[str, Any]:
     from stable_baselines3.common.vec_env import DummyVecEnv
 
     import envs  # noqa: F401  (registers the gym id)
-
     cfg = compose_cfg(a.algo, [f"train.num_envs={a.num_envs}", *a.override])
     hp = shared_hparams(cfg)
     prof = Profile()
@@ -340,6 +364,7 @@ def train_sb3(a: argparse.Namespace) -> dict[str, Any]:
                         env_kwargs={"cfg": env_cfg, "backend": a.gym_backend})
     model = build_sb3(a.algo, hp, venv, a.seed)
     on_policy = a.algo == "ppo"
+    chunk = int(cfg.train.ddpg_chunk_steps)  # timestamps as often as our DDPG trainer hands back control
 
     class Deterministic(torch.nn.Module):
         """obs [N, 26] -> SB3's deterministic actions, for pipeline.evaluate.rollout."""
@@ -351,7 +376,7 @@ def train_sb3(a: argparse.Namespace) -> dict[str, Any]:
         def forward(self, obs: torch.Tensor) -> torch.Tensor:
             return self.policy._predict(obs, deterministic=True)
 
-    policy_fn = lambda: Deterministic(model.policy)  # noqa: E731
+    policy_fn = lambda: Deterministic(model.policy)
 
     class BenchCallback(BaseCallback):
         def __init__(self) -> None:
@@ -369,12 +394,16 @@ def train_sb3(a: argparse.Namespace) -> dict[str, Any]:
 
         def _on_step(self) -> bool:
             self.vector_steps += 1
-            if not on_policy and self.vector_steps % MARK_EVERY_VECTOR_STEPS == 0:
+            if not on_policy and self.vector_steps % chunk == 0:
                 clock.mark()
                 clock.maybe_evaluate(policy_fn)
             return clock.stop_reason is None
 
-    model.learn(total_timesteps=10**12, callback=BenchCallback())
+    try:
+        model.learn(total_timesteps=10**12, callback=BenchCallback())
+    finally:
+        prof.restore()
+        venv.close()
     startup = clock.t_begin - _T_PROCESS
     return {**clock.result(), "startup_s": round(startup, 2), "not_instrumented": missing}
 
@@ -383,14 +412,14 @@ def train_sb3(a: argparse.Namespace) -> dict[str, Any]:
 # Parent: interleaved runs and the tables
 
 
-def worker_argv(a: argparse.Namespace, side: str, algo: str, seed: int, phase: str) -> list[str]:
+def worker_argv(a: argparse.Namespace, side: str, algo: str, seed: int, phase: str, store: Path) -> list[str]:
     budget = a.ppo_steps if algo == "ppo" else a.ddpg_steps
     cap = (a.ppo_cap if algo == "ppo" else a.ddpg_cap) if phase == "solve" else a.throughput_cap
     argv = [__file__, "--worker", side, "--algo", algo, "--seed", str(seed), "--num-envs", str(a.num_envs),
             "--shaping", a.shaping, "--gym-backend", a.gym_backend, "--cap", str(cap),
             "--max-env-steps", str(budget if phase == "throughput" else 10**12),
             "--eval-every", str(a.eval_every if phase == "solve" else 0), "--eval-episodes", str(a.eval_episodes),
-            "--eval-backend", a.eval_backend, "--target", str(a.target)]
+            "--eval-backend", a.eval_backend, "--target", str(a.target), "--store", str(store)]
     for o in a.override:
         argv += ["--override", o]
     return argv
@@ -399,12 +428,14 @@ def worker_argv(a: argparse.Namespace, side: str, algo: str, seed: int, phase: s
 def run_phase(a: argparse.Namespace, phase: str, repeats: int) -> dict[str, list[tuple[dict, dict]]]:
     """Pairs (ours, SB3) per algo, interleaved: ours s0, SB3 s0, ours s1, SB3 s1, ..."""
     pairs: dict[str, list[tuple[dict, dict]]] = {}
+    store = Path(tempfile.mkdtemp(prefix="bench-mlflow-")) / "mlflow.db"
     for algo in a.algos:
         for seed in range(repeats):
             pair = []
             for side in ("ours", "sb3"):
                 cap = (a.ppo_cap if algo == "ppo" else a.ddpg_cap) if phase == "solve" else a.throughput_cap
-                out = run_worker(worker_argv(a, side, algo, seed, phase), timeout=cap + 300)
+                out = run_worker(worker_argv(a, side, algo, seed, phase, store), timeout=cap + 300,
+                                 inprocess=main if a.inprocess else None)
                 out.update(side=side, algo=algo, seed=seed)
                 pair.append(out)
                 print(f"  {phase:10s} {algo:4s} {side:4s} seed {seed}: " + (
@@ -412,6 +443,7 @@ def run_phase(a: argparse.Namespace, phase: str, repeats: int) -> dict[str, list
                     f"{out.get('steps_per_s', float('nan')):,.0f} env-steps/s, {out['env_steps']:,} env steps in "
                     f"{out['train_time_s']:.0f} s, stop={out['stop']}, reached={out['reached']}"), file=sys.stderr)
             pairs.setdefault(algo, []).append((pair[0], pair[1]))
+    shutil.rmtree(store.parent, ignore_errors=True)
     return pairs
 
 
@@ -437,11 +469,11 @@ def hparam_table(a: argparse.Namespace) -> str:
                  f"gamma, gae_lambda, clip_range, clip_range_vf={hp['clip_range_vf']}"],
                 ["PPO", "entropy, value coef, grad norm", f"{hp['ent_coef']}, {hp['vf_coef']}, {hp['max_grad_norm']}",
                  "ent_coef, vf_coef, max_grad_norm (same)"],
-                ["PPO", "networks", f"actor 26-{'-'.join(map(str, hp['pi']))}-2 {hp['activation']} (tanh mean), "
-                 f"critic 26-{'-'.join(map(str, hp['vf']))}-1, std {hp['init_std']}",
+                ["PPO", "networks", (f"actor 26-{'-'.join(map(str, hp['pi']))}-2 {hp['activation']} (tanh mean), "
+                 f"critic 26-{'-'.join(map(str, hp['vf']))}-1, std {hp['init_std']}"),
                  "net_arch pi/vf the same, activation_fn, tanh on the mean (TanhMeanPolicy), log_std_init"],
-                ["PPO", "left at each library's default", "rsl_rl init; advantages normalised per rollout; "
-                 "value clip as max(unclipped, clipped) loss",
+                ["PPO", "left at each library's default", ("rsl_rl init; advantages normalised per rollout; "
+                 "value clip as max(unclipped, clipped) loss"),
                  "orthogonal init; advantages normalised per mini-batch; clipped value loss"],
             ]
         else:
@@ -456,8 +488,8 @@ def hparam_table(a: argparse.Namespace) -> str:
                 ["DDPG", "updates", f"updates_per_step={hp['gradient_steps']} per vector step",
                  f"train_freq=1 (vector step), gradient_steps={hp['gradient_steps']}"],
                 ["DDPG", "exploration noise", f"{hp['noise']}", "VectorizedActionNoise(NormalActionNoise) per env"],
-                ["DDPG", "networks", f"actor 26-{'-'.join(map(str, hp['pi']))}-2 {hp['activation']} + tanh, "
-                 f"critic 28-{'-'.join(map(str, hp['qf']))}-1", "net_arch pi/qf the same, activation_fn"],
+                ["DDPG", "networks", (f"actor 26-{'-'.join(map(str, hp['pi']))}-2 {hp['activation']} + tanh, "
+                 f"critic 28-{'-'.join(map(str, hp['qf']))}-1"), "net_arch pi/qf the same, activation_fn"],
             ]
     rows += [["both", "shaping / reward", f"shaping={a.shaping}, reward=progress", "reward=progress (same env cfg)"],
              ["both", "engine", "batched (16 envs in one VecEnv)", f"gym wrapper, backend={a.gym_backend}, one per copy"],
@@ -478,8 +510,8 @@ def throughput_tables(a: argparse.Namespace, pairs: dict[str, list[tuple[dict, d
                      verdict + (f" ({len(errs)} failed: {errs[0]})" if errs else ""),
                      f"{median(o['peak_rss_mb'] for o, _ in ps if 'peak_rss_mb' in o) or 0:,.0f}",
                      f"{median(s['peak_rss_mb'] for _, s in ps if 'peak_rss_mb' in s) or 0:,.0f}",
-                     f"{median(o.get('window_env_steps') for o, _ in ps) or 0:,.0f} / "
-                     f"{median(s.get('window_env_steps') for _, s in ps) or 0:,.0f}"])
+                     (f"{median(o.get('window_env_steps') for o, _ in ps) or 0:,.0f} / "
+                     f"{median(s.get('window_env_steps') for _, s in ps) or 0:,.0f}")])
         for side, idx in (("ours", 0), ("SB3", 1)):
             runs = [p[idx] for p in ps if _ok(p[idx])]
             if not runs:
@@ -523,7 +555,7 @@ def solve_table(a: argparse.Namespace, pairs: dict[str, list[tuple[dict, dict]]]
                            "SB3 / ours time", "start-up s (ours / SB3)", "peak RSS MB (ours / SB3)"], rows)
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--algos", nargs="+", default=["ppo", "ddpg"], choices=["ppo", "ddpg"])
     ap.add_argument("--repeats", type=int, default=3, help="throughput pairs per algo")
@@ -543,17 +575,23 @@ def main() -> None:
     ap.add_argument("--override", action="append", default=[], help="extra Hydra override for both sides' config")
     ap.add_argument("--quick", action="store_true", help="1 throughput pair per algo, caps 120 / 90 s")
     ap.add_argument("--json", type=Path, help="also write every run's raw result here")
-    ap.add_argument("--no-write", action="store_true", help="print only; leave reports/benchmarks.md alone")
+    ap.add_argument("--no-write", action="store_true", help="print only; leave the report alone")
+    ap.add_argument("--report", type=Path, help="markdown file to write (default reports/benchmarks.md)")
+    ap.add_argument("--inprocess", action="store_true", help="run the workers in this process (smoke tests)")
     ap.add_argument("--worker", choices=["ours", "sb3"], help=argparse.SUPPRESS)
+    ap.add_argument("--store", type=Path, help=argparse.SUPPRESS)
     ap.add_argument("--algo", help=argparse.SUPPRESS)
     ap.add_argument("--seed", type=int, default=0, help=argparse.SUPPRESS)
     ap.add_argument("--cap", type=float, help=argparse.SUPPRESS)
     ap.add_argument("--max-env-steps", type=int, help=argparse.SUPPRESS)
-    a = ap.parse_args()
+    a = ap.parse_args(argv)
     if a.worker:
         pin_threads()
         emit((train_ours if a.worker == "ours" else train_sb3)(a))
         return
+    if importlib.util.find_spec("stable_baselines3") is None:
+        raise SystemExit("error: stable-baselines3 is not installed; allowed: install the bench extra "
+                         "(pip install -e '.[bench]') to compare against it.")
     if a.quick:
         a.repeats, a.ppo_cap, a.ddpg_cap = 1, 120.0, 90.0
 
@@ -564,27 +602,27 @@ def main() -> None:
     body = [
         "## 2. Training: our PPO / DDPG vs Stable-Baselines3 on the same world", "",
         f"Command: `{command_line()}` ({time.perf_counter() - t0:.0f} s)  ", f"Machine: {machine_line()}.", "",
-        "Same hyper-parameters on both sides (read from conf/algo/*.yaml and mapped onto SB3's arguments); "
-        "nothing tuned for either:", "", hparam_table(a), "",
+        ("Same hyper-parameters on both sides (read from conf/algo/*.yaml and mapped onto SB3's arguments); "
+        "nothing tuned for either:"), "", hparam_table(a), "",
         f"### Throughput ({a.repeats} interleaved pair(s) per algo, seeds 0..{a.repeats - 1})", "",
-        "env-steps/s over the window after the first update cycle (PPO: after iteration 1; DDPG: after the "
+        ("env-steps/s over the window after the first update cycle (PPO: after iteration 1; DDPG: after the "
         f"{'random warm-up'}), up to a budget of {a.ppo_steps:,} (PPO) / {a.ddpg_steps:,} (DDPG) env steps; "
         "no evaluation. Cells: median (min–max); the ratio is taken within each pair. Peak RSS: the worker "
-        "process (median over the runs).", "", table, "",
-        "Where the time goes (same window, median share of wall time, µs per env step in brackets): env = the "
+        "process (median over the runs)."), "", table, "",
+        ("Where the time goes (same window, median share of wall time, µs per env step in brackets): env = the "
         "engine step (SB3: DummyVecEnv.step_wait with the gym wrappers), act = policy forward and storing "
         "transitions, learn = the update's forward, loss and bookkeeping (GAE included), backward = "
         "`Tensor.backward`, optimizer = `Adam.step`, logging = episode recorder / Monitor, MLflow metrics and "
-        "checkpoints / SB3 logger, other = the rest of the loop.", "", prof, "",
+        "checkpoints / SB3 logger, other = the rest of the loop."), "", prof, "",
     ]
     if solve:
         body += [
             f"### Time to {a.target:.0%} evaluated success ({a.solve_repeats} pair(s) per algo)", "",
-            f"Training wall time (evaluation excluded, start-up excluded and shown apart) until the first "
+            (f"Training wall time (evaluation excluded, start-up excluded and shown apart) until the first "
             f"evaluation at ≥ {a.target:.0%}: `pipeline.evaluate.rollout` of the deterministic policy, "
             f"{a.eval_episodes} single-goal episodes on the {a.eval_backend} engine, seed {EVAL_SEED} for every "
             f"evaluation of both sides, every {a.eval_every} training episodes (checked once per update cycle). "
-            f"Caps: PPO {a.ppo_cap:.0f} s, DDPG {a.ddpg_cap:.0f} s per run; \"not reached in T\" is what it says.",
+            f"Caps: PPO {a.ppo_cap:.0f} s, DDPG {a.ddpg_cap:.0f} s per run; \"not reached in T\" is what it says."),
             "", solve_table(a, solve), "",
         ]
     text = "\n".join(body)
@@ -592,7 +630,7 @@ def main() -> None:
     if a.json:
         a.json.write_text(json.dumps({"throughput": through, "solve": solve}, indent=1))
     if not a.no_write:
-        write_section("train", text)
+        write_section("train", text, a.report)
 
 
 if __name__ == "__main__":

@@ -38,7 +38,10 @@ class PybulletNavEnv(NavVecEnv):
         with tempfile.TemporaryDirectory() as tmp:
             urdf = write_urdfs(world, tmp)
             load = self.client.loadURDF
-            self.arenas = [load(str(urdf["arena.urdf"]), [*o, 0], useFixedBase=True) for o in self.offsets]
+            self.arenas = [
+                [load(str(urdf[f]), [*o, 0], useFixedBase=True) for f in ("walls.urdf", "obstacles.urdf")]
+                for o in self.offsets
+            ]
             self.robots = [load(str(urdf["robot.urdf"]), [*o, 0], useFixedBase=True) for o in self.offsets]
             self.goals = [load(str(urdf["goal.urdf"]), [*o, 0], useFixedBase=True) for o in self.offsets]
         for body in self.robots:

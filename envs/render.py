@@ -31,7 +31,8 @@ def render_world(
         c.createMultiBody(0, -1, floor, [0, 0, -0.006])
         with tempfile.TemporaryDirectory() as tmp:
             urdf = write_urdfs(world, tmp)
-            c.loadURDF(str(urdf["arena.urdf"]), useFixedBase=True)
+            c.loadURDF(str(urdf["walls.urdf"]), useFixedBase=True)
+            c.loadURDF(str(urdf["obstacles.urdf"]), useFixedBase=True)
             c.loadURDF(str(urdf["goal.urdf"]), [goal[0], goal[1], 0.001], useFixedBase=True)
             x, y, yaw = (float(v) for v in pose)
             c.loadURDF(str(urdf["robot.urdf"]), [x, y, 0], c.getQuaternionFromEuler([0, 0, yaw]), useFixedBase=True)

@@ -1,4 +1,4 @@
-"""URDF files for the world's bodies: the arena (walls + cylinders), the goal marker and the robot."""
+"""URDF files for the world's bodies: walls (+ their collision mesh), obstacles, the goal marker and the robot."""
 
 from __future__ import annotations
 
@@ -23,19 +23,45 @@ def _shape(xyz: tuple[float, float, float], geom: str, rgba: str, collide: bool 
     return vis + (f"<collision>{origin}{geom}</collision>" if collide else "")
 
 
-def _robot(name: str, body: str) -> str:
+def _robot(name: str, body: str, concave: bool = False) -> str:
     # mass 0: a static body moved kinematically, never by the physics step
+    link = '<link name="base" concave="yes">' if concave else '<link name="base">'
     return (
-        f'<?xml version="1.0"?>\n<robot name="{name}"><link name="base"><inertial><mass value="0"/>'
+        f'<?xml version="1.0"?>\n<robot name="{name}">{link}<inertial><mass value="0"/>'
         f'<inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/></inertial>{body}</link></robot>\n'
     )
 
 
-def arena_urdf(world: World) -> str:
-    """Walls (grey boxes) and obstacles (white cylinders) as one fixed body."""
-    body = "".join(_shape((w.x, w.y, w.h / 2), _geom_box(2 * w.hx, 2 * w.hy, w.h), _GREY) for w in world.walls)
-    body += "".join(_shape((c.x, c.y, c.h / 2), _geom_cyl(c.r, c.h), _WHITE) for c in world.cylinders)
-    return _robot("arena", body)
+def walls_obj(world: World) -> str:
+    """The walls' inner faces as a triangle mesh (OBJ): what the LiDAR, always inside the arena, can hit.
+
+    pybullet casts a ray against this mesh ~4x faster than against the four wall boxes it bounds.
+    """
+    h, top = world.half, world.cfg["arena"]["wall_height"]
+    corners = [(h, h), (-h, h), (-h, -h), (h, -h)]
+    lines = []
+    for i, (x0, y0) in enumerate(corners):
+        x1, y1 = corners[(i + 1) % 4]
+        lines += [f"v {x0:.6g} {y0:.6g} 0", f"v {x1:.6g} {y1:.6g} 0", f"v {x1:.6g} {y1:.6g} {top:.6g}",
+                  f"v {x0:.6g} {y0:.6g} {top:.6g}"]
+    for i in range(4):
+        b = 4 * i + 1
+        lines += [f"f {b} {b + 1} {b + 2}", f"f {b} {b + 2} {b + 3}"]
+    return "\n".join(lines) + "\n"
+
+
+def walls_urdf(world: World) -> str:
+    """Walls: grey boxes to look at, their inner faces (walls.obj, a static concave mesh) to collide with."""
+    body = "".join(_shape((w.x, w.y, w.h / 2), _geom_box(2 * w.hx, 2 * w.hy, w.h), _GREY, collide=False)
+                   for w in world.walls)
+    body += '<collision concave="yes"><origin xyz="0 0 0"/><geometry><mesh filename="walls.obj"/></geometry></collision>'
+    return _robot("walls", body, concave=True)
+
+
+def obstacles_urdf(world: World) -> str:
+    """The obstacles: white cylinders, one fixed body."""
+    body = "".join(_shape((c.x, c.y, c.h / 2), _geom_cyl(c.r, c.h), _WHITE) for c in world.cylinders)
+    return _robot("obstacles", body)
 
 
 def goal_urdf(world: World) -> str:
@@ -54,7 +80,10 @@ def robot_urdf(world: World) -> str:
     return _robot("turtlebot3_burger", body)
 
 
-URDFS = {"arena.urdf": arena_urdf, "goal.urdf": goal_urdf, "robot.urdf": robot_urdf}
+URDFS = {
+    "walls.obj": walls_obj, "walls.urdf": walls_urdf, "obstacles.urdf": obstacles_urdf,
+    "goal.urdf": goal_urdf, "robot.urdf": robot_urdf,
+}
 
 
 def write_urdfs(world: World, out_dir: str | Path) -> dict[str, Path]:

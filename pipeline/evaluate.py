@@ -3,8 +3,9 @@
     python -m pipeline.evaluate algo=ppo shaping=lyapunov seed=0 [evaluate.run_dir=<a train run dir>]
 
 Episodes are drawn from the seed evaluate.seed_offset + seed, a range training never uses (training
-seeds are small integers). Writes eval.json and trajectories.png into evaluate.out_dir and logs
-eval/* into the run's MLflow run.
+seeds are small integers). Writes eval.json and trajectories.png into evaluate.out_dir (default
+<artifacts_dir>/eval/<experiment_name>/<run dir name>: beside the train run, never inside it, because the
+run dir is the train stage's DVC output) and logs eval/* and both files into the run's MLflow run.
 """
 
 from __future__ import annotations
@@ -20,18 +21,21 @@ import hydra
 import matplotlib
 
 matplotlib.use("Agg")
+import matplotlib.lines as mlines  # noqa: E402
 import matplotlib.patches as mpatches  # noqa: E402
 import matplotlib.pyplot as plt  # noqa: E402
 import torch  # noqa: E402
 from omegaconf import DictConfig, OmegaConf  # noqa: E402
 
 import envs  # noqa: E402
-from envs.config import require  # noqa: E402
+from envs.config import choose, require  # noqa: E402
 from pipeline.cli import run_stage  # noqa: E402
 from pipeline.tracking import Tracker, check_uri  # noqa: E402
 
 
-def rollout(policy: torch.nn.Module, env_cfg: DictConfig, episodes: int, seed: int, backend: str = "pybullet"):
+def rollout(
+    policy: torch.nn.Module, env_cfg: DictConfig, episodes: int, seed: int, backend: str = "pybullet"
+):
     """Run `episodes` single-goal episodes at once (one per env) with the deterministic `policy`.
 
     Returns per-episode tensors: success, collision, timeout, steps, path length, straight-line
@@ -46,7 +50,9 @@ def rollout(policy: torch.nn.Module, env_cfg: DictConfig, episodes: int, seed: i
     start = env.pose[:, :2].clone()
     d_start = torch.hypot(*(goals - start).T)
     alive = torch.ones(episodes, dtype=torch.bool)
-    result = {k: torch.zeros(episodes) for k in ("success", "collision", "timeout", "steps", "path", "return")}
+    result = {
+        k: torch.zeros(episodes) for k in ("success", "collision", "timeout", "steps", "path", "return")
+    }
     paths, pos = [start.clone()], start.clone()
     with torch.inference_mode():
         while bool(alive.any()):
@@ -92,8 +98,43 @@ def metrics(r: dict[str, torch.Tensor], dt: float, reach: float) -> dict[str, fl
     }
 
 
-def draw_trajectories(world: envs.World, r: dict[str, torch.Tensor], paths: torch.Tensor, count: int, path: Path,
-                      title: str) -> None:
+BACKENDS = ("pybullet", "batched")
+
+
+def default_out_dir(cfg: DictConfig, run_dir: Path) -> Path:
+    """Where an evaluation of `run_dir` goes when evaluate.out_dir is null (the report reads it there)."""
+    return Path(cfg.artifacts_dir) / "eval" / str(cfg.experiment_name) / run_dir.name
+
+
+def validate(cfg: DictConfig, run_dir: Path) -> None:
+    """Every check a user can fail, before anything is run or written."""
+    e = cfg.evaluate
+    require(
+        (run_dir / "policy.pt").is_file(),
+        "evaluate.run_dir",
+        str(run_dir),
+        "it holds no trained policy (policy.pt); train it first with python -m pipeline.train "
+        f"algo={cfg.algo.name} shaping={cfg.shaping.name} seed={cfg.seed}, or name a finished train run dir",
+    )
+    require(
+        isinstance(e.episodes, int) and e.episodes > 0,
+        "evaluate.episodes",
+        e.episodes,
+        "must be an integer > 0",
+    )
+    require(
+        isinstance(e.trajectories, int) and 0 <= e.trajectories <= e.episodes,
+        "evaluate.trajectories",
+        e.trajectories,
+        "must be an integer in [0, evaluate.episodes]",
+    )
+    choose(dict.fromkeys(BACKENDS), "evaluate.backend", e.backend)
+    check_uri(cfg.tracking.uri)
+
+
+def draw_trajectories(
+    world: envs.World, r: dict[str, torch.Tensor], paths: torch.Tensor, count: int, path: Path, title: str
+) -> None:
     """Paths of the first `count` episodes over the arena map (walls, cylinders, goal squares)."""
     fig, ax = plt.subplots(figsize=(9.0, 6.2), dpi=110)
     h = world.half
@@ -104,12 +145,19 @@ def draw_trajectories(world: envs.World, r: dict[str, torch.Tensor], paths: torc
     colours = plt.cm.tab10.colors
     for i in range(min(count, paths.shape[1])):
         g = r["goals"][i]
-        ax.add_patch(mpatches.Rectangle((g[0] - size / 2, g[1] - size / 2), size, size, color="red", alpha=0.18))
+        ax.add_patch(
+            mpatches.Rectangle((g[0] - size / 2, g[1] - size / 2), size, size, color="red", alpha=0.18)
+        )
         xy = paths[:, i]
         steps = int(r["steps"][i]) + 1
         outcome = next(k for k in ("success", "collision", "timeout") if r[k][i] > 0)
-        ax.plot(xy[:steps, 0], xy[:steps, 1], color=colours[i % 10], lw=1.6,
-                label=f"episode {i}: {outcome} after {steps - 1} steps")
+        ax.plot(
+            xy[:steps, 0],
+            xy[:steps, 1],
+            color=colours[i % 10],
+            lw=1.6,
+            label=f"episode {i}: {outcome} after {steps - 1} steps",
+        )
         ax.plot(*xy[0], "o", color=colours[i % 10], ms=4)
         ax.plot(*g, "x", color=colours[i % 10], ms=7, mew=2)
     ax.set_xlim(-h - 0.1, h + 0.1)
@@ -118,7 +166,15 @@ def draw_trajectories(world: envs.World, r: dict[str, torch.Tensor], paths: torc
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_title(title)
-    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    # what the markers mean, after one entry per episode
+    keys = [
+        mlines.Line2D([], [], color="0.3", marker="o", ls="", ms=4, label="start"),
+        mlines.Line2D([], [], color="0.3", marker="x", ls="", ms=7, mew=2, label="goal"),
+        mpatches.Patch(color="red", alpha=0.18, label=f"goal marker ({size:g} m)"),
+        mpatches.Patch(facecolor="white", edgecolor="black", label="obstacle"),
+    ]
+    handles = ax.get_legend_handles_labels()[0] + keys
+    ax.legend(handles=handles, fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
@@ -128,24 +184,35 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     """Evaluate the run in evaluate.run_dir (default: this config's train.run_dir)."""
     e = cfg.evaluate
     run_dir = Path(e.run_dir or cfg.train.run_dir)
-    policy_file = run_dir / "policy.pt"
-    require(policy_file.exists(), "evaluate.run_dir", str(run_dir), "must hold a finished training run (policy.pt)")
-    require(isinstance(e.episodes, int) and e.episodes > 0, "evaluate.episodes", e.episodes, "must be an integer > 0")
+    validate(cfg, run_dir)
     run_info = json.loads((run_dir / "run.json").read_text()) if (run_dir / "run.json").exists() else {}
-    check_uri(cfg.tracking.uri)
-    policy = torch.jit.load(str(policy_file))
+    policy = torch.jit.load(str(run_dir / "policy.pt"))
     torch.set_num_threads(int(cfg.train.torch_threads))
     seed = int(e.seed_offset) + int(cfg.seed)
     r, paths = rollout(policy, cfg.env, int(e.episodes), seed, backend=e.backend)
     m = metrics(r, float(cfg.env.control_dt), float(cfg.env.goal.reach_distance))
-    out = Path(e.out_dir or run_dir)
+    out = Path(e.out_dir) if e.out_dir else default_out_dir(cfg, run_dir)
     # stage outputs into a temporary folder, then move: nothing half-written on failure
     with tempfile.TemporaryDirectory() as tmp:
         t = Path(tmp)
-        doc = {"run_dir": str(run_dir), "seed": seed, "backend": e.backend, **m}
+        # strict JSON: a rate with no episode behind it (no success: no time to goal) is null, not NaN
+        doc = {
+            "run_dir": str(run_dir),
+            "algo": cfg.algo.name,
+            "shaping": cfg.shaping.name,
+            "seed": int(cfg.seed),
+            "episode_seed": seed,
+            "backend": e.backend,
+            **{k: (None if math.isnan(v) else v) for k, v in m.items()},
+        }
         (t / "eval.json").write_text(json.dumps(doc, indent=2) + "\n")
-        title = f"{cfg.algo.name} / {cfg.shaping.name} / seed {cfg.seed}: success {m['eval/success_rate']:.0%}"
-        draw_trajectories(envs.World.from_cfg(cfg.env), r, paths, int(e.trajectories), t / "trajectories.png", title)
+        title = (
+            f"{cfg.algo.name} / {cfg.shaping.name} / seed {cfg.seed}: success {m['eval/success_rate']:.0%}, "
+            f"collision {m['eval/collision_rate']:.0%}, SPL {m['eval/spl']:.2f} ({e.episodes} episodes)"
+        )
+        draw_trajectories(
+            envs.World.from_cfg(cfg.env), r, paths, int(e.trajectories), t / "trajectories.png", title
+        )
         out.mkdir(parents=True, exist_ok=True)
         for f in ("eval.json", "trajectories.png"):
             shutil.move(str(t / f), out / f)
@@ -165,5 +232,3 @@ def main(cfg: DictConfig) -> None:
 
 if __name__ == "__main__":
     main()
-
-

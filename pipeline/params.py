@@ -67,8 +67,12 @@ def choices(params: dict[str, Any]) -> list[str]:
     for group, key in CHOICES.items():
         name = OmegaConf.select(cfg, key)
         allowed = ", ".join(options(group))
-        require(name in options(group), f"params.yaml key {key}", name,
-                f"it must name a config conf/{group}/<name>.yaml, one of {allowed}")
+        require(
+            name in options(group),
+            f"params.yaml key {key}",
+            name,
+            f"it must name a config conf/{group}/<name>.yaml, one of {allowed}",
+        )
         out.append(f"{group}={name}")
     return out
 
@@ -76,16 +80,29 @@ def choices(params: dict[str, Any]) -> list[str]:
 def validate_matrix(matrix: DictConfig | dict[str, Any], key: str = "report.matrix") -> dict[str, list]:
     """Check the variants the pipeline runs: each algo and shaping names a config, seeds are distinct ints >= 0."""
     m = OmegaConf.to_container(matrix, resolve=True) if isinstance(matrix, DictConfig) else dict(matrix)
-    require(set(m) == {"algo", "shaping", "seed"}, key, sorted(m), "it must have exactly the keys algo, shaping, seed")
+    require(
+        set(m) == {"algo", "shaping", "seed"},
+        key,
+        sorted(m),
+        "it must have exactly the keys algo, shaping, seed",
+    )
     for name, values in m.items():
-        require(isinstance(values, list) and len(values) > 0 and len(set(map(str, values))) == len(values),
-                f"{key}.{name}", values, "it must be a non-empty list without repeats")
+        require(
+            isinstance(values, list) and len(values) > 0 and len(set(map(str, values))) == len(values),
+            f"{key}.{name}",
+            values,
+            "it must be a non-empty list without repeats",
+        )
     for name, group in MATRIX_GROUPS.items():
         for value in m[name]:
             choose(options(group), f"{key}.{name}", value)
     for seed in m["seed"]:
-        require(isinstance(seed, int) and not isinstance(seed, bool) and seed >= 0, f"{key}.seed", seed,
-                "every seed must be an integer >= 0")
+        require(
+            isinstance(seed, int) and not isinstance(seed, bool) and seed >= 0,
+            f"{key}.seed",
+            seed,
+            "every seed must be an integer >= 0",
+        )
     return m
 
 
@@ -103,7 +120,12 @@ def _first_difference(got: Any, want: Any, key: str = "") -> tuple[str, Any, Any
 
 def check(path: Path = PARAMS) -> dict[str, Any]:
     """Raise ConfigError unless `path` is the composition of conf/ for the choices it names, with a valid matrix."""
-    require(path.exists(), "params.yaml", str(path), "it does not exist: compose it with python -m pipeline.params")
+    require(
+        path.exists(),
+        "params.yaml",
+        str(path),
+        "it does not exist: compose it with python -m pipeline.params",
+    )
     params = yaml.safe_load(path.read_text())
     overrides = choices(params)
     diff = _first_difference(params, compose(overrides))
@@ -141,9 +163,13 @@ def main(argv: list[str]) -> None:
     """python -m pipeline.params [--check [--token FILE]] [override ...]"""
     check_flag = "--check" in argv
     token = argv[argv.index("--token") + 1] if "--token" in argv else None
-    overrides = [a for i, a in enumerate(argv) if not a.startswith("--") and (i == 0 or argv[i - 1] != "--token")]
-    run_stage(run, OmegaConf.create({"check": check_flag, "token": token, "path": str(PARAMS),
-                                     "overrides": overrides}))
+    overrides = [
+        a for i, a in enumerate(argv) if not a.startswith("--") and (i == 0 or argv[i - 1] != "--token")
+    ]
+    run_stage(
+        run,
+        OmegaConf.create({"check": check_flag, "token": token, "path": str(PARAMS), "overrides": overrides}),
+    )
 
 
 if __name__ == "__main__":

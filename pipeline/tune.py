@@ -130,8 +130,8 @@ def check_storage(url: str) -> None:
     if parsed.get_backend_name() == "sqlite":
         # connecting would create the file: check its folder, and that an existing file is a database
         db = parsed.database or ""
-        require(db not in ("", ":memory:"), key, url, "an in-memory SQLite study cannot be shared or resumed: "
-                "name a file, sqlite:///optuna.db")
+        require(db not in ("", ":memory:"), key, url, "an in-memory SQLite study cannot be shared or resumed; "
+                "name a file such as sqlite:///optuna.db")
         folder = Path(db).resolve().parent
         require(folder.is_dir() and os.access(folder, os.W_OK), key, url,
                 f"the folder {folder} does not exist or is not writable")
@@ -148,12 +148,12 @@ def check_storage(url: str) -> None:
         raise ConfigError(f"{key} = {_masked(url)!r} is invalid: the database cannot be opened ({err}).") from None
 
 
-def _check_space(cfg: DictConfig) -> dict[str, list[Any]]:
-    """Check tune.space and tune.enqueue; return each parameter's values to try the train config with."""
+def _check_space(cfg: DictConfig) -> dict[str, dict[str, Any]]:
+    """Check tune.space and tune.enqueue; return each parameter's ends ({"low": .., "high": ..} or its choices)."""
     t = cfg.tune
     require(isinstance(t.space, Mapping) and len(t.space) > 0, "tune.space", to_dict(t.space) if t.space else t.space,
             "must name at least one parameter")
-    edges: dict[str, list[Any]] = {}
+    edges: dict[str, dict[str, Any]] = {}
     for name in t.space:
         at = f"tune.space.{name}"
         raw = t.space[name]
@@ -168,26 +168,26 @@ def _check_space(cfg: DictConfig) -> dict[str, list[Any]]:
             choices = kw.get("choices")
             require(isinstance(choices, list) and len(choices) > 0, f"{at}.choices", choices,
                     "must be a non-empty list")
-            edges[name] = list(choices)
+            edges[name] = {f"choices[{i}]": c for i, c in enumerate(choices)}
         else:
             low, high = kw.get("low"), kw.get("high")
             numeric = all(isinstance(v, int | float) and not isinstance(v, bool) for v in (low, high))
             require(numeric, f"{at}.low", low, f"and {at}.high = {high!r} must both be numbers")
             require(low < high, f"{at}.low", low, f"must be below {at}.high = {high!r} (the range is empty or "
                     "inverted)")
-            edges[name] = [low, high]
+            edges[name] = {"low": low, "high": high}
         try:
             DISTRIBUTIONS[kind](**kw)
         except (TypeError, ValueError) as err:
-            raise ConfigError(f"{at} = {kw!r} is invalid: {err}.") from None
+            raise ConfigError(f"{at} = {kw!r} is invalid: {str(err).rstrip('.')}.") from None
     for i, fixed in enumerate(to_dict(OmegaConf.create({"e": t.enqueue}))["e"] or []):
         at = f"tune.enqueue[{i}]"
         require(isinstance(fixed, dict) and set(fixed) <= set(t.space), at, fixed,
                 "must map parameter names of tune.space (" + ", ".join(t.space) + ") to values")
         for name, value in fixed.items():
-            lo, hi = edges[name][0], edges[name][-1]
-            inside = value in edges[name] if _spec(cfg, name)[1] == "categorical" else lo <= value <= hi
-            require(inside, f"{at}.{name}", value, f"must lie in tune.space.{name} ({edges[name]})")
+            ends = edges[name]
+            inside = value in ends.values() if "low" not in ends else ends["low"] <= value <= ends["high"]
+            require(inside, f"{at}.{name}", value, f"must lie in tune.space.{name} ({list(ends.values())})")
     return edges
 
 
@@ -222,7 +222,7 @@ def make_pruner(t: DictConfig) -> optuna.pruners.BasePruner:
     try:
         return build(**kwargs)
     except (TypeError, ValueError) as err:
-        raise ConfigError(f"tune.pruner.{t.pruner.name} = {kwargs!r} is invalid: {err}.") from None
+        raise ConfigError(f"tune.pruner.{t.pruner.name} = {kwargs!r} is invalid: {str(err).rstrip('.')}.") from None
 
 
 def make_sampler(t: DictConfig) -> TrialSeededTPE:
@@ -234,7 +234,7 @@ def make_sampler(t: DictConfig) -> TrialSeededTPE:
             warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)  # constant_liar
             return TrialSeededTPE(seed=t.seed, **kwargs)
     except (TypeError, ValueError) as err:
-        raise ConfigError(f"tune.sampler = {kwargs!r} is invalid: {err}.") from None
+        raise ConfigError(f"tune.sampler = {kwargs!r} is invalid: {str(err).rstrip('.')}.") from None
 
 
 def trial_cfg(cfg: DictConfig, params: dict[str, Any], number: int) -> DictConfig:
@@ -258,16 +258,16 @@ def validate(cfg: DictConfig) -> None:
     make_sampler(t)
     edges = _check_space(cfg)
     # the train stage's own checks, with each parameter at each end of its range (e.g. eta must stay in [0, 1])
-    base = {name: values[0] for name, values in edges.items()}
-    for name, values in edges.items():
-        for value in values:
+    base = {name: next(iter(ends.values())) for name, ends in edges.items()}
+    for name, ends in edges.items():
+        for end, value in ends.items():
             try:
                 train.validate(trial_cfg(cfg, {**base, name: value}, 0))
             except ConfigError as err:
                 if _spec(cfg, name)[0] not in str(err):
                     raise
-                raise ConfigError(f"tune.space.{name} = {to_dict(t.space[name])!r} is invalid: it reaches "
-                                  f"{value!r}, which training refuses ({str(err).rstrip('.')}).") from None
+                raise ConfigError(f"tune.space.{name}.{end} = {value!r} is invalid: training refuses it "
+                                  f"({str(err).rstrip('.')}).") from None
     check_storage(t.storage)
 
 

@@ -16,4 +16,3 @@ confidence: 0.95             # level of the curve bands (t over seeds) and of th
 bootstrap:
   resamples: 10000           # seed-level resamples
   seed: 0                    # the bootstrap's generator: the same inputs give the same report
-trajectories_seed: 0         # the seed whose trajectories.png the report shows per variant

@@ -61,7 +61,7 @@ def test_build_world_rejects_bad_config_and_writes_nothing(tmp_path, override, k
 def test_build_world_writes_world(tmp_path):
     proc, out, fig = _build_world(tmp_path)
     assert proc.returncode == 0, proc.stderr
-    assert {p.name for p in out.iterdir()} == {"arena.urdf", "goal.urdf", "robot.urdf", "world.json"}
+    assert {p.name for p in out.iterdir()} == {"walls.urdf", "walls.obj", "obstacles.urdf", "goal.urdf", "robot.urdf", "world.json"}
     assert fig.stat().st_size > 20_000
     import json
 

@@ -1,0 +1,236 @@
+"""The paper reproduction against the paper's Gazebo setting: wall time vs simulated time at the 5 Hz control rate.
+
+    python benchmarks/paper_speedup.py --repro [--workdir .] [--targets ...]   # time `dvc repro --force`
+    python benchmarks/paper_speedup.py [--runs-dir artifacts/runs/paper]      # read finished train runs
+    python benchmarks/paper_speedup.py --train [--runs ppo:lyapunov ddpg:lyapunov] [--quick]
+
+The paper trains in Gazebo in real time: one env step is one 0.2 s control step, so a run of E env steps is
+E x 0.2 s of simulated time. The speed-up is that simulated time over our wall time.
+- `--repro` runs the default `dvc repro --force` (dvc.yaml) in --workdir, stamps each "Running stage 'X':"
+  line DVC prints, and so gets every stage's wall time (a stage ends where the next begins, DVC's caching of
+  its outputs included). Each train stage's run dir comes from composing its command's Hydra overrides;
+  its episodes.csv gives the env steps. Speed-up = total simulated time / total `dvc repro` wall time.
+- Without `--repro`: every episodes.csv under --runs-dir (default artifacts/runs/paper, what the paper
+  experiment writes) gives env steps and training wall time (its last row), per run.
+- `--train` first trains the runs (the train stage's command, experiment=paper, seed 0) into a temporary
+  folder, timing each process; `--quick` trains 100 episodes instead of 1000.
+Writes the section "paper" of reports/benchmarks.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import os
+import re
+import shlex
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/ is not an installed package
+from benchmarks.common import (
+    ROOT,
+    THREAD_ENV,
+    command_line,
+    machine_line,
+    markdown_table,
+    write_section,
+)
+
+TARGET = 100.0  # the issue's speed-up over simulated real time
+STAGE_LINE = re.compile(r"^Running stage '(?P<name>[^']+)':")
+
+
+def read_episodes(path: Path) -> dict:
+    """Episodes, env steps and training wall time (its last row) of one episodes.csv."""
+    with open(path) as fh:
+        rows = list(csv.DictReader(fh))
+    if not rows:
+        return {"episodes": 0, "env_steps": 0, "wall_s": 0.0}
+    last = rows[-1]
+    return {"episodes": len(rows), "env_steps": int(last["env_steps"]), "wall_s": float(last["wall_time"])}
+
+
+def compose(overrides: list[str], workdir: Path):
+    """The composed config of a stage command's overrides (resolving run_dir, control_dt)."""
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_dir
+
+    with initialize_config_dir(str(workdir / "conf"), version_base="1.3"):
+        return hydra_compose("config", overrides=overrides)
+
+
+def train_overrides(cmd: str) -> list[str] | None:
+    """The Hydra overrides of a `python -m pipeline.train ...` command, or None for any other command."""
+    words = shlex.split(cmd)
+    if "pipeline.train" not in words:
+        return None
+    rest = words[words.index("pipeline.train") + 1:]
+    # a multirun (-m a=1,2) has no single run dir; overrides are key=value words
+    return None if "-m" in rest or "--multirun" in rest else [w for w in rest if "=" in w and not w.startswith("-")]
+
+
+def repro(workdir: Path, targets: list[str]) -> tuple[list[dict], float]:
+    """Run `dvc repro --force`, returning each stage's name, command and wall time, and the total wall time."""
+    cmd = ["dvc", "repro", "--force", *targets]
+    env = {**os.environ, **THREAD_ENV, "DVC_NO_ANALYTICS": "1"}
+    dvc = Path(sys.executable).with_name("dvc")
+    if dvc.exists():
+        cmd[0] = str(dvc)
+    stages: list[dict] = []
+    t0 = time.perf_counter()
+    # stderr (progress bars, warnings) to a file outside the work tree, for the error message
+    with (tempfile.NamedTemporaryFile("w", prefix="dvc-repro-", suffix=".log", delete=False) as log,
+          subprocess.Popen(cmd, cwd=workdir, env=env, stdout=subprocess.PIPE, stderr=log, text=True) as proc):
+        for line in proc.stdout:
+            now = time.perf_counter() - t0
+            m = STAGE_LINE.match(line)
+            if m:
+                if stages:
+                    stages[-1]["wall_s"] = now - stages[-1]["start_s"]
+                stages.append({"name": m["name"], "start_s": now, "cmd": ""})
+            elif line.startswith("> ") and stages:
+                stages[-1]["cmd"] += line[2:].strip() + " "
+    total = time.perf_counter() - t0
+    if proc.returncode != 0:
+        raise SystemExit(f"error: `{shlex.join(cmd)}` exited with {proc.returncode} in {workdir} "
+                         f"(its stderr is in {log.name}).")
+    if stages:
+        stages[-1]["wall_s"] = total - stages[-1]["start_s"]
+    return stages, total
+
+
+def train_runs(runs: list[str], episodes: int, out: Path) -> list[dict]:
+    """Train each algo:shaping with the train stage's command (experiment=paper, seed 0); time each process."""
+    results = []
+    for spec in runs:
+        algo, _, shaping = spec.partition(":")
+        overrides = ["experiment=paper", f"algo={algo}", f"shaping={shaping or 'lyapunov'}", "seed=0",
+                     f"train.episodes={episodes}", "train.progress=false", f"artifacts_dir={out}",
+                     f"tracking.uri=sqlite:///{out}/mlflow.db"]
+        cmd = [sys.executable, "-m", "pipeline.train", *overrides]
+        t0 = time.perf_counter()
+        subprocess.run(cmd, cwd=ROOT, env={**os.environ, **THREAD_ENV}, check=True, capture_output=True)
+        wall = time.perf_counter() - t0
+        cfg = compose(overrides, ROOT)
+        results.append({"run": f"{algo}-{shaping or 'lyapunov'}-s0", "process_s": wall,
+                        "dt": float(cfg.env.control_dt), **read_episodes(Path(cfg.train.run_dir) / "episodes.csv")})
+        print(f"  trained {spec}: {results[-1]['episodes']} episodes, {results[-1]['env_steps']:,} env steps, "
+              f"{wall:.0f} s", file=sys.stderr)
+    return results
+
+
+def speed(sim_s: float, wall_s: float) -> str:
+    return f"{sim_s / wall_s:,.0f}×" if wall_s > 0 else "–"
+
+
+def verdict(sim_s: float, wall_s: float) -> str:
+    return "met" if wall_s > 0 and sim_s / wall_s >= TARGET else "missed"
+
+
+def runs_table(results: list[dict], source: str) -> str:
+    rows = []
+    for r in results:
+        sim = r["env_steps"] * r["dt"]
+        wall = r.get("process_s", r["wall_s"])
+        rows.append([r["run"], r["episodes"], f"{r['env_steps']:,}", f"{sim / 3600:.1f}", f"{r['wall_s']:.0f}",
+                     f"{r['process_s']:.0f}" if "process_s" in r else "–", speed(sim, wall), verdict(sim, wall)])
+    sim_total = sum(r["env_steps"] * r["dt"] for r in results)
+    wall_total = sum(r.get("process_s", r["wall_s"]) for r in results)
+    rows.append(["**all runs**", sum(r["episodes"] for r in results), f"{sum(r['env_steps'] for r in results):,}",
+                 f"{sim_total / 3600:.1f}", f"{sum(r['wall_s'] for r in results):.0f}",
+                 f"{wall_total:.0f}" if all("process_s" in r for r in results) else "–",
+                 speed(sim_total, wall_total), verdict(sim_total, wall_total)])
+    return "\n".join([
+        (f"Source: {source}. Simulated time = env steps × control_dt (0.2 s, the paper's 5 Hz). Speed-up = "
+        "simulated time / wall time (the whole process where it was timed, else the training loop from "
+        f"episodes.csv). Target ≥ {TARGET:g}×."), "",
+        markdown_table(["run", "episodes", "env steps", "simulated h", "training wall s (episodes.csv)",
+                        "process wall s", "speed-up", "target"], rows)])
+
+
+def repro_table(stages: list[dict], total: float, workdir: Path) -> str:
+    rows, sim_total = [], 0.0
+    for s in stages:
+        overrides = train_overrides(s["cmd"]) if s["cmd"] else None
+        steps = sim = None
+        if overrides is not None:
+            cfg = compose(overrides, workdir)
+            csv_path = workdir / cfg.train.run_dir / "episodes.csv"
+            if csv_path.exists():
+                steps = read_episodes(csv_path)["env_steps"]
+                sim = steps * float(cfg.env.control_dt)
+                sim_total += sim
+        rows.append([s["name"], f"{s['wall_s']:.1f}", f"{steps:,}" if steps is not None else "–",
+                     f"{sim / 3600:.1f}" if sim is not None else "–", speed(sim, s["wall_s"]) if sim else "–"])
+    # DVC's own time before the first stage (reading dvc.yaml, checking the cache)
+    rows.append(["(dvc before the first stage)", f"{stages[0]['start_s'] if stages else total:.1f}", "", "", ""])
+    rows.append(["**dvc repro --force**", f"{total:.1f}", "", f"{sim_total / 3600:.1f}", speed(sim_total, total)])
+    return "\n".join([
+        (f"`dvc repro --force` in {workdir}, stage by stage (a stage's wall time runs from its \"Running stage\" "
+        "line to the next; train stages' env steps from their episodes.csv). Simulated time = env steps × "
+        f"control_dt. Total speed-up {speed(sim_total, total)} (target ≥ {TARGET:g}×: "
+        f"{verdict(sim_total, total)})."), "",
+        markdown_table(["stage", "wall s", "env steps", "simulated h", "speed-up"], rows)])
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--repro", action="store_true", help="time `dvc repro --force` stage by stage (needs dvc.yaml)")
+    ap.add_argument("--workdir", type=Path, default=ROOT, help="where to run dvc repro")
+    ap.add_argument("--targets", nargs="*", default=[], help="dvc repro targets (default: the whole pipeline)")
+    ap.add_argument("--runs-dir", type=Path, default=ROOT / "artifacts" / "runs" / "paper")
+    ap.add_argument("--train", action="store_true", help="train the runs first (into a temporary folder)")
+    ap.add_argument("--runs", nargs="+", default=["ppo:lyapunov", "ddpg:lyapunov"], help="algo:shaping to train")
+    ap.add_argument("--episodes", type=int, default=1000, help="episodes per trained run (paper: 1000)")
+    ap.add_argument("--quick", action="store_true", help="--train with 100 episodes per run")
+    ap.add_argument("--no-write", action="store_true", help="print only; leave the report alone")
+    ap.add_argument("--report", type=Path, help="markdown file to write (default reports/benchmarks.md)")
+    a = ap.parse_args(argv)
+    if a.quick:
+        a.episodes = min(a.episodes, 100)
+
+    head = ["## 3. The paper reproduction vs the paper's Gazebo setting (simulated real time at 5 Hz)", "",
+            f"Command: `{command_line()}`  ", f"Machine: {machine_line()}.", ""]
+    if a.repro:
+        workdir = a.workdir.resolve()
+        if not (workdir / "dvc.yaml").exists():
+            raise SystemExit(f"error: --workdir is {workdir}, which has no dvc.yaml; allowed: a folder with the "
+                             "pipeline's dvc.yaml (or leave out --repro to read finished train runs).")
+        stages, total = repro(workdir, a.targets)
+        body = repro_table(stages, total, workdir)
+    elif a.train:
+        with tempfile.TemporaryDirectory(prefix="bench-paper-") as tmp:
+            results = train_runs(a.runs, a.episodes, Path(tmp))
+        body = runs_table(results, f"fresh `python -m pipeline.train experiment=paper train.episodes={a.episodes} "
+                                   "algo=... shaping=... seed=0` processes, timed whole (start-up and export included)")
+    else:
+        files = sorted(a.runs_dir.glob("*/episodes.csv"))
+        if not files:
+            raise SystemExit(f"error: --runs-dir is {a.runs_dir}, which holds no */episodes.csv; allowed: a folder "
+                             "of finished train runs (or pass --train to train them, --repro to run dvc).")
+        results = []
+        for f in files:
+            cfg_file = f.parent / "config.yaml"
+            dt = 0.2
+            if cfg_file.exists():
+                from omegaconf import OmegaConf
+
+                dt = float(OmegaConf.load(cfg_file).env.control_dt)
+            results.append({"run": f.parent.name, "dt": dt, **read_episodes(f)})
+        when = time.strftime("%Y-%m-%d %H:%M", time.localtime(max(f.stat().st_mtime for f in files)))
+        body = runs_table(results, f"{len(files)} finished runs' episodes.csv in {a.runs_dir} (newest {when})")
+    if not (ROOT / "dvc.yaml").exists() and not a.repro:
+        body += ("\n\nThere is no dvc.yaml yet: once it exists, `python benchmarks/paper_speedup.py --repro` times "
+                 "the default `dvc repro --force` stage by stage.")
+    text = "\n".join([*head, body])
+    print(text)
+    if not a.no_write:
+        write_section("paper", text, a.report)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,41 @@
+"""The whole benchmark suite in one invocation, so the machine's noise of the day hits every table alike.
+
+    python benchmarks/run_all.py [--quick] [--repro]
+
+Runs, in order, each writing its section of reports/benchmarks.md:
+1. benchmarks/env_vs_gym.py     our engines vs SB3's DummyVecEnv over our gym wrapper
+2. benchmarks/train_vs_sb3.py   our PPO / DDPG vs SB3's, throughput (A/B pairs) and time to 80% success
+3. benchmarks/paper_speedup.py  the paper reproduction vs simulated real time: `--repro` times
+                                `dvc repro --force`; otherwise it trains the paper's PPO and DDPG runs
+Full: about 25 min on an idle 2-core machine; `--quick`: about 6 min.
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true", help="short budgets in every script")
+    ap.add_argument("--repro", action="store_true", help="time `dvc repro --force` instead of training two runs")
+    a = ap.parse_args()
+    quick = ["--quick"] if a.quick else []
+    paper = ["--repro"] if a.repro else ["--train", *quick]
+    steps = [("env_vs_gym.py", quick), ("train_vs_sb3.py", quick), ("paper_speedup.py", paper)]
+    t0 = time.perf_counter()
+    for script, args in steps:
+        cmd = [sys.executable, str(HERE / script), *args]
+        print(f"$ python benchmarks/{script} {' '.join(args)}".rstrip(), file=sys.stderr, flush=True)
+        subprocess.run(cmd, check=True)
+    print(f"suite done in {time.perf_counter() - t0:.0f} s; tables in reports/benchmarks.md", file=sys.stderr)
+
+
+if __name__ == "__main__":
+    main()
