@@ -24,6 +24,7 @@ import csv
 import os
 import re
 import shlex
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -73,18 +74,37 @@ def train_overrides(cmd: str) -> list[str] | None:
     return None if "-m" in rest or "--multirun" in rest else [w for w in rest if "=" in w and not w.startswith("-")]
 
 
+def dvc_env() -> dict[str, str]:
+    """Stage commands call `python` and `dvc`: this interpreter's, one thread each, no analytics."""
+    bin_dir = str(Path(sys.executable).parent)
+    return {**os.environ, **THREAD_ENV, "DVC_NO_ANALYTICS": "1", "PATH": f"{bin_dir}:{os.environ.get('PATH', '')}"}
+
+
+def copy_work_tree(src: Path, dst: Path) -> Path:
+    """Copy the files git sees (tracked and untracked, not ignored) to `dst`, a DVC project without git.
+
+    `dvc repro --force` rewrites stage outputs, dvc.lock and the MLflow store; in a copy it leaves the work
+    tree that others are editing alone.
+    """
+    files = subprocess.run(["git", "ls-files", "-z", "--cached", "--others", "--exclude-standard"], cwd=src,
+                           check=True, capture_output=True).stdout.decode().split("\0")
+    for rel in filter(None, files):
+        if (src / rel).is_file():
+            (dst / rel).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(src / rel, dst / rel)
+    (dst / ".dvc").mkdir(exist_ok=True)
+    (dst / ".dvc" / "config.local").write_text("[core]\n    no_scm = true\n")
+    return dst
+
+
 def repro(workdir: Path, targets: list[str]) -> tuple[list[dict], float]:
-    """Run `dvc repro --force`, returning each stage's name, command and wall time, and the total wall time."""
+    """Run `dvc repro --force [targets]`, returning each stage's name, command and wall time, and the total."""
     cmd = ["dvc", "repro", "--force", *targets]
-    env = {**os.environ, **THREAD_ENV, "DVC_NO_ANALYTICS": "1"}
-    dvc = Path(sys.executable).with_name("dvc")
-    if dvc.exists():
-        cmd[0] = str(dvc)
     stages: list[dict] = []
     t0 = time.perf_counter()
     # stderr (progress bars, warnings) to a file outside the work tree, for the error message
     with (tempfile.NamedTemporaryFile("w", prefix="dvc-repro-", suffix=".log", delete=False) as log,
-          subprocess.Popen(cmd, cwd=workdir, env=env, stdout=subprocess.PIPE, stderr=log, text=True) as proc):
+          subprocess.Popen(cmd, cwd=workdir, env=dvc_env(), stdout=subprocess.PIPE, stderr=log, text=True) as proc):
         for line in proc.stdout:
             now = time.perf_counter() - t0
             m = STAGE_LINE.match(line)
@@ -101,6 +121,19 @@ def repro(workdir: Path, targets: list[str]) -> tuple[list[dict], float]:
     if stages:
         stages[-1]["wall_s"] = total - stages[-1]["start_s"]
     return stages, total
+
+
+def pipeline_stages(workdir: Path) -> list[str]:
+    """Every stage name of the default pipeline (matrix cells expanded), e.g. train@ppo-none-0."""
+    out = subprocess.run(["dvc", "stage", "list", "--name-only"], cwd=workdir, env=dvc_env(), check=True,
+                         capture_output=True, text=True).stdout
+    return out.split()
+
+
+def stage_kind(name: str) -> str:
+    """train@ppo-none-0 -> "train@ppo" (a cell's cost depends on its algo); build_world -> build_world."""
+    stage, _, cell = name.partition("@")
+    return f"{stage}@{cell.split('-')[0]}" if cell else stage
 
 
 def train_runs(runs: list[str], episodes: int, out: Path) -> list[dict]:
@@ -152,8 +185,9 @@ def runs_table(results: list[dict], source: str) -> str:
                         "process wall s", "speed-up", "target"], rows)])
 
 
-def repro_table(stages: list[dict], total: float, workdir: Path) -> str:
+def repro_table(stages: list[dict], total: float, workdir: Path, all_stages: list[str], where: str) -> str:
     rows, sim_total = [], 0.0
+    sims: dict[str, float] = {}
     for s in stages:
         overrides = train_overrides(s["cmd"]) if s["cmd"] else None
         steps = sim = None
@@ -164,24 +198,51 @@ def repro_table(stages: list[dict], total: float, workdir: Path) -> str:
                 steps = read_episodes(csv_path)["env_steps"]
                 sim = steps * float(cfg.env.control_dt)
                 sim_total += sim
+                sims[s["name"]] = sim
         rows.append([s["name"], f"{s['wall_s']:.1f}", f"{steps:,}" if steps is not None else "–",
                      f"{sim / 3600:.1f}" if sim is not None else "–", speed(sim, s["wall_s"]) if sim else "–"])
     # DVC's own time before the first stage (reading dvc.yaml, checking the cache)
     rows.append(["(dvc before the first stage)", f"{stages[0]['start_s'] if stages else total:.1f}", "", "", ""])
-    rows.append(["**dvc repro --force**", f"{total:.1f}", "", f"{sim_total / 3600:.1f}", speed(sim_total, total)])
-    return "\n".join([
-        (f"`dvc repro --force` in {workdir}, stage by stage (a stage's wall time runs from its \"Running stage\" "
-        "line to the next; train stages' env steps from their episodes.csv). Simulated time = env steps × "
-        f"control_dt. Total speed-up {speed(sim_total, total)} (target ≥ {TARGET:g}×: "
-        f"{verdict(sim_total, total)})."), "",
-        markdown_table(["stage", "wall s", "env steps", "simulated h", "speed-up"], rows)])
+    rows.append([f"**dvc repro --force {' '.join(s['name'] for s in stages) if len(stages) < len(all_stages) else ''}"
+                 .rstrip() + "**", f"{total:.1f}", "", f"{sim_total / 3600:.1f}", speed(sim_total, total)])
+    text = [
+        f"`dvc repro --force` in {where}, stage by stage (a stage's wall time runs from its "
+        "\"Running stage\" line to the next; train stages' env steps from their episodes.csv). Simulated time = "
+        f"env steps × control_dt. Speed-up {speed(sim_total, total)} (target ≥ {TARGET:g}×: "
+        f"{verdict(sim_total, total)}).", "",
+        markdown_table(["stage", "wall s", "env steps", "simulated h", "speed-up"], rows)]
+    ran = {s["name"] for s in stages}
+    missing = [n for n in all_stages if n not in ran]
+    if missing:
+        # the stages not run, each priced at the mean of the measured stages of its kind (same algo)
+        walls: dict[str, list[float]] = {}
+        simk: dict[str, list[float]] = {}
+        for s in stages:
+            walls.setdefault(stage_kind(s["name"]), []).append(s["wall_s"])
+            if s["name"] in sims:
+                simk.setdefault(stage_kind(s["name"]), []).append(sims[s["name"]])
+        unpriced = sorted({stage_kind(n) for n in missing if stage_kind(n) not in walls})
+        wall_all, sim_all = total, sim_total
+        for n in missing:
+            k = stage_kind(n)
+            wall_all += sum(walls.get(k, [0.0])) / len(walls.get(k, [1]))
+            sim_all += sum(simk.get(k, [0.0])) / len(simk.get(k, [1]))
+        text += ["", f"The default `dvc repro` has {len(all_stages)} stages; {len(missing)} were not run here. Priced "
+                 f"at the mean of the measured stages of their kind, the whole pipeline would take ≈ "
+                 f"{wall_all / 60:.0f} min for {sim_all / 3600:.0f} h of simulated time: ≈ {speed(sim_all, wall_all)} "
+                 "(an estimate" + (f"; not priced: {', '.join(unpriced)}" if unpriced else "") + "). "
+                 "`python benchmarks/paper_speedup.py --repro` with no --targets measures it."]
+    return "\n".join(text)
 
 
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--repro", action="store_true", help="time `dvc repro --force` stage by stage (needs dvc.yaml)")
-    ap.add_argument("--workdir", type=Path, default=ROOT, help="where to run dvc repro")
-    ap.add_argument("--targets", nargs="*", default=[], help="dvc repro targets (default: the whole pipeline)")
+    ap.add_argument("--workdir", type=Path, default=ROOT, help="the project whose pipeline to run")
+    ap.add_argument("--in-place", action="store_true",
+                    help="run dvc repro in --workdir itself (default: in a temporary copy of its work tree)")
+    ap.add_argument("--targets", nargs="*", default=[],
+                    help="dvc repro targets, e.g. evaluate@ppo-lyapunov-0 (default: the whole pipeline)")
     ap.add_argument("--runs-dir", type=Path, default=ROOT / "artifacts" / "runs" / "paper")
     ap.add_argument("--train", action="store_true", help="train the runs first (into a temporary folder)")
     ap.add_argument("--runs", nargs="+", default=["ppo:lyapunov", "ddpg:lyapunov"], help="algo:shaping to train")
@@ -200,8 +261,12 @@ def main(argv: list[str] | None = None) -> None:
         if not (workdir / "dvc.yaml").exists():
             raise SystemExit(f"error: --workdir is {workdir}, which has no dvc.yaml; allowed: a folder with the "
                              "pipeline's dvc.yaml (or leave out --repro to read finished train runs).")
-        stages, total = repro(workdir, a.targets)
-        body = repro_table(stages, total, workdir)
+        with tempfile.TemporaryDirectory(prefix="bench-repro-") as tmp:
+            where = workdir if a.in_place else copy_work_tree(workdir, Path(tmp))
+            all_stages = pipeline_stages(where)
+            stages, total = repro(where, a.targets)
+            label = str(workdir) if a.in_place else f"a temporary copy of {workdir}'s work tree"
+            body = repro_table(stages, total, where, all_stages, label)
     elif a.train:
         with tempfile.TemporaryDirectory(prefix="bench-paper-") as tmp:
             results = train_runs(a.runs, a.episodes, Path(tmp))

@@ -32,7 +32,7 @@ from rsl_rl.modules import MLP
 from rsl_rl.utils import resolve_callable, resolve_class, resolve_obs_groups
 from tensordict import TensorDict
 
-from pipeline.algorithms import to_dict
+from pipeline.algorithms import build_train_cfg
 from pipeline.shaping import Shaping, Steps
 
 
@@ -510,25 +510,5 @@ class DDPG:
 
 
 def build_ddpg_train_cfg(algo_cfg: dict, shaping_cfg: dict | None) -> dict:
-    """OffPolicyRunner train cfg from ``conf/algo/ddpg.yaml`` and ``conf/shaping/*.yaml``.
-
-    Args:
-        algo_cfg: The algo group (plain dict or OmegaConf); its ``name`` key is dropped.
-        shaping_cfg: The shaping group, passed to ``DDPG`` as ``algorithm.shaping``.
-
-    Returns:
-        A fresh nested dict for ``OffPolicyRunner(env, train_cfg, ...)``.
-
-    Raises:
-        ValueError: If the algo config is not DDPG's or the shaping config is invalid.
-    """
-    cfg = copy.deepcopy(to_dict(algo_cfg))
-    if cfg.pop("name", "ddpg") != "ddpg" or "algorithm" not in cfg:
-        raise ValueError(
-            f"algo is {to_dict(algo_cfg).get('name')!r}; allowed: 'ddpg' with an 'algorithm' section."
-        )
-    shaping = to_dict(shaping_cfg) if shaping_cfg is not None else {"name": "none"}
-    # Fail on a bad shaping now rather than inside the runner
-    Shaping(shaping, cfg["algorithm"].get("gamma", 0.99))
-    cfg["algorithm"]["shaping"] = shaping
-    return cfg
+    """OffPolicyRunner train cfg from ``conf/algo/ddpg.yaml`` and ``conf/shaping/*.yaml`` (see build_train_cfg)."""
+    return build_train_cfg(algo_cfg, shaping_cfg, "ddpg")

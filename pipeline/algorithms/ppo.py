@@ -44,7 +44,6 @@ time-out as the episode's end, as the formula's (1 - d_t) says.
 
 from __future__ import annotations
 
-import copy
 
 import torch
 from rsl_rl.algorithms import PPO
@@ -54,7 +53,7 @@ from rsl_rl.storage import RolloutStorage
 from rsl_rl.utils import resolve_nn_activation
 from tensordict import TensorDict
 
-from pipeline.algorithms import to_dict
+from pipeline.algorithms import build_train_cfg
 from pipeline.shaping import Shaping, Steps
 
 
@@ -256,25 +255,5 @@ class ShapedPPO(PPO):
 
 
 def build_ppo_train_cfg(algo_cfg: dict, shaping_cfg: dict | None) -> dict:
-    """OnPolicyRunner train cfg from ``conf/algo/ppo.yaml`` and ``conf/shaping/*.yaml``.
-
-    Args:
-        algo_cfg: The algo group (plain dict or OmegaConf); its ``name`` key is dropped.
-        shaping_cfg: The shaping group, passed to ``ShapedPPO`` as ``algorithm.shaping``.
-
-    Returns:
-        A fresh nested dict for ``OnPolicyRunner(env, train_cfg, ...)``.
-
-    Raises:
-        ValueError: If the algo config is not PPO's or the shaping config is invalid.
-    """
-    cfg = copy.deepcopy(to_dict(algo_cfg))
-    if cfg.pop("name", "ppo") != "ppo" or "algorithm" not in cfg:
-        raise ValueError(
-            f"algo is {to_dict(algo_cfg).get('name')!r}; allowed: 'ppo' with an 'algorithm' section."
-        )
-    shaping = to_dict(shaping_cfg) if shaping_cfg is not None else {"name": "none"}
-    # Fail on a bad shaping now rather than inside the runner
-    Shaping(shaping, cfg["algorithm"].get("gamma", 0.99))
-    cfg["algorithm"]["shaping"] = shaping
-    return cfg
+    """OnPolicyRunner train cfg from ``conf/algo/ppo.yaml`` and ``conf/shaping/*.yaml`` (see build_train_cfg)."""
+    return build_train_cfg(algo_cfg, shaping_cfg, "ppo")
