@@ -46,9 +46,10 @@ def peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
-def run_worker(argv: Sequence[str], timeout: float, inprocess: Callable[[list[str]], None] | None = None
-               ) -> dict[str, Any]:
-    """Run `python <argv>` in the repository root with pinned threads; return the JSON of its last stdout line.
+def run_worker(
+    argv: Sequence[str], timeout: float, inprocess: Callable[[list[str]], None] | None = None
+) -> dict[str, Any]:
+    """Run `python <argv>` in the repository root, threads pinned; return the JSON of its last stdout line.
 
     A worker killed by `timeout` or failing returns {"error": <one line>} rather than raising, so one bad cell
     leaves the rest of a table standing. With `inprocess` (the script's main), the worker runs in this process
@@ -62,8 +63,9 @@ def run_worker(argv: Sequence[str], timeout: float, inprocess: Callable[[list[st
     cmd = [sys.executable, *argv]
     env = {**os.environ, **THREAD_ENV, "PYTHONPATH": str(ROOT), "PYTHONWARNINGS": "ignore"}
     try:
-        proc = subprocess.run(cmd, check=False, cwd=ROOT, env=env, capture_output=True, text=True,
-                              timeout=timeout)
+        proc = subprocess.run(
+            cmd, check=False, cwd=ROOT, env=env, capture_output=True, text=True, timeout=timeout
+        )
     except subprocess.TimeoutExpired:
         return {"error": f"worker killed after {timeout:.0f} s"}
     lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("{")]
@@ -79,7 +81,7 @@ def emit(result: dict[str, Any]) -> None:
 
 
 def spread(values: Iterable[float]) -> str:
-    """"median (min–max)" of the values, or "–" for none."""
+    """ "median (min–max)" of the values, or "–" for none."""
     v = [x for x in values if x is not None]
     if not v:
         return "–"
@@ -114,8 +116,10 @@ def machine_line() -> str:
     except ImportError:
         sb3 = ""
     load = ", ".join(f"{x:.1f}" for x in os.getloadavg())
-    return (f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores (load {load} at the start), "
-            f"Python {platform.python_version()}, torch {torch.__version__}{sb3}; one torch thread per process")
+    return (
+        f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores (load {load} at the start), "
+        f"Python {platform.python_version()}, torch {torch.__version__}{sb3}; one torch thread per process"
+    )
 
 
 def write_section(name: str, body: str, path: Path | None = None) -> Path:
@@ -125,9 +129,14 @@ def write_section(name: str, body: str, path: Path | None = None) -> Path:
     """
     path = path or REPORT
     path.parent.mkdir(parents=True, exist_ok=True)
-    text = path.read_text() if path.exists() else (
-        "# Benchmarks\n\nWritten by the scripts in `benchmarks/` (see benchmarks/README.md); each section says "
-        "the command that produced it. Rerun a script to replace its section.\n")
+    text = (
+        path.read_text()
+        if path.exists()
+        else (
+            "# Benchmarks\n\nWritten by the scripts in `benchmarks/` (see benchmarks/README.md); each "
+            "section says the command that produced it. Rerun a script to replace its section.\n"
+        )
+    )
     block = f"<!-- begin {name} -->\n{body.rstrip()}\n<!-- end {name} -->"
     pattern = re.compile(rf"<!-- begin {re.escape(name)} -->.*?<!-- end {re.escape(name)} -->", re.DOTALL)
     text = pattern.sub(lambda _: block, text) if pattern.search(text) else f"{text.rstrip()}\n\n{block}\n"

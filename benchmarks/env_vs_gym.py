@@ -1,7 +1,7 @@
-"""Env throughput against Stable-Baselines3's way: our two VecEnv engines vs SB3's DummyVecEnv stepping N copies
-of our gymnasium wrapper one at a time, env-steps/s and peak RSS at N in {1, 16, 64, 256, 1024}.
+"""Env throughput the Stable-Baselines3 way: our two VecEnv engines vs SB3's DummyVecEnv stepping N copies of
+our gymnasium wrapper one at a time, env-steps/s and peak RSS at N in {1, 16, 64, 256, 1024}.
 
-    python benchmarks/env_vs_gym.py [--quick] [--sizes 1 16 64 256 1024] [--seconds 1.5] [--repeats 3]
+    python benchmarks/env_vs_gym.py [--quick] [--sizes 1 16 64 256 1024] [--seconds 1] [--repeats 2]
 
 The SB3 side is what an SB3 user writes: `make_vec_env("lyapnav/TurtleBot3Stage2-v0", n_envs=N,
 vec_env_cls=DummyVecEnv)` (gymnasium.make + Monitor per copy), with the gym env on the batched engine (its
@@ -40,14 +40,30 @@ ENGINES = [
     ("SB3 DummyVecEnv × gym (pybullet)", "gym", "pybullet"),
 ]
 
+NOTE = (
+    "Env-steps/s (median of {repeats} interleaved repeat(s), {seconds:g} s of stepping per cell after "
+    "building; a DummyVecEnv cell steps at least one vector step, so at N = 1024 it runs past that cap), "
+    "random actions, auto-reset on. Ratios: median (min–max) over the repeats, each within one repeat. Peak "
+    "RSS: the largest over the repeats, one process per cell. gym × pybullet is capped at N ≤ {cap}: each "
+    "gym env owns a pybullet client (~33 MB), 1024 of them exceed this machine's 24 GB."
+)
+SIDES = (
+    'SB3 side: `make_vec_env("lyapnav/TurtleBot3Stage2-v0", n_envs=N, vec_env_cls=DummyVecEnv, '
+    'env_kwargs={"backend": ...})`, i.e. gymnasium.make (+ its env checker) and SB3\'s Monitor per copy, '
+    "stepped one after another: its rate is flat in N, each copy costing one full engine step at N = 1 "
+    "(our engine's per-call cost, ~1 ms of torch dispatch; the gym wrapper adds ~5%). Ours: "
+    "`envs.make(cfg, N, backend)`, one vectorised step for all N."
+)
+
 
 def measure_gym(backend: str, n: int, seconds: float) -> dict:
-    """env-steps/s of SB3's DummyVecEnv over `n` gym envs: at least one vector step, else `seconds` of them."""
+    """env-steps/s of SB3's DummyVecEnv over `n` gym envs: `seconds` of vector steps, at least one."""
     import numpy as np
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import DummyVecEnv
 
     import envs  # noqa: F401  (registers the gym id)
+
     pin_threads()
     t0 = time.perf_counter()
     venv = make_vec_env(ENV_ID, n_envs=n, seed=0, vec_env_cls=DummyVecEnv, env_kwargs={"backend": backend})
@@ -75,16 +91,28 @@ def measure_vec(backend: str, n: int, seconds: float) -> dict:
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--sizes", type=int, nargs="+", default=[1, 16, 64, 256, 1024])
-    ap.add_argument("--seconds", type=float, default=1.5, help="measuring time per cell (after building)")
-    ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--gym-pybullet-max", type=int, default=64,
-                    help="largest N for gym × pybullet: one pybullet client per gym env is ~33 MB")
+    ap.add_argument("--seconds", type=float, default=1.0, help="measuring time per cell (after building)")
+    ap.add_argument("--repeats", type=int, default=2, help="interleaved repeats of every cell")
+    ap.add_argument(
+        "--gym-pybullet-max",
+        type=int,
+        default=64,
+        help="largest N for gym × pybullet: one pybullet client per gym env is ~33 MB",
+    )
     ap.add_argument("--quick", action="store_true", help="1 repeat, 0.5 s cells, N in {1, 16, 64}")
-    ap.add_argument("--engines", nargs="+", default=[e[0] for e in ENGINES], choices=[e[0] for e in ENGINES],
-                    metavar="ENGINE", help="columns to measure (default: all four)")
+    ap.add_argument(
+        "--engines",
+        nargs="+",
+        default=[e[0] for e in ENGINES],
+        choices=[e[0] for e in ENGINES],
+        metavar="ENGINE",
+        help="columns to measure (default: all four)",
+    )
     ap.add_argument("--no-write", action="store_true", help="print only; leave the report alone")
     ap.add_argument("--report", type=Path, help="markdown file to write (default reports/benchmarks.md)")
-    ap.add_argument("--inprocess", action="store_true", help="measure in this process (smoke tests; shared RSS)")
+    ap.add_argument(
+        "--inprocess", action="store_true", help="measure in this process (smoke tests; shared RSS)"
+    )
     ap.add_argument("--worker", nargs=3, metavar=("KIND", "BACKEND", "N"), help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.worker:
@@ -96,8 +124,10 @@ def main(argv: list[str] | None = None) -> None:
         args.repeats, args.seconds, args.sizes = 1, 0.5, [n for n in args.sizes if n <= 64]
     engines = [e for e in ENGINES if e[0] in args.engines]
     if any(kind == "gym" for _, kind, _ in engines) and importlib.util.find_spec("stable_baselines3") is None:
-        raise SystemExit("error: stable-baselines3 is not installed; allowed: install the bench extra "
-                         "(pip install -e '.[bench]'), or --engines 'ours batched' 'ours pybullet'.")
+        raise SystemExit(
+            "error: stable-baselines3 is not installed; allowed: install the bench extra "
+            "(pip install -e '.[bench]'), or --engines 'ours batched' 'ours pybullet'."
+        )
 
     cells: dict[tuple[str, int], list[dict]] = {}
     for _ in range(args.repeats):
@@ -108,9 +138,11 @@ def main(argv: list[str] | None = None) -> None:
                 cell = [__file__, "--worker", kind, backend, str(n), "--seconds", str(args.seconds)]
                 out = run_worker(cell, timeout=600, inprocess=main if args.inprocess else None)
                 cells.setdefault((name, n), []).append(out)
-                print(f"  {name:34s} N={n:5d}: "
-                      + (f"{out['steps_per_s']:>12,.0f} steps/s" if "error" not in out else out["error"]),
-                      file=sys.stderr)
+                print(
+                    f"  {name:34s} N={n:5d}: "
+                    + (f"{out['steps_per_s']:>12,.0f} steps/s" if "error" not in out else out["error"]),
+                    file=sys.stderr,
+                )
 
     def rate(name: str, n: int) -> str:
         runs = [r for r in cells.get((name, n), []) if "error" not in r]
@@ -127,15 +159,29 @@ def main(argv: list[str] | None = None) -> None:
 
     def ratios(a: str, b: str, n: int) -> str:
         pairs = zip(cells.get((a, n), []), cells.get((b, n), []))
-        return spread(x["steps_per_s"] / y["steps_per_s"] for x, y in pairs if "error" not in x and "error" not in y)
+        return spread(
+            x["steps_per_s"] / y["steps_per_s"] for x, y in pairs if "error" not in x and "error" not in y
+        )
 
     gym_b, gym_p = ENGINES[2][0], ENGINES[3][0]
     short = ["ours batched", "ours pybullet", "SB3 gym (batched)", "SB3 gym (pybullet)"]
     rates = markdown_table(
-        ["N", *(f"{s} steps/s" for s in short), "ours batched / SB3 gym (batched)",
-         "ours pybullet / SB3 gym (pybullet)"],
-        [[n, *(rate(e[0], n) for e in ENGINES), ratios("ours batched", gym_b, n), ratios("ours pybullet", gym_p, n)]
-         for n in args.sizes])
+        [
+            "N",
+            *(f"{s} steps/s" for s in short),
+            "ours batched / SB3 gym (batched)",
+            "ours pybullet / SB3 gym (pybullet)",
+        ],
+        [
+            [
+                n,
+                *(rate(e[0], n) for e in ENGINES),
+                ratios("ours batched", gym_b, n),
+                ratios("ours pybullet", gym_p, n),
+            ]
+            for n in args.sizes
+        ],
+    )
 
     def build(n: int) -> str:
         b = [r["build_s"] for r in cells.get((gym_b, n), []) if "build_s" in r]
@@ -143,21 +189,24 @@ def main(argv: list[str] | None = None) -> None:
 
     memory = markdown_table(
         ["N", *(f"{s} peak RSS MB" for s in short), "SB3 gym (batched): build s"],
-        [[n, *(rss(e[0], n) for e in ENGINES), build(n)] for n in args.sizes])
-    body = "\n".join([
-        "## 1. Env throughput: our VecEnv engines vs SB3's DummyVecEnv over our gym wrapper", "",
-        f"Command: `{command_line()}`  ", f"Machine: {machine_line()}.", "",
-        (f"Env-steps/s (median of {args.repeats} interleaved repeat(s), {args.seconds:g} s of stepping per cell "
-        "after building; a DummyVecEnv cell steps at least one vector step, so at N = 1024 it runs past that "
-        "cap), random actions, auto-reset on. Ratios: median (min–max) over the repeats, each within one "
-        f"repeat. Peak RSS: the largest over the repeats, one process per cell. gym × pybullet is capped at "
-        f"N ≤ {args.gym_pybullet_max}: each gym env owns a pybullet client (~33 MB), 1024 of them exceed "
-        "this machine's 24 GB."), "", rates, "", memory, "",
-        ("SB3 side: `make_vec_env(\"lyapnav/TurtleBot3Stage2-v0\", n_envs=N, vec_env_cls=DummyVecEnv, "
-        "env_kwargs={\"backend\": ...})`, i.e. gymnasium.make (+ its env checker) and SB3's Monitor per copy, "
-        "stepped one after another; its rate is flat in N because each copy costs one full engine step. "
-        "Ours: `envs.make(cfg, N, backend)`, one batched step for all N."),
-    ])
+        [[n, *(rss(e[0], n) for e in ENGINES), build(n)] for n in args.sizes],
+    )
+    body = "\n".join(
+        [
+            "## 1. Env throughput: our VecEnv engines vs SB3's DummyVecEnv over our gym wrapper",
+            "",
+            f"Command: `{command_line()}`  ",
+            f"Machine: {machine_line()}.",
+            "",
+            NOTE.format(repeats=args.repeats, seconds=args.seconds, cap=args.gym_pybullet_max),
+            "",
+            rates,
+            "",
+            memory,
+            "",
+            SIDES,
+        ]
+    )
     print(body)
     if not args.no_write:
         write_section("env", body, args.report)

@@ -1,4 +1,4 @@
-"""The paper reproduction against the paper's Gazebo setting: wall time vs simulated time at the 5 Hz control rate.
+"""The paper reproduction against the paper's Gazebo setting: wall time vs simulated time at 5 Hz control.
 
     python benchmarks/paper_speedup.py --repro [--workdir .] [--targets ...]   # time `dvc repro --force`
     python benchmarks/paper_speedup.py [--runs-dir artifacts/runs/paper]      # read finished train runs
@@ -69,15 +69,24 @@ def train_overrides(cmd: str) -> list[str] | None:
     words = shlex.split(cmd)
     if "pipeline.train" not in words:
         return None
-    rest = words[words.index("pipeline.train") + 1:]
+    rest = words[words.index("pipeline.train") + 1 :]
     # a multirun (-m a=1,2) has no single run dir; overrides are key=value words
-    return None if "-m" in rest or "--multirun" in rest else [w for w in rest if "=" in w and not w.startswith("-")]
+    return (
+        None
+        if "-m" in rest or "--multirun" in rest
+        else [w for w in rest if "=" in w and not w.startswith("-")]
+    )
 
 
 def dvc_env() -> dict[str, str]:
     """Stage commands call `python` and `dvc`: this interpreter's, one thread each, no analytics."""
     bin_dir = str(Path(sys.executable).parent)
-    return {**os.environ, **THREAD_ENV, "DVC_NO_ANALYTICS": "1", "PATH": f"{bin_dir}:{os.environ.get('PATH', '')}"}
+    return {
+        **os.environ,
+        **THREAD_ENV,
+        "DVC_NO_ANALYTICS": "1",
+        "PATH": f"{bin_dir}:{os.environ.get('PATH', '')}",
+    }
 
 
 def copy_work_tree(src: Path, dst: Path) -> Path:
@@ -86,8 +95,16 @@ def copy_work_tree(src: Path, dst: Path) -> Path:
     `dvc repro --force` rewrites stage outputs, dvc.lock and the MLflow store; in a copy it leaves the work
     tree that others are editing alone.
     """
-    files = subprocess.run(["git", "ls-files", "-z", "--cached", "--others", "--exclude-standard"], cwd=src,
-                           check=True, capture_output=True).stdout.decode().split("\0")
+    files = (
+        subprocess.run(
+            ["git", "ls-files", "-z", "--cached", "--others", "--exclude-standard"],
+            cwd=src,
+            check=True,
+            capture_output=True,
+        )
+        .stdout.decode()
+        .split("\0")
+    )
     for rel in filter(None, files):
         if (src / rel).is_file():
             (dst / rel).parent.mkdir(parents=True, exist_ok=True)
@@ -98,13 +115,17 @@ def copy_work_tree(src: Path, dst: Path) -> Path:
 
 
 def repro(workdir: Path, targets: list[str]) -> tuple[list[dict], float]:
-    """Run `dvc repro --force [targets]`, returning each stage's name, command and wall time, and the total."""
+    """Run `dvc repro --force [targets]`: each stage's name, command and wall time, and the total."""
     cmd = ["dvc", "repro", "--force", *targets]
     stages: list[dict] = []
     t0 = time.perf_counter()
     # stderr (progress bars, warnings) to a file outside the work tree, for the error message
-    with (tempfile.NamedTemporaryFile("w", prefix="dvc-repro-", suffix=".log", delete=False) as log,
-          subprocess.Popen(cmd, cwd=workdir, env=dvc_env(), stdout=subprocess.PIPE, stderr=log, text=True) as proc):
+    with (
+        tempfile.NamedTemporaryFile("w", prefix="dvc-repro-", suffix=".log", delete=False) as log,
+        subprocess.Popen(
+            cmd, cwd=workdir, env=dvc_env(), stdout=subprocess.PIPE, stderr=log, text=True
+        ) as proc,
+    ):
         for line in proc.stdout:
             now = time.perf_counter() - t0
             m = STAGE_LINE.match(line)
@@ -116,8 +137,10 @@ def repro(workdir: Path, targets: list[str]) -> tuple[list[dict], float]:
                 stages[-1]["cmd"] += line[2:].strip() + " "
     total = time.perf_counter() - t0
     if proc.returncode != 0:
-        raise SystemExit(f"error: `{shlex.join(cmd)}` exited with {proc.returncode} in {workdir} "
-                         f"(its stderr is in {log.name}).")
+        raise SystemExit(
+            f"error: `{shlex.join(cmd)}` exited with {proc.returncode} in {workdir} "
+            f"(its stderr is in {log.name})."
+        )
     if stages:
         stages[-1]["wall_s"] = total - stages[-1]["start_s"]
     return stages, total
@@ -125,8 +148,14 @@ def repro(workdir: Path, targets: list[str]) -> tuple[list[dict], float]:
 
 def pipeline_stages(workdir: Path) -> list[str]:
     """Every stage name of the default pipeline (matrix cells expanded), e.g. train@ppo-none-0."""
-    out = subprocess.run(["dvc", "stage", "list", "--name-only"], cwd=workdir, env=dvc_env(), check=True,
-                         capture_output=True, text=True).stdout
+    out = subprocess.run(
+        ["dvc", "stage", "list", "--name-only"],
+        cwd=workdir,
+        env=dvc_env(),
+        check=True,
+        capture_output=True,
+        text=True,
+    ).stdout
     return out.split()
 
 
@@ -137,22 +166,38 @@ def stage_kind(name: str) -> str:
 
 
 def train_runs(runs: list[str], episodes: int, out: Path) -> list[dict]:
-    """Train each algo:shaping with the train stage's command (experiment=paper, seed 0); time each process."""
+    """Train each algo:shaping by the train stage's command (experiment=paper, seed 0), timing each."""
     results = []
     for spec in runs:
         algo, _, shaping = spec.partition(":")
-        overrides = ["experiment=paper", f"algo={algo}", f"shaping={shaping or 'lyapunov'}", "seed=0",
-                     f"train.episodes={episodes}", "train.progress=false", f"artifacts_dir={out}",
-                     f"tracking.uri=sqlite:///{out}/mlflow.db"]
+        overrides = [
+            "experiment=paper",
+            f"algo={algo}",
+            f"shaping={shaping or 'lyapunov'}",
+            "seed=0",
+            f"train.episodes={episodes}",
+            "train.progress=false",
+            f"artifacts_dir={out}",
+            f"tracking.uri=sqlite:///{out}/mlflow.db",
+        ]
         cmd = [sys.executable, "-m", "pipeline.train", *overrides]
         t0 = time.perf_counter()
         subprocess.run(cmd, cwd=ROOT, env={**os.environ, **THREAD_ENV}, check=True, capture_output=True)
         wall = time.perf_counter() - t0
         cfg = compose(overrides, ROOT)
-        results.append({"run": f"{algo}-{shaping or 'lyapunov'}-s0", "process_s": wall,
-                        "dt": float(cfg.env.control_dt), **read_episodes(Path(cfg.train.run_dir) / "episodes.csv")})
-        print(f"  trained {spec}: {results[-1]['episodes']} episodes, {results[-1]['env_steps']:,} env steps, "
-              f"{wall:.0f} s", file=sys.stderr)
+        results.append(
+            {
+                "run": f"{algo}-{shaping or 'lyapunov'}-s0",
+                "process_s": wall,
+                "dt": float(cfg.env.control_dt),
+                **read_episodes(Path(cfg.train.run_dir) / "episodes.csv"),
+            }
+        )
+        print(
+            f"  trained {spec}: {results[-1]['episodes']} episodes, {results[-1]['env_steps']:,} env steps, "
+            f"{wall:.0f} s",
+            file=sys.stderr,
+        )
     return results
 
 
@@ -169,20 +214,55 @@ def runs_table(results: list[dict], source: str) -> str:
     for r in results:
         sim = r["env_steps"] * r["dt"]
         wall = r.get("process_s", r["wall_s"])
-        rows.append([r["run"], r["episodes"], f"{r['env_steps']:,}", f"{sim / 3600:.1f}", f"{r['wall_s']:.0f}",
-                     f"{r['process_s']:.0f}" if "process_s" in r else "–", speed(sim, wall), verdict(sim, wall)])
+        rows.append(
+            [
+                r["run"],
+                r["episodes"],
+                f"{r['env_steps']:,}",
+                f"{sim / 3600:.1f}",
+                f"{r['wall_s']:.0f}",
+                f"{r['process_s']:.0f}" if "process_s" in r else "–",
+                speed(sim, wall),
+                verdict(sim, wall),
+            ]
+        )
     sim_total = sum(r["env_steps"] * r["dt"] for r in results)
     wall_total = sum(r.get("process_s", r["wall_s"]) for r in results)
-    rows.append(["**all runs**", sum(r["episodes"] for r in results), f"{sum(r['env_steps'] for r in results):,}",
-                 f"{sim_total / 3600:.1f}", f"{sum(r['wall_s'] for r in results):.0f}",
-                 f"{wall_total:.0f}" if all("process_s" in r for r in results) else "–",
-                 speed(sim_total, wall_total), verdict(sim_total, wall_total)])
-    return "\n".join([
-        (f"Source: {source}. Simulated time = env steps × control_dt (0.2 s, the paper's 5 Hz). Speed-up = "
-        "simulated time / wall time (the whole process where it was timed, else the training loop from "
-        f"episodes.csv). Target ≥ {TARGET:g}×."), "",
-        markdown_table(["run", "episodes", "env steps", "simulated h", "training wall s (episodes.csv)",
-                        "process wall s", "speed-up", "target"], rows)])
+    rows.append(
+        [
+            "**all runs**",
+            sum(r["episodes"] for r in results),
+            f"{sum(r['env_steps'] for r in results):,}",
+            f"{sim_total / 3600:.1f}",
+            f"{sum(r['wall_s'] for r in results):.0f}",
+            f"{wall_total:.0f}" if all("process_s" in r for r in results) else "–",
+            speed(sim_total, wall_total),
+            verdict(sim_total, wall_total),
+        ]
+    )
+    return "\n".join(
+        [
+            (
+                f"Source: {source}. Simulated time = env steps × control_dt (0.2 s, the paper's 5 Hz). "
+                "Speed-up = simulated time / wall time (the whole process where it was timed, else the "
+                f"training loop from episodes.csv). Target ≥ {TARGET:g}×."
+            ),
+            "",
+            markdown_table(
+                [
+                    "run",
+                    "episodes",
+                    "env steps",
+                    "simulated h",
+                    "training wall s (episodes.csv)",
+                    "process wall s",
+                    "speed-up",
+                    "target",
+                ],
+                rows,
+            ),
+        ]
+    )
 
 
 def repro_table(stages: list[dict], total: float, workdir: Path, all_stages: list[str], where: str) -> str:
@@ -199,18 +279,39 @@ def repro_table(stages: list[dict], total: float, workdir: Path, all_stages: lis
                 sim = steps * float(cfg.env.control_dt)
                 sim_total += sim
                 sims[s["name"]] = sim
-        rows.append([s["name"], f"{s['wall_s']:.1f}", f"{steps:,}" if steps is not None else "–",
-                     f"{sim / 3600:.1f}" if sim is not None else "–", speed(sim, s["wall_s"]) if sim else "–"])
+        rows.append(
+            [
+                s["name"],
+                f"{s['wall_s']:.1f}",
+                f"{steps:,}" if steps is not None else "–",
+                f"{sim / 3600:.1f}" if sim is not None else "–",
+                speed(sim, s["wall_s"]) if sim else "–",
+            ]
+        )
     # DVC's own time before the first stage (reading dvc.yaml, checking the cache)
-    rows.append(["(dvc before the first stage)", f"{stages[0]['start_s'] if stages else total:.1f}", "", "", ""])
-    rows.append([f"**dvc repro --force {' '.join(s['name'] for s in stages) if len(stages) < len(all_stages) else ''}"
-                 .rstrip() + "**", f"{total:.1f}", "", f"{sim_total / 3600:.1f}", speed(sim_total, total)])
+    rows.append(
+        ["(dvc before the first stage)", f"{stages[0]['start_s'] if stages else total:.1f}", "", "", ""]
+    )
+    subset = " ".join(s["name"] for s in stages) if len(stages) < len(all_stages) else ""
+    rows.append(
+        [
+            f"**dvc repro --force {subset}".rstrip() + "**",
+            f"{total:.1f}",
+            "",
+            f"{sim_total / 3600:.1f}",
+            speed(sim_total, total),
+        ]
+    )
     text = [
-        f"`dvc repro --force` in {where}, stage by stage (a stage's wall time runs from its "
-        "\"Running stage\" line to the next; train stages' env steps from their episodes.csv). Simulated time = "
-        f"env steps × control_dt. Speed-up {speed(sim_total, total)} (target ≥ {TARGET:g}×: "
-        f"{verdict(sim_total, total)}).", "",
-        markdown_table(["stage", "wall s", "env steps", "simulated h", "speed-up"], rows)]
+        (
+            f"`dvc repro --force` in {where}, stage by stage (a stage's wall time runs from its "
+            '"Running stage" line to the next; train stages\' env steps from their episodes.csv). '
+            f"Simulated time = env steps × control_dt. Speed-up {speed(sim_total, total)} "
+            f"(target ≥ {TARGET:g}×: {verdict(sim_total, total)})."
+        ),
+        "",
+        markdown_table(["stage", "wall s", "env steps", "simulated h", "speed-up"], rows),
+    ]
     ran = {s["name"] for s in stages}
     missing = [n for n in all_stages if n not in ran]
     if missing:
@@ -227,25 +328,43 @@ def repro_table(stages: list[dict], total: float, workdir: Path, all_stages: lis
             k = stage_kind(n)
             wall_all += sum(walls.get(k, [0.0])) / len(walls.get(k, [1]))
             sim_all += sum(simk.get(k, [0.0])) / len(simk.get(k, [1]))
-        text += ["", f"The default `dvc repro` has {len(all_stages)} stages; {len(missing)} were not run here. Priced "
-                 f"at the mean of the measured stages of their kind, the whole pipeline would take ≈ "
-                 f"{wall_all / 60:.0f} min for {sim_all / 3600:.0f} h of simulated time: ≈ {speed(sim_all, wall_all)} "
-                 "(an estimate" + (f"; not priced: {', '.join(unpriced)}" if unpriced else "") + "). "
-                 "`python benchmarks/paper_speedup.py --repro` with no --targets measures it."]
+        head = f"The default `dvc repro` has {len(all_stages)} stages; {len(missing)} were not run here."
+        if [k for k in unpriced if k != "report"]:
+            text += ["", f"{head} Not estimated: no stage of kind {', '.join(unpriced)} was measured."]
+        else:
+            text += [
+                "",
+                f"{head} Priced at the mean of the measured stages of their kind (same stage, same "
+                f"algo), the whole pipeline would take ≈ {wall_all / 60:.0f} min for {sim_all / 3600:.0f} h "
+                f"of simulated time: ≈ {speed(sim_all, wall_all)} (an estimate"
+                + ("; the report stage not priced" if unpriced else "")
+                + "). `python benchmarks/paper_speedup.py --repro` with no --targets measures it.",
+            ]
     return "\n".join(text)
 
 
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--repro", action="store_true", help="time `dvc repro --force` stage by stage (needs dvc.yaml)")
+    ap.add_argument(
+        "--repro", action="store_true", help="time `dvc repro --force` stage by stage (needs dvc.yaml)"
+    )
     ap.add_argument("--workdir", type=Path, default=ROOT, help="the project whose pipeline to run")
-    ap.add_argument("--in-place", action="store_true",
-                    help="run dvc repro in --workdir itself (default: in a temporary copy of its work tree)")
-    ap.add_argument("--targets", nargs="*", default=[],
-                    help="dvc repro targets, e.g. evaluate@ppo-lyapunov-0 (default: the whole pipeline)")
+    ap.add_argument(
+        "--in-place",
+        action="store_true",
+        help="run dvc repro in --workdir itself (default: in a temporary copy of its work tree)",
+    )
+    ap.add_argument(
+        "--targets",
+        nargs="*",
+        default=[],
+        help="dvc repro targets, e.g. evaluate@ppo-lyapunov-0 (default: the whole pipeline)",
+    )
     ap.add_argument("--runs-dir", type=Path, default=ROOT / "artifacts" / "runs" / "paper")
     ap.add_argument("--train", action="store_true", help="train the runs first (into a temporary folder)")
-    ap.add_argument("--runs", nargs="+", default=["ppo:lyapunov", "ddpg:lyapunov"], help="algo:shaping to train")
+    ap.add_argument(
+        "--runs", nargs="+", default=["ppo:lyapunov", "ddpg:lyapunov"], help="algo:shaping to train"
+    )
     ap.add_argument("--episodes", type=int, default=1000, help="episodes per trained run (paper: 1000)")
     ap.add_argument("--quick", action="store_true", help="--train with 100 episodes per run")
     ap.add_argument("--no-write", action="store_true", help="print only; leave the report alone")
@@ -254,13 +373,20 @@ def main(argv: list[str] | None = None) -> None:
     if a.quick:
         a.episodes = min(a.episodes, 100)
 
-    head = ["## 3. The paper reproduction vs the paper's Gazebo setting (simulated real time at 5 Hz)", "",
-            f"Command: `{command_line()}`  ", f"Machine: {machine_line()}.", ""]
+    head = [
+        "## 3. The paper reproduction vs the paper's Gazebo setting (simulated real time at 5 Hz)",
+        "",
+        f"Command: `{command_line()}`  ",
+        f"Machine: {machine_line()}.",
+        "",
+    ]
     if a.repro:
         workdir = a.workdir.resolve()
         if not (workdir / "dvc.yaml").exists():
-            raise SystemExit(f"error: --workdir is {workdir}, which has no dvc.yaml; allowed: a folder with the "
-                             "pipeline's dvc.yaml (or leave out --repro to read finished train runs).")
+            raise SystemExit(
+                f"error: --workdir is {workdir}, which has no dvc.yaml; allowed: a folder with the "
+                "pipeline's dvc.yaml (or leave out --repro to read finished train runs)."
+            )
         with tempfile.TemporaryDirectory(prefix="bench-repro-") as tmp:
             where = workdir if a.in_place else copy_work_tree(workdir, Path(tmp))
             all_stages = pipeline_stages(where)
@@ -270,13 +396,18 @@ def main(argv: list[str] | None = None) -> None:
     elif a.train:
         with tempfile.TemporaryDirectory(prefix="bench-paper-") as tmp:
             results = train_runs(a.runs, a.episodes, Path(tmp))
-        body = runs_table(results, f"fresh `python -m pipeline.train experiment=paper train.episodes={a.episodes} "
-                                   "algo=... shaping=... seed=0` processes, timed whole (start-up and export included)")
+        body = runs_table(
+            results,
+            f"fresh `python -m pipeline.train experiment=paper train.episodes={a.episodes} "
+            "algo=... shaping=... seed=0` processes, timed whole (start-up and export included)",
+        )
     else:
         files = sorted(a.runs_dir.glob("*/episodes.csv"))
         if not files:
-            raise SystemExit(f"error: --runs-dir is {a.runs_dir}, which holds no */episodes.csv; allowed: a folder "
-                             "of finished train runs (or pass --train to train them, --repro to run dvc).")
+            raise SystemExit(
+                f"error: --runs-dir is {a.runs_dir}, which holds no */episodes.csv; allowed: a folder "
+                "of finished train runs (or pass --train to train them, --repro to run dvc)."
+            )
         results = []
         for f in files:
             cfg_file = f.parent / "config.yaml"
@@ -287,10 +418,14 @@ def main(argv: list[str] | None = None) -> None:
                 dt = float(OmegaConf.load(cfg_file).env.control_dt)
             results.append({"run": f.parent.name, "dt": dt, **read_episodes(f)})
         when = time.strftime("%Y-%m-%d %H:%M", time.localtime(max(f.stat().st_mtime for f in files)))
-        body = runs_table(results, f"{len(files)} finished runs' episodes.csv in {a.runs_dir} (newest {when})")
+        body = runs_table(
+            results, f"{len(files)} finished runs' episodes.csv in {a.runs_dir} (newest {when})"
+        )
     if not (ROOT / "dvc.yaml").exists() and not a.repro:
-        body += ("\n\nThere is no dvc.yaml yet: once it exists, `python benchmarks/paper_speedup.py --repro` times "
-                 "the default `dvc repro --force` stage by stage.")
+        body += (
+            "\n\nThere is no dvc.yaml yet: once it exists, `python benchmarks/paper_speedup.py --repro` "
+            "times the default `dvc repro --force` stage by stage."
+        )
     text = "\n".join([*head, body])
     print(text)
     if not a.no_write:

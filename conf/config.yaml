@@ -32,7 +32,7 @@ train:
 
 evaluate:
   run_dir: null            # a train run dir; default: train.run_dir of this config
-  out_dir: null            # default: the run dir
+  out_dir: null            # default: <artifacts_dir>/eval/<experiment_name>/<run name>, beside the run (its dir is the train stage's DVC output)
   episodes: 200            # single-goal episodes, all at once (one per env)
   seed_offset: 100000      # episodes use seed_offset + seed: never a training seed
   backend: pybullet        # the reference engine, whichever engine trained the policy

@@ -54,9 +54,16 @@ def compose(overrides: list[str]) -> dict[str, Any]:
     """conf/ composed with `overrides` and resolved, as a plain dict (what params.yaml must hold)."""
     from hydra import compose as hydra_compose
     from hydra import initialize_config_dir
+    from hydra.errors import HydraException
 
-    with initialize_config_dir(str(CONF_DIR), version_base=None):
-        cfg = hydra_compose(config_name=CONFIG_NAME, overrides=overrides)
+    try:
+        with initialize_config_dir(str(CONF_DIR), version_base=None):
+            cfg = hydra_compose(config_name=CONFIG_NAME, overrides=overrides)
+    except HydraException as err:
+        first = str(err).strip().splitlines()[0]
+        raise ConfigError(
+            f"overrides = {overrides!r} are invalid: conf/ cannot be composed with them ({first})."
+        ) from None
     return OmegaConf.to_container(cfg, resolve=True)  # type: ignore[return-value]
 
 
@@ -78,7 +85,7 @@ def choices(params: dict[str, Any]) -> list[str]:
 
 
 def validate_matrix(matrix: DictConfig | dict[str, Any], key: str = "report.matrix") -> dict[str, list]:
-    """Check the variants the pipeline runs: each algo and shaping names a config, seeds are distinct ints >= 0."""
+    """Check the pipeline's variants: each algo and shaping names a config, seeds are distinct ints >= 0."""
     m = OmegaConf.to_container(matrix, resolve=True) if isinstance(matrix, DictConfig) else dict(matrix)
     require(
         set(m) == {"algo", "shaping", "seed"},
@@ -119,7 +126,7 @@ def _first_difference(got: Any, want: Any, key: str = "") -> tuple[str, Any, Any
 
 
 def check(path: Path = PARAMS) -> dict[str, Any]:
-    """Raise ConfigError unless `path` is the composition of conf/ for the choices it names, with a valid matrix."""
+    """Raise ConfigError unless `path` is conf/ composed for the choices it names, with a valid matrix."""
     require(
         path.exists(),
         "params.yaml",
@@ -132,8 +139,9 @@ def check(path: Path = PARAMS) -> dict[str, Any]:
     if diff:
         key, got, want = diff
         raise ConfigError(
-            f"params.yaml key {key} = {got!r} is invalid: conf/ composed with {' '.join(overrides)} gives {want!r}; "
-            "conf/ is the single source of truth, so change conf/ (or add a preset and pass -S experiment=<name>) "
+            f"params.yaml key {key} = {got!r} is invalid: conf/ composed with {' '.join(overrides)} gives "
+            f"{want!r}; conf/ is the single source of truth, so change conf/ (or add a preset and pass "
+            "-S experiment=<name>) "
             "and recompose with dvc exp run or python -m pipeline.params."
         )
     matrix = validate_matrix(params["report"]["matrix"])
@@ -154,8 +162,9 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         group = override.split("=", 1)[0].lstrip("+~")
         if group in CHOICES:
             choose(options(group), group, override.split("=", 1)[-1])
+    # compose and check in memory first: a bad override or matrix leaves params.yaml as it was
+    validate_matrix(compose(list(cfg.overrides))["report"]["matrix"])
     write(path, list(cfg.overrides))
-    validate_matrix(yaml.safe_load(path.read_text())["report"]["matrix"])
     return {"params": str(path), "overrides": list(cfg.overrides)}
 
 

@@ -75,10 +75,10 @@ VALUE_FORMATS = {
     "average training return": "{:.1f}",
 }
 DIFF_FORMATS = {
-    "success rate": "{:+.1%}",
-    "collision rate": "{:+.1%}",
-    "SPL": "{:+.3f}",
-    "average training return": "{:+.1f}",
+    "success rate": lambda x: f"{100 * x:+.1f} pp",
+    "collision rate": lambda x: f"{100 * x:+.1f} pp",
+    "SPL": "{:+.3f}".format,
+    "average training return": "{:+.1f}".format,
 }
 # the sign of a difference's interval -> what the report may say
 VERDICTS = {
@@ -152,7 +152,8 @@ def validate(cfg: DictConfig, runs: list[Cell]) -> None:
         not missing,
         "report.matrix",
         to_dict(r.matrix),
-        f"{len(missing)} of its runs are not trained or evaluated yet (first: {missing[0] if missing else ''}); "
+        f"{len(missing)} of its runs are not trained or evaluated yet "
+        f"(first: {missing[0] if missing else ''}); "
         "run them (dvc repro) or narrow the matrix",
     )
     check_uri(cfg.tracking.uri)
@@ -174,7 +175,7 @@ def smooth(x: np.ndarray, window: int) -> np.ndarray:
 
 
 def seed_band(curves: np.ndarray, confidence: float) -> tuple[np.ndarray, np.ndarray | None]:
-    """Mean over seeds (rows) and the t-interval half-width t_{(1+c)/2, n-1} * s / sqrt(n); None for one seed."""
+    """Mean over seeds (rows) and the t half-width t_{(1+c)/2, n-1} * s / sqrt(n); None for one seed."""
     n = curves.shape[0]
     mean = curves.mean(axis=0)
     if n < 2:
@@ -201,7 +202,7 @@ def bootstrap_ci(
 def bootstrap_diff_ci(
     a: np.ndarray, b: np.ndarray, confidence: float, resamples: int, rng: np.random.Generator
 ) -> tuple[float, float] | None:
-    """Percentile bootstrap interval of mean(a) - mean(b), seeds resampled within each group; None below 2 each."""
+    """Bootstrap interval of mean(a) - mean(b), seeds resampled within each group; None below 2."""
     if len(a) < 2 or len(b) < 2:
         return None
     da = a[rng.integers(0, len(a), (resamples, len(a)))].mean(axis=1)
@@ -235,7 +236,7 @@ def summarise(cfg: DictConfig, runs: list[Cell]) -> dict[str, Any]:
         v.update(
             seeds=[c.seed for c in v["cells"]], episodes=episodes, per_seed=per_seed, mean=mean, half=half
         )
-        # Table 2: min / max / avg of the seed-mean smoothed curve; avg's interval over the seeds' own averages
+        # Table 2: min / max / avg of the seed-mean smoothed curve; avg's interval over each seed's average
         v["table2"] = {
             "min": float(mean.min()),
             "max": float(mean.max()),
@@ -295,7 +296,7 @@ def _fmt_ci(ci: tuple[float, float] | None, fmt) -> str:
 
 def effect_sentence(e: dict[str, Any], confidence: float) -> str:
     """One sentence per comparison, no stronger than its interval."""
-    fmt = DIFF_FORMATS[e["measure"]].format
+    fmt = DIFF_FORMATS[e["measure"]]
     who = f"{ALGO_LABELS.get(e['algo'], e['algo'])}, {e['shaping']} vs none"
     if e["ci"] is None:
         return (
@@ -338,6 +339,10 @@ def overall_sentence(effects: list[dict[str, Any]]) -> str:
     )
 
 
+def _seeds(n: int) -> str:
+    return f"{n} seed" if n == 1 else f"{n} seeds"
+
+
 def _style(algo: str, shaping: str) -> dict[str, Any]:
     return {"color": ALGO_COLOURS.get(algo, "tab:gray"), "ls": SHAPING_STYLES.get(shaping, "-")}
 
@@ -364,7 +369,7 @@ def draw_variant(
     style = _style(v["algo"], v["shaping"])
     for i, (seed, curve) in enumerate(zip(v["seeds"], v["per_seed"])):
         ax.plot(x, curve, color=style["color"], lw=0.7, alpha=0.35, label="one seed" if i == 0 else None)
-    ax.plot(x, v["mean"], color=style["color"], lw=2.0, label=f"mean of {len(v['seeds'])} seeds")
+    ax.plot(x, v["mean"], color=style["color"], lw=2.0, label=f"mean of {_seeds(len(v['seeds']))}")
     if v["half"] is not None:
         ax.fill_between(
             x,
@@ -390,12 +395,16 @@ def draw_all(
         x = np.arange(v["episodes"])
         style = _style(v["algo"], v["shaping"])
         ax.plot(
-            x, v["mean"], lw=1.8, **style, label=f"{label(v['algo'], v['shaping'])} ({len(v['seeds'])} seeds)"
+            x,
+            v["mean"],
+            lw=1.8,
+            **style,
+            label=f"{label(v['algo'], v['shaping'])} ({_seeds(len(v['seeds']))})",
         )
         if v["half"] is not None:
             ax.fill_between(x, v["mean"] - v["half"], v["mean"] + v["half"], color=style["color"], alpha=0.1)
     ax.set_ylim(*ylim)
-    ax.set_title(f"All variants: mean over seeds, {int(100 * confidence)}% CI bands")
+    ax.set_title(f"All variants: mean over seeds, {int(100 * confidence)}% CI bands (2 seeds or more)")
     _axes_labels(ax, window)
     ax.legend(loc="lower right", fontsize=8)
     _save(fig, path)
@@ -568,7 +577,8 @@ def write_report(cfg: DictConfig, summary: dict[str, Any], out: Path) -> dict[st
     md += [
         "## Reward curves (the paper's Figs. 4-5)",
         "",
-        f"Episode return, smoothed by a trailing moving average of {window} episodes per seed, then averaged over "
+        f"Episode return, smoothed by a trailing moving average of {window} episodes per seed, then averaged "
+        "over "
         f"seeds; the band is the {int(100 * conf)}% t-interval of that mean over seeds (none with one seed).",
         "",
     ]
@@ -583,10 +593,11 @@ def write_report(cfg: DictConfig, summary: dict[str, Any], out: Path) -> dict[st
         "## Table 2: min / max / avg reward",
         "",
         f"How computed: each seed's episode returns are smoothed by the trailing moving average of {window} "
-        "episodes; the curves are averaged over seeds; min, max and avg are the minimum, maximum and mean of that "
-        f"averaged curve over all episodes. The avg interval is a {int(100 * conf)}% percentile bootstrap over "
-        "seeds of each seed's own average. The paper's numbers are ROBOTIS's reward in Gazebo, a different scale "
-        f"from `{cfg.env.reward.name}` here: compare the ordering of the variants, not the values.",
+        "episodes; the curves are averaged over seeds; min, max and avg are the minimum, maximum and mean of "
+        f"that averaged curve over all episodes. The avg interval is a {int(100 * conf)}% percentile "
+        "bootstrap over seeds of each seed's own average. The paper's numbers are ROBOTIS's reward in "
+        f"Gazebo, a different scale from `{cfg.env.reward.name}` here: compare the ordering of the variants, "
+        "not the values.",
         "",
         _md_table(
             ["variant", "seeds", "min", "max", "avg", "avg 95% CI", "paper min", "paper max", "paper avg"],
@@ -598,7 +609,8 @@ def write_report(cfg: DictConfig, summary: dict[str, Any], out: Path) -> dict[st
         "## Evaluation",
         "",
         f"Mean over seeds with its {int(100 * conf)}% percentile bootstrap interval over seeds "
-        f"({int(r.bootstrap.resamples)} resamples). SPL: success weighted by (straight-line distance to the goal "
+        f"({int(r.bootstrap.resamples)} resamples). SPL: success weighted by (straight-line distance to the "
+        "goal "
         "circle) / max(path length, that distance).",
         "",
         _md_table(["variant", "seeds", *[m for m, _ in MEASURES.values()]], ev_rows),

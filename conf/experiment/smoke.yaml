@@ -11,3 +11,5 @@ train:
 algo:
   num_steps_per_env: 33
   num_warmup_steps: 64   # DDPG: start updating within the smoke budget
+evaluate:
+  episodes: 16

@@ -1,4 +1,4 @@
-"""The benchmark scripts run end to end on tiny budgets and write their report sections (no timing asserted)."""
+"""The benchmark scripts run end to end on tiny budgets and write their report sections (no timings)."""
 
 from __future__ import annotations
 
@@ -16,15 +16,17 @@ sys.path.insert(0, str(ROOT))  # benchmarks/ is not an installed package
 
 from benchmarks import common, env_vs_gym, paper_speedup, train_vs_sb3
 
-needs_sb3 = pytest.mark.skipif(importlib.util.find_spec("stable_baselines3") is None,
-                               reason="stable-baselines3 (the bench extra) is not installed")
+needs_sb3 = pytest.mark.skipif(
+    importlib.util.find_spec("stable_baselines3") is None,
+    reason="stable-baselines3 (the bench extra) is not installed",
+)
 
 
 def section(report: Path, name: str) -> str:
     text = report.read_text()
     begin, end = f"<!-- begin {name} -->", f"<!-- end {name} -->"
     assert begin in text and end in text, f"section {name} missing from {report}"
-    return text[text.index(begin):text.index(end)]
+    return text[text.index(begin) : text.index(end)]
 
 
 def table_rows(text: str, first_header: str) -> list[list[str]]:
@@ -32,7 +34,7 @@ def table_rows(text: str, first_header: str) -> list[list[str]]:
     lines = text.splitlines()
     start = next(i for i, ln in enumerate(lines) if ln.startswith(f"| {first_header} |"))
     rows = []
-    for ln in lines[start + 2:]:
+    for ln in lines[start + 2 :]:
         if not ln.startswith("|"):
             break
         rows.append([c.strip() for c in ln.strip("|").split("|")])
@@ -52,8 +54,20 @@ def test_write_section_replaces_only_its_own(tmp_path):
 def test_env_throughput_worker_subprocess(tmp_path):
     # the real path: one cell in its own process, its JSON line read back
     report = tmp_path / "b.md"
-    cmd = [sys.executable, str(ROOT / "benchmarks" / "env_vs_gym.py"), "--sizes", "2", "--seconds", "0.05",
-           "--repeats", "1", "--engines", "ours batched", "--report", str(report)]
+    cmd = [
+        sys.executable,
+        str(ROOT / "benchmarks" / "env_vs_gym.py"),
+        "--sizes",
+        "2",
+        "--seconds",
+        "0.05",
+        "--repeats",
+        "1",
+        "--engines",
+        "ours batched",
+        "--report",
+        str(report),
+    ]
     subprocess.run(cmd, cwd=ROOT, check=True, capture_output=True, timeout=120)
     rows = table_rows(section(report, "env"), "N")
     assert rows[0][0] == "2" and float(rows[0][1].replace(",", "")) > 0
@@ -63,8 +77,9 @@ def test_env_throughput_worker_subprocess(tmp_path):
 @needs_sb3
 def test_env_vs_gym_all_engines(tmp_path):
     report = tmp_path / "b.md"
-    env_vs_gym.main(["--sizes", "1", "2", "--seconds", "0.02", "--repeats", "1", "--inprocess", "--report",
-                     str(report)])
+    env_vs_gym.main(
+        ["--sizes", "1", "2", "--seconds", "0.02", "--repeats", "1", "--inprocess", "--report", str(report)]
+    )
     text = section(report, "env")
     assert "Command: `python" in text
     rates = table_rows(text, "N")
@@ -77,22 +92,50 @@ def test_env_vs_gym_all_engines(tmp_path):
 @needs_sb3
 def test_train_vs_sb3_tiny(tmp_path):
     report, raw = tmp_path / "b.md", tmp_path / "raw.json"
-    train_vs_sb3.main([
-        "--override", "experiment=smoke", "--num-envs", "2", "--repeats", "1", "--solve-repeats", "1",
-        "--ppo-steps", "128", "--ddpg-steps", "128", "--ppo-cap", "2", "--ddpg-cap", "2", "--eval-every", "4",
-        "--eval-episodes", "4", "--inprocess", "--report", str(report), "--json", str(raw)])
+    train_vs_sb3.main(
+        [
+            "--override",
+            "experiment=smoke",
+            "--num-envs",
+            "2",
+            "--repeats",
+            "1",
+            "--solve-repeats",
+            "1",
+            "1",
+            "--ppo-steps",
+            "128",
+            "--ddpg-steps",
+            "128",
+            "--ppo-cap",
+            "2",
+            "--ddpg-cap",
+            "2",
+            "--eval-every",
+            "64",
+            "--eval-episodes",
+            "4",
+            "--inprocess",
+            "--report",
+            str(report),
+            "--json",
+            str(raw),
+        ]
+    )
     text = section(report, "train")
     for heading in ("### Throughput", "### Time to 80%", "Where the time goes"):
         assert heading in text
     hp = table_rows(text, "algo")
     assert {r[0] for r in hp} == {"PPO", "DDPG", "both"}
-    throughput = table_rows(text[text.index("### Throughput"):], "algo")
+    throughput = table_rows(text[text.index("### Throughput") :], "algo")
     assert [r[0] for r in throughput] == ["PPO", "DDPG"]
-    assert all(r[5] in ("met", "missed") for r in throughput), throughput
+    assert all(r[6] in ("met", "missed") for r in throughput), throughput
     profile = table_rows(text, "run")
     assert [r[0] for r in profile] == ["PPO ours", "PPO SB3", "DDPG ours", "DDPG SB3"]
-    solve = table_rows(text[text.index("### Time to"):], "algo")
-    assert len(solve) == 2 and all(("s (" in c) or c.startswith("not reached in") for r in solve for c in r[2:4])
+    solve = table_rows(text[text.index("### Time to") :], "algo")
+    assert len(solve) == 2 and all(
+        ("s (" in c) or c.startswith("not reached in") for r in solve for c in r[2:4]
+    )
 
 
 def test_paper_speedup_from_runs_hand_computed(tmp_path):
@@ -116,7 +159,8 @@ def test_paper_speedup_times_dvc_stages(tmp_path):
     # a two-stage toy pipeline: stage names and walls from DVC's "Running stage" lines
     (tmp_path / "dvc.yaml").write_text(
         "stages:\n  a:\n    cmd: sleep 0.3 && echo a > a.txt\n    outs: [a.txt]\n"
-        "  b:\n    cmd: cat a.txt > b.txt\n    deps: [a.txt]\n    outs: [b.txt]\n")
+        "  b:\n    cmd: cat a.txt > b.txt\n    deps: [a.txt]\n    outs: [b.txt]\n"
+    )
     dvc = str(Path(sys.executable).with_name("dvc"))
     subprocess.run([dvc, "init", "--no-scm", "-q"], cwd=tmp_path, check=True, timeout=60)
     stages, total = paper_speedup.repro(tmp_path, [])

@@ -20,8 +20,8 @@ from pipeline import tune
 
 ROOT = Path(__file__).resolve().parents[2]
 STUDY = "eta-ppo-lyapunov-smoke"
-# a trial trains 12 smoke episodes, is evaluated on 8 batched episodes at episodes 4 and 8 and at the end
-SMOKE = ("experiment=smoke", "train.progress=false", "tune.budget.episodes=12", "tune.budget.report_every=4",
+# a trial trains 8 smoke episodes, evaluated on 8 batched episodes at episode 4 and at the end
+SMOKE = ("experiment=smoke", "train.progress=false", "tune.budget.episodes=8", "tune.budget.report_every=4",
          "tune.eval.episodes=8")
 
 
@@ -69,11 +69,11 @@ def done(study: optuna.Study) -> list[optuna.trial.FrozenTrial]:
 
 @pytest.fixture(scope="module")
 def study3(tmp_path_factory):
-    """One 3-trial study (shared by the tests that read it, then resumed by test_rerun_continues_the_study)."""
+    """One 3-trial study, run in this process (shared by the tests that read it, then resumed)."""
     tmp = tmp_path_factory.mktemp("study3")
-    proc = run_tune(tmp, "tune.n_trials=3")
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    return tmp, json.loads(proc.stdout.strip().splitlines()[-1])
+    with pytest.MonkeyPatch.context() as mp:
+        mp.chdir(tmp)  # MLflow's default artifact root is ./mlruns
+        return tmp, tune.run(config(tmp, "tune.n_trials=3"))
 
 
 def test_three_trial_study_writes_reports_and_nested_mlflow_runs(study3):
@@ -110,16 +110,16 @@ def test_three_trial_study_writes_reports_and_nested_mlflow_runs(study3):
         assert float(child.data.params["shaping.eta"]) == pytest.approx(t.params["eta"])
         assert child.data.metrics["tune/objective"] == pytest.approx(t.value)
         steps = [m.step for m in client.get_metric_history(child.info.run_id, "tune/objective")]
-        assert sorted(steps) == [4, 8, 12]
+        assert sorted(steps) == [4, 8]
         assert child.data.params["train.run_dir"] == t.user_attrs["run_dir"]
 
 
-def test_rerun_continues_the_study(study3):
+def test_rerun_continues_the_study(study3, monkeypatch):
     tmp, _ = study3
+    monkeypatch.chdir(tmp)
     before = {t.number: (t.params, t.value) for t in done(load(tmp))}
-    proc = run_tune(tmp, "tune.n_trials=4")
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    assert json.loads(proc.stdout.strip().splitlines()[-1])["trained_here"] == 1
+    assert tune.run(config(tmp, "tune.n_trials=4"))["trained_here"] == 1
+    assert tune.run(config(tmp, "tune.n_trials=4"))["trained_here"] == 0  # complete: nothing more to run
     study = load(tmp)
     assert len(optuna.get_all_study_names(f"sqlite:///{tmp / 'optuna.db'}")) == 1
     after = {t.number: (t.params, t.value) for t in done(study)}

@@ -1,0 +1,165 @@
+"""The DVC pipeline end to end on a tiny preset, in a fresh git repo copied from this one.
+
+`smoke_pipeline` (session-scoped; test_evaluate and test_mlflow_ui reuse it) copies the repository's files
+into tmp, adds the preset `tiny` (the smoke preset, DDPG only, shapings none and lyapunov, one seed, 8
+evaluation episodes) and runs `dvc exp run -S experiment=tiny`: every stage, with DVC's Hydra composition.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+from dvc.utils.hydra import compose_and_dump
+
+ROOT = Path(__file__).resolve().parents[2]
+TINY_MATRIX = {"algo": ["ddpg"], "shaping": ["none", "lyapunov"], "seed": [0]}
+CELLS = [f"ddpg-{s}-s0" for s in TINY_MATRIX["shaping"]]
+
+
+def sh(repo: Path, *cmd: str, timeout: int = 300) -> subprocess.CompletedProcess:
+    """Run a command in `repo` with this interpreter's folder first on PATH (stages call `python`)."""
+    env = {
+        **os.environ,
+        "DVC_NO_ANALYTICS": "1",
+        "PYTHONPATH": str(repo),
+        "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}",
+        "GIT_AUTHOR_NAME": "test",
+        "GIT_AUTHOR_EMAIL": "test@example.com",
+        "GIT_COMMITTER_NAME": "test",
+        "GIT_COMMITTER_EMAIL": "test@example.com",
+    }
+    return subprocess.run(list(cmd), cwd=repo, env=env, capture_output=True, text=True, timeout=timeout)
+
+
+def dvc(repo: Path, *args: str, timeout: int = 300) -> subprocess.CompletedProcess:
+    return sh(repo, sys.executable, "-m", "dvc", *args, timeout=timeout)
+
+
+def copy_repo(dest: Path) -> Path:
+    """This repository's tracked and unignored files, as a fresh git repo with one commit (a clone)."""
+    listed = subprocess.run(
+        ["git", "ls-files", "--cached", "--others", "--exclude-standard", "-z"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout.split("\0")
+    for rel in filter(None, listed):
+        if (ROOT / rel).is_file():
+            (dest / rel).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(ROOT / rel, dest / rel)
+    # the tiny preset: the smoke preset renamed, with a short evaluation and a two-cell matrix
+    smoke = yaml.safe_load((dest / "conf/experiment/smoke.yaml").read_text())
+    tiny = {**smoke, "experiment_name": "tiny", "evaluate": {"episodes": 8, "trajectories": 4}}
+    (dest / "conf/experiment/tiny.yaml").write_text("# @package _global_\n" + yaml.safe_dump(tiny))
+    (dest / "conf/report/matrix/tiny.yaml").write_text(yaml.safe_dump(TINY_MATRIX))
+    for cmd in (["git", "init", "-q"], ["git", "add", "-A"], ["git", "commit", "-qm", "clone"]):
+        assert sh(dest, *cmd).returncode == 0
+    return dest
+
+
+def ran(proc: subprocess.CompletedProcess) -> list[str]:
+    """The stages a dvc repro / exp run executed."""
+    return [line.split("'")[1] for line in proc.stdout.splitlines() if line.startswith("Running stage")]
+
+
+_RAN: dict[str, Path] = {}
+
+
+def run_pipeline(tmp_path_factory) -> Path:
+    """Once per test session: a repo copy in which `dvc exp run -S experiment=tiny` ran the whole pipeline."""
+    # memoised here, not by the fixture: each module importing the fixture gets its own fixture cache
+    if "repo" not in _RAN:
+        repo = copy_repo(tmp_path_factory.mktemp("repo"))
+        proc = dvc(repo, "exp", "run", "-S", "experiment=tiny", timeout=600)
+        assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+        stages = ran(proc)
+        assert stages[:2] == ["params", "build_world"] and stages[-1] == "report", stages
+        cells = [f"{s}@ddpg-{v}-0" for s in ("train", "evaluate") for v in TINY_MATRIX["shaping"]]
+        assert sorted(stages) == sorted(["params", "build_world", "report", *cells])
+        _RAN["repo"] = repo
+    return _RAN["repo"]
+
+
+@pytest.fixture(scope="session")
+def smoke_pipeline(tmp_path_factory) -> Path:
+    """The repo copy the pipeline ran in (shared by test_evaluate and test_mlflow_ui)."""
+    return run_pipeline(tmp_path_factory)
+
+
+def test_exp_run_composes_params_and_writes_every_output(smoke_pipeline):
+    repo = smoke_pipeline
+    params = yaml.safe_load((repo / "params.yaml").read_text())
+    assert params["experiment_name"] == "tiny" and params["report"]["matrix"] == TINY_MATRIX
+    for cell in CELLS:
+        assert (repo / "artifacts/runs/tiny" / cell / "policy.pt").is_file()
+        assert (repo / "artifacts/eval/tiny" / cell / "eval.json").is_file()
+    metrics = json.loads((repo / "reports/metrics.json").read_text())
+    assert sorted(metrics) == ["ddpg-lyapunov", "ddpg-none"]
+    assert "![all variants](results/reward_all.png)" in (repo / "reports/report.md").read_text()
+    # DVC sees the metrics and the plot series
+    shown = dvc(repo, "metrics", "show", "--json")
+    assert shown.returncode == 0 and "ddpg-none" in shown.stdout
+    # mlflow.db and the artifact store are shared state, never DVC outputs
+    lock = (repo / "dvc.lock").read_text()
+    assert "mlflow.db" not in lock and "mlruns" not in lock
+
+
+def test_second_repro_is_a_no_op(smoke_pipeline):
+    proc = dvc(smoke_pipeline, "repro")
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert ran(proc) == [] and "Data and pipelines are up to date" in proc.stdout
+
+
+def test_changing_eta_touches_only_what_depends_on_it(smoke_pipeline, tmp_path):
+    repo = tmp_path / "eta"
+    shutil.copytree(smoke_pipeline, repo, symlinks=True)
+    shaping = repo / "conf/shaping/lyapunov.yaml"
+    shaping.write_text(shaping.read_text().replace("eta: 0.4", "eta: 0.3"))
+    # a plain repro before recomposing: the params stage refuses the stale params.yaml in one sentence
+    stale = dvc(repo, "repro", "params")
+    assert stale.returncode != 0
+    assert "params.yaml key shaping.eta = 0.4 is invalid" in stale.stdout + stale.stderr
+    # recomposed as dvc exp run does, the check passes and writes the same token: only eta's dependants change
+    compose_and_dump(repo / "params.yaml", str(repo / "conf"), None, "config", str(repo), ["experiment=tiny"])
+    assert dvc(repo, "repro", "params").returncode == 0
+    changed = set(json.loads(dvc(repo, "status", "--json").stdout))
+    assert changed == {"train@ddpg-lyapunov-0"}, changed
+
+
+def test_matrix_value_naming_no_config_is_one_sentence(smoke_pipeline, tmp_path):
+    before = (smoke_pipeline / "params.yaml").read_text()
+    proc = sh(
+        smoke_pipeline,
+        sys.executable,
+        "-m",
+        "pipeline.params",
+        "experiment=tiny",
+        "report.matrix.shaping=[none,lyapunovv]",
+    )
+    assert proc.returncode == 2
+    err = proc.stderr.strip().splitlines()[-1]
+    assert err == (
+        "error: report.matrix.shaping = 'lyapunovv' is invalid: must be one of lyapunov, lyapunov_value, "
+        "none, potential."
+    )
+    assert (smoke_pipeline / "params.yaml").read_text() == before
+
+
+def test_committed_params_yaml_is_the_composition_of_conf():
+    from pipeline import params
+
+    assert params.check(ROOT / "params.yaml")["choices"][0] == "experiment=paper"
+
+
+def test_every_preset_is_named_after_its_file():
+    # dvc.yaml hands stages experiment=${experiment_name}: a preset's name must be its file's
+    for path in (ROOT / "conf/experiment").glob("*.yaml"):
+        assert yaml.safe_load(path.read_text())["experiment_name"] == path.stem, path
