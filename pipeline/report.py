@@ -17,7 +17,6 @@ import json
 import math
 import os
 import shutil
-import subprocess
 import tempfile
 import zlib
 from dataclasses import dataclass
@@ -36,7 +35,7 @@ from scipy import stats  # noqa: E402
 from envs.config import require, to_dict  # noqa: E402
 from pipeline.cli import run_stage  # noqa: E402
 from pipeline.params import validate_matrix  # noqa: E402
-from pipeline.tracking import Tracker, check_uri  # noqa: E402
+from pipeline.tracking import Tracker, check_uri, git_commit  # noqa: E402
 
 # the paper's Table 2 (min / max / avg reward), keyed by (algo, shaping)
 PAPER_TABLE2 = {
@@ -627,22 +626,12 @@ def write_report(cfg: DictConfig, summary: dict[str, Any], out: Path) -> dict[st
     return metrics
 
 
-def _git_commit() -> str:
-    try:
-        out = subprocess.run(
-            ["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5, cwd=Path(__file__).parent
-        )
-        return out.stdout.strip() or "unknown"
-    except OSError:
-        return "unknown"
-
-
 def log_to_mlflow(cfg: DictConfig, out: Path, metrics: dict[str, Any]) -> str:
     """An MLflow run "report" holding the report's files as artifacts and its numbers as metrics."""
     tracker = Tracker(cfg.tracking.uri, cfg.tracking.experiment)
     tracker.start(
         "report",
-        {"stage": "report", "experiment": str(cfg.experiment_name), "git_commit": _git_commit()},
+        {"stage": "report", "experiment": str(cfg.experiment_name), "git_commit": git_commit()},
         {f"report.{k}": v for k, v in sorted(_flat(to_dict(cfg.report)).items())},
     )
     try:

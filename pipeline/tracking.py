@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import fcntl
 import random
+import subprocess
 import time
 import urllib.request
 from collections.abc import Callable, Iterable
@@ -65,7 +66,7 @@ def check_uri(uri: str) -> None:
 
 
 @contextmanager
-def _store_lock(uri: str):
+def store_lock(uri: str):
     """Serialise store creation across processes: two runs creating one fresh SQLite file race in its migration."""
     if not uri.startswith("sqlite:///"):
         yield
@@ -77,6 +78,16 @@ def _store_lock(uri: str):
             yield
         finally:
             fcntl.flock(fh, fcntl.LOCK_UN)
+
+
+def git_commit() -> str:
+    """The project's git commit (a tag on every run), or "unknown" outside a checkout."""
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5,
+                             cwd=Path(__file__).parent)
+        return out.stdout.strip() or "unknown"
+    except OSError:
+        return "unknown"
 
 
 def _retry(call: Callable[[], T], attempts: int = 8) -> T:
@@ -96,7 +107,7 @@ class Tracker:
 
     def __init__(self, uri: str, experiment: str):
         self.uri = uri
-        with _store_lock(uri):
+        with store_lock(uri):
             self.client = MlflowClient(tracking_uri=uri)
             found = self.client.get_experiment_by_name(experiment)
             self.experiment_id = found.experiment_id if found else self.client.create_experiment(experiment)

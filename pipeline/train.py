@@ -15,7 +15,6 @@ import json
 import math
 import os
 import shutil
-import subprocess
 import sys
 import time
 from collections.abc import Callable
@@ -35,7 +34,7 @@ from pipeline.algorithms.ppo import build_ppo_train_cfg
 from pipeline.cli import run_stage
 from pipeline.recorder import COLUMNS, EpisodeLog, EpisodeRecorder
 from pipeline.runners import OffPolicyRunner
-from pipeline.tracking import Tracker, check_uri
+from pipeline.tracking import Tracker, check_uri, git_commit
 
 
 class NaNError(RuntimeError):
@@ -173,15 +172,6 @@ def _finite(trainer, losses: dict[str, float]) -> bool:
     return all(bool(torch.isfinite(p).all()) for m in trainer.modules() for p in m.parameters())
 
 
-def _git_commit() -> str:
-    try:
-        out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5,
-                             cwd=Path(__file__).parent)
-        return out.stdout.strip() or "unknown"
-    except OSError:
-        return "unknown"
-
-
 def _flat(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
     out: dict[str, Any] = {}
     for k, v in d.items():
@@ -227,7 +217,7 @@ def run(cfg: DictConfig, on_checkpoint: Callback | None = None) -> dict[str, Any
     else:
         resolved = to_dict(cfg)
         tags = {"algo": cfg.algo.name, "shaping": cfg.shaping.name, "seed": str(cfg.seed),
-                "experiment": cfg.experiment_name, "git_commit": _git_commit(), "env": cfg.env.name}
+                "experiment": cfg.experiment_name, "git_commit": git_commit(), "env": cfg.env.name}
         tracker.start(f"{cfg.algo.name}-{cfg.shaping.name}-s{cfg.seed}", tags, _flat(resolved))
         (out / "run.json").write_text(json.dumps({"run_id": tracker.run_id, "tracking_uri": cfg.tracking.uri}) + "\n")
 

@@ -1,4 +1,4 @@
-"""Stage tune: an Optuna study over config values (the shaping's eta by default), one short training per trial.
+"""Stage tune: an Optuna study over config values (the shaping's eta by default), a short training per trial.
 
     python -m pipeline.tune algo=ppo [tune.n_trials=20] [tune.storage=sqlite:///optuna.db] [experiment=...]
     python -m pipeline.tune algo=ddpg tune.storage=postgresql://host/optuna   # same command on each worker
@@ -32,11 +32,11 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
-from matplotlib.ticker import MaxNLocator  # noqa: E402
 import numpy as np  # noqa: E402
 import optuna  # noqa: E402
 import sqlalchemy  # noqa: E402
 import torch  # noqa: E402
+from matplotlib.ticker import MaxNLocator  # noqa: E402
 from mlflow.exceptions import MlflowException  # noqa: E402
 from omegaconf import DictConfig, OmegaConf  # noqa: E402
 from optuna.trial import FrozenTrial, Trial, TrialState  # noqa: E402
@@ -46,7 +46,7 @@ from envs.config import ConfigError, choose, require, to_dict  # noqa: E402
 from pipeline import train  # noqa: E402
 from pipeline.cli import run_stage  # noqa: E402
 from pipeline.evaluate import metrics, rollout  # noqa: E402
-from pipeline.tracking import Tracker, _store_lock  # noqa: E402
+from pipeline.tracking import Tracker, git_commit, store_lock  # noqa: E402
 
 DONE = (TrialState.COMPLETE, TrialState.PRUNED)
 CLAIMED = (*DONE, TrialState.RUNNING)
@@ -80,7 +80,7 @@ ENGINE_KWARGS: dict[str, dict[str, Any]] = {"sqlite": {"connect_args": {"timeout
 
 
 class Surplus(RuntimeError):
-    """The trial was created after the study's n_trials slots were all taken (by workers racing for the last)."""
+    """The trial came after all n_trials slots of the study were taken (workers racing for the last)."""
 
 
 class TrainingFailed(RuntimeError):
@@ -130,8 +130,8 @@ def check_storage(url: str) -> None:
     if parsed.get_backend_name() == "sqlite":
         # connecting would create the file: check its folder, and that an existing file is a database
         db = parsed.database or ""
-        require(db not in ("", ":memory:"), key, url, "an in-memory SQLite study cannot be shared or resumed; "
-                "name a file such as sqlite:///optuna.db")
+        require(db not in ("", ":memory:"), key, url, "an in-memory SQLite study cannot be shared or "
+                "resumed; name a file such as sqlite:///optuna.db")
         folder = Path(db).resolve().parent
         require(folder.is_dir() and os.access(folder, os.W_OK), key, url,
                 f"the folder {folder} does not exist or is not writable")
@@ -140,25 +140,27 @@ def check_storage(url: str) -> None:
                 with sqlite3.connect(f"file:{db}?mode=ro", uri=True) as con:
                     con.execute("PRAGMA schema_version").fetchone()
             except sqlite3.DatabaseError as err:
-                raise ConfigError(f"{key} = {url!r} is invalid: {db} is not an SQLite database ({err}).") from None
+                why = f"{db} is not an SQLite database ({err})"
+                raise ConfigError(f"{key} = {url!r} is invalid: {why}.") from None
         return
     try:
         sqlalchemy.create_engine(url).connect().close()
-    except Exception as err:  # any driver error (unknown dialect, no server, refused login) means it cannot open
-        raise ConfigError(f"{key} = {_masked(url)!r} is invalid: the database cannot be opened ({err}).") from None
+    except Exception as err:  # any driver error (unknown dialect, no server, refused login): it cannot open
+        why = f"the database cannot be opened ({err})"
+        raise ConfigError(f"{key} = {_masked(url)!r} is invalid: {why}.") from None
 
 
 def _check_space(cfg: DictConfig) -> dict[str, dict[str, Any]]:
-    """Check tune.space and tune.enqueue; return each parameter's ends ({"low": .., "high": ..} or its choices)."""
+    """Check tune.space and tune.enqueue; return each parameter's ends: {"low": .., "high": ..} or choices."""
     t = cfg.tune
-    require(isinstance(t.space, Mapping) and len(t.space) > 0, "tune.space", to_dict(t.space) if t.space else t.space,
-            "must name at least one parameter")
+    require(isinstance(t.space, Mapping) and len(t.space) > 0, "tune.space",
+            to_dict(t.space) if t.space else t.space, "must name at least one parameter")
     edges: dict[str, dict[str, Any]] = {}
     for name in t.space:
         at = f"tune.space.{name}"
         raw = t.space[name]
-        require(isinstance(raw, Mapping) and {"key", "type"} <= set(raw), at, raw, "must be a mapping with key, type "
-                "and its range: {key: shaping.eta, type: float, low: 0.0, high: 1.0}")
+        require(isinstance(raw, Mapping) and {"key", "type"} <= set(raw), at, raw,
+                "must be a mapping such as {key: shaping.eta, type: float, low: 0, high: 1}")
         key, kind, kw = _spec(cfg, name)
         choose(SUGGEST, f"{at}.type", kind)
         require(OmegaConf.select(cfg, key, default=_ABSENT) is not _ABSENT, f"{at}.key", key,
@@ -173,8 +175,8 @@ def _check_space(cfg: DictConfig) -> dict[str, dict[str, Any]]:
             low, high = kw.get("low"), kw.get("high")
             numeric = all(isinstance(v, int | float) and not isinstance(v, bool) for v in (low, high))
             require(numeric, f"{at}.low", low, f"and {at}.high = {high!r} must both be numbers")
-            require(low < high, f"{at}.low", low, f"must be below {at}.high = {high!r} (the range is empty or "
-                    "inverted)")
+            require(low < high, f"{at}.low", low,
+                    f"must be below {at}.high = {high!r} (the range is empty or inverted)")
             edges[name] = {"low": low, "high": high}
         try:
             DISTRIBUTIONS[kind](**kw)
@@ -207,7 +209,8 @@ def _check_counts(t: DictConfig) -> None:
     bound = 1 / (2 * t.eval.episodes)
     require(0 <= t.objective.tie_break < bound, "tune.objective.tie_break", t.objective.tie_break,
             f"must be in [0, {bound:g}) so the return cannot outweigh one episode's success")
-    require(t.objective.return_scale > 0, "tune.objective.return_scale", t.objective.return_scale, "must be > 0")
+    require(t.objective.return_scale > 0, "tune.objective.return_scale", t.objective.return_scale,
+            "must be > 0")
     positive_int("tune.heartbeat.interval_s", t.heartbeat.interval_s)
     require(t.heartbeat.grace_s > t.heartbeat.interval_s, "tune.heartbeat.grace_s", t.heartbeat.grace_s,
             f"must exceed tune.heartbeat.interval_s = {t.heartbeat.interval_s}")
@@ -222,12 +225,14 @@ def make_pruner(t: DictConfig) -> optuna.pruners.BasePruner:
     try:
         return build(**kwargs)
     except (TypeError, ValueError) as err:
-        raise ConfigError(f"tune.pruner.{t.pruner.name} = {kwargs!r} is invalid: {str(err).rstrip('.')}.") from None
+        why = str(err).rstrip(".")
+        raise ConfigError(f"tune.pruner.{t.pruner.name} = {kwargs!r} is invalid: {why}.") from None
 
 
 def make_sampler(t: DictConfig) -> TrialSeededTPE:
     """TPE seeded with tune.seed, with the kwargs of tune.sampler."""
-    require(isinstance(t.seed, int) and not isinstance(t.seed, bool), "tune.seed", t.seed, "must be an integer")
+    require(isinstance(t.seed, int) and not isinstance(t.seed, bool), "tune.seed", t.seed,
+            "must be an integer")
     kwargs = to_dict(t.sampler) if t.sampler else {}
     try:
         with warnings.catch_warnings():
@@ -238,12 +243,13 @@ def make_sampler(t: DictConfig) -> TrialSeededTPE:
 
 
 def trial_cfg(cfg: DictConfig, params: dict[str, Any], number: int) -> DictConfig:
-    """The train config of trial `number`: its parameters, the trial budget, its own run dir and MLflow experiment."""
+    """Trial `number`'s train config: its parameters, the trial budget, own run dir and MLflow experiment."""
     t = cfg.tune
     out = copy.deepcopy(cfg)
     updates = {"train.episodes": t.budget.episodes, "train.env_steps": None,
-               "train.checkpoint_every": t.budget.report_every, "train.run_dir": f"{t.run_dir}/trial-{number:04d}",
-               "resume": False, "tracking.experiment": t.mlflow_experiment}
+               "train.checkpoint_every": t.budget.report_every,
+               "train.run_dir": f"{t.run_dir}/trial-{number:04d}", "resume": False,
+               "tracking.experiment": t.mlflow_experiment}
     updates |= {_spec(cfg, name)[0]: value for name, value in params.items()}
     for key, value in updates.items():
         OmegaConf.update(out, key, value, merge=False)
@@ -257,7 +263,7 @@ def validate(cfg: DictConfig) -> None:
     make_pruner(t)
     make_sampler(t)
     edges = _check_space(cfg)
-    # the train stage's own checks, with each parameter at each end of its range (e.g. eta must stay in [0, 1])
+    # the train stage's own checks with each parameter at each end of its range (eta must stay in [0, 1])
     base = {name: next(iter(ends.values())) for name, ends in edges.items()}
     for name, ends in edges.items():
         for end, value in ends.items():
@@ -278,7 +284,7 @@ def score(m: dict[str, float], t: DictConfig) -> float:
 
 
 def evaluate(policy: torch.nn.Module, cfg: DictConfig) -> tuple[float, dict[str, float]]:
-    """The objective of `policy` on tune.eval's episodes (the same for every trial) and the metrics behind it."""
+    """The objective of `policy` on tune.eval's episodes (the same in every trial) and its metrics."""
     e = cfg.tune.eval
     result, _ = rollout(policy, cfg.env, int(e.episodes), int(e.seed), backend=e.backend)
     m = metrics(result, float(cfg.env.control_dt), float(cfg.env.goal.reach_distance))
@@ -290,7 +296,7 @@ def _count(study: optuna.Study, states: tuple[TrialState, ...]) -> int:
 
 
 class Objective:
-    """One trial: train with the trial's parameters, report the objective at each checkpoint, return the final one."""
+    """One trial: train with its parameters, report the objective at each checkpoint, return the final one."""
 
     def __init__(self, cfg: DictConfig, study: optuna.Study, parent_run_id: str):
         self.cfg, self.study, self.parent_run_id = cfg, study, parent_run_id
@@ -303,12 +309,13 @@ class Objective:
         ahead = sum(t.number < trial.number for t in self.study.get_trials(deepcopy=False, states=LIVE))
         if ahead >= self.cfg.tune.n_trials:
             trial.set_user_attr("surplus", True)
-            raise Surplus(f"trial {trial.number} is beyond tune.n_trials = {self.cfg.tune.n_trials}; not trained")
+            n = self.cfg.tune.n_trials
+            raise Surplus(f"trial {trial.number} is beyond tune.n_trials = {n}; not trained")
 
     def _child_tags(self, trial: Trial) -> dict[str, str]:
         return {"mlflow.parentRunId": self.parent_run_id, "mlflow.runName": f"trial-{trial.number:04d}",
-                "optuna.study": self.study.study_name,
-                "optuna.trial": str(trial.number), **{f"optuna.param.{k}": str(v) for k, v in trial.params.items()}}
+                "optuna.study": self.study.study_name, "optuna.trial": str(trial.number),
+                **{f"optuna.param.{k}": str(v) for k, v in trial.params.items()}}
 
     def __call__(self, trial: Trial) -> float:
         self._claim(trial)
@@ -323,7 +330,10 @@ class Objective:
             tracker.tag(self._child_tags(trial))
             tracker.metrics({"tune/objective": value, "tune/success_rate": m["eval/success_rate"],
                              "tune/return_mean": m["eval/return_mean"]}, step=episodes)
-            trial.report(value, step=episodes)
+            # a checkpoint lands a few episodes past its multiple of report_every (envs finish episodes
+            # together): report at that multiple, so that the pruner compares every trial at the same steps
+            every = int(cfg.train.checkpoint_every)
+            trial.report(value, step=episodes // every * every)
             if trial.should_prune():
                 raise optuna.TrialPruned(f"objective {value:.4f} at episode {episodes}")
 
@@ -355,14 +365,16 @@ def open_study(cfg: DictConfig) -> tuple[optuna.Study, bool]:
     t = cfg.tune
     backend = sqlalchemy.engine.make_url(t.storage).get_backend_name()
     # two workers starting on a fresh SQLite file race in its table creation: serialise them
-    with _store_lock(t.storage), warnings.catch_warnings():
+    with store_lock(t.storage), warnings.catch_warnings():
         warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)  # heartbeat options
+        retry = optuna.storages.RetryHeartbeatStaleTrialCallback(int(t.heartbeat.max_retry))
         storage = optuna.storages.RDBStorage(
-            t.storage, engine_kwargs=ENGINE_KWARGS.get(backend), heartbeat_interval=int(t.heartbeat.interval_s),
-            grace_period=int(t.heartbeat.grace_s),
-            heartbeat_stale_trial_callback=optuna.storages.RetryHeartbeatStaleTrialCallback(int(t.heartbeat.max_retry)),
+            t.storage, engine_kwargs=ENGINE_KWARGS.get(backend),
+            heartbeat_interval=int(t.heartbeat.interval_s), grace_period=int(t.heartbeat.grace_s),
+            heartbeat_stale_trial_callback=retry,
         )
-        kwargs = {"study_name": t.study_name, "storage": storage, "sampler": make_sampler(t), "pruner": make_pruner(t)}
+        kwargs = {"study_name": t.study_name, "storage": storage, "sampler": make_sampler(t),
+                  "pruner": make_pruner(t)}
         try:
             study = optuna.create_study(direction="maximize", **kwargs)
         except optuna.exceptions.DuplicatedStudyError:
@@ -387,7 +399,7 @@ def parent_run(cfg: DictConfig, study: optuna.Study, created: bool) -> Tracker:
         except MlflowException:  # the study was last tracked in another MLflow store
             pass
     tags = {"optuna.study": t.study_name, "optuna.storage": _masked(t.storage), "algo": cfg.algo.name,
-            "shaping": cfg.shaping.name, "experiment": cfg.experiment_name, "git_commit": train._git_commit()}
+            "shaping": cfg.shaping.name, "experiment": cfg.experiment_name, "git_commit": git_commit()}
     params = train._flat({"tune": {**to_dict(t), "storage": _masked(t.storage)}, "algo": cfg.algo.name,
                           "shaping": cfg.shaping.name, "seed": cfg.seed})
     tracker.start(t.study_name, tags, params)
@@ -401,21 +413,24 @@ def work(cfg: DictConfig, study: optuna.Study, objective: Objective) -> None:
     while _count(study, DONE) < n and objective.failed < n:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
-            optuna.storages.fail_stale_trials(study)  # a dead worker's trial: FAIL, retried as a WAITING trial
+            optuna.storages.fail_stale_trials(study)  # a dead worker's trial: FAIL, then retried as WAITING
         if _count(study, CLAIMED) >= n:
             time.sleep(POLL_S)  # the remaining trials run in other workers: wait for them to finish
             continue
         study.optimize(objective, n_trials=1, catch=(Surplus, TrainingFailed), gc_after_trial=True)
 
 
-def _save_axes(ax: Any, path: Path, title: str, xlabel: str, ylabel: str, integer_x: bool = False) -> None:
+def _save_axes(ax: Any, path: Path, title: str, xlabel: str, ylabel: str, history: bool = False) -> None:
     """Label one of Optuna's matplotlib plots and write it."""
     ax = np.atleast_1d(ax)[0]
     ax.set_title(title, fontsize=11)
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
-    if integer_x:
+    if history:
+        # trial numbers are integers; the two-entry legend fits inside the axes
         ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+        if ax.get_legend() is not None:
+            ax.legend(loc="lower right", fontsize=9)
     fig = ax.figure
     fig.set_size_inches(9.0, 5.0)
     fig.tight_layout()
@@ -433,19 +448,21 @@ def write_reports(cfg: DictConfig, study: optuna.Study) -> dict[str, Any]:
     first = min((tr.datetime_start for tr in ended), default=None)
     span = (max(tr.datetime_complete for tr in ended) - first).total_seconds() if ended else 0.0
     doc = {
-        "study": t.study_name, "storage": _masked(t.storage), "algo": cfg.algo.name, "shaping": cfg.shaping.name,
-        "experiment": cfg.experiment_name, "n_trials": int(t.n_trials),
+        "study": t.study_name, "storage": _masked(t.storage), "algo": cfg.algo.name,
+        "shaping": cfg.shaping.name, "experiment": cfg.experiment_name, "n_trials": int(t.n_trials),
         "trials": {s.name.lower(): sum(tr.state == s for tr in trials) for s in TrialState},
         "best": None if best is None else {
             "number": best.number, "value": best.value, "params": best.params,
             **{k: best.user_attrs.get(k) for k in ("success_rate", "return_mean", "run_id", "run_dir")}},
         "budget": to_dict(t.budget), "eval": to_dict(t.eval), "objective": to_dict(t.objective),
-        "wall_time_s": round(span, 1),
-        "trial_time_s": round(sum((tr.datetime_complete - tr.datetime_start).total_seconds() for tr in ended), 1),
+        "wall_time_s": round(span, 1),  # first trial's start to last trial's end, all workers together
+        "trial_time_s": round(sum((tr.datetime_complete - tr.datetime_start).total_seconds() for tr in ended),
+                              1),
     }
     out = Path(t.out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    head = f"{t.study_name} ({len(trials)} trials, {t.budget.episodes} training episodes each)"
+    count = f"{len(trials)} trial{'s' * (len(trials) != 1)}"
+    head = f"{t.study_name} ({count}, {t.budget.episodes} training episodes each)"
     target = "objective (success rate + tie-break)"
     viz = optuna.visualization.matplotlib
     # staged beside the outputs, then moved file by file: a reader (or a second worker) never sees half a file
@@ -455,7 +472,7 @@ def write_reports(cfg: DictConfig, study: optuna.Study) -> dict[str, Any]:
         (staged / "best.json").write_text(json.dumps(doc, indent=2, default=str) + "\n")
         study.trials_dataframe().to_csv(staged / "trials.csv", index=False)
         _save_axes(viz.plot_optimization_history(study, target_name=target), staged / "history.png",
-                   f"{head}\noptimisation history", "trial number", target, integer_x=True)
+                   f"{head}\noptimisation history", "trial number", target, history=True)
         _save_axes(viz.plot_intermediate_values(study), staged / "intermediate.png",
                    f"{head}\nobjective at each evaluation during training", "training episode", target)
         for name in t.space:
@@ -483,14 +500,16 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     finished = _count(study, DONE)
     if doc["best"] is not None:
         best = doc["best"]
-        parent.tag({"best.trial": str(best["number"]), **{f"best.{k}": str(v) for k, v in best["params"].items()}})
-        numbers = {k: v for k, v in best["params"].items() if isinstance(v, int | float) and math.isfinite(v)}
-        parent.metrics({"best/objective": best["value"], **{f"best/{k}": v for k, v in numbers.items()}}, finished)
+        params = best["params"]
+        parent.tag({"best.trial": str(best["number"]), **{f"best.{k}": str(v) for k, v in params.items()}})
+        numbers = {f"best/{k}": v for k, v in params.items()
+                   if isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)}
+        parent.metrics({"best/objective": best["value"], **numbers}, finished)
     parent.artifacts(sorted(Path(cfg.tune.out_dir).iterdir()))
     parent.finish("FINISHED")
     return {"study": doc["study"], "out_dir": str(cfg.tune.out_dir), "parent_run_id": parent.run_id,
-            "trials": doc["trials"], "trained_here": objective.trained, "best": doc["best"], "worker_wall_time_s":
-            round(time.perf_counter() - t0, 1)}
+            "trials": doc["trials"], "trained_here": objective.trained, "best": doc["best"],
+            "worker_wall_time_s": round(time.perf_counter() - t0, 1)}
 
 
 @hydra.main(version_base="1.3", config_path="../conf", config_name="config")

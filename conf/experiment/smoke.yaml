@@ -13,3 +13,6 @@ algo:
   num_warmup_steps: 64   # DDPG: start updating within the smoke budget
 evaluate:
   episodes: 16
+tune:
+  budget: {episodes: 8, report_every: 4}
+  eval: {episodes: 8}

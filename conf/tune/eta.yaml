@@ -20,7 +20,7 @@ sampler:                        # optuna.samplers.TPESampler keyword arguments
 
 pruner:
   name: median                  # median | hyperband | threshold | none; kwargs from the entry of that name
-  median: {n_startup_trials: 4, n_warmup_steps: 100}        # steps are training episodes
+  median: {n_startup_trials: 4, n_warmup_steps: 100}        # steps are training episodes (prunes from 100 on)
   hyperband: {min_resource: "${tune.budget.report_every}", max_resource: "${tune.budget.episodes}", reduction_factor: 3}
   threshold: {lower: 0.0}       # prunes a trial whose objective falls below `lower`
 

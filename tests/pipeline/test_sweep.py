@@ -26,9 +26,10 @@ def sweep(tmp: Path, *overrides: str) -> subprocess.CompletedProcess:
 
 
 def check_one_run_per_job(tmp: Path, jobs: set[tuple[str, str]]) -> None:
-    """Each (algo, seed) job: its own run dir with every episode, one FINISHED MLflow run with every metric."""
+    """Each (algo, seed) job: its own run dir with every episode, one FINISHED MLflow run, every metric."""
     for algo, seed in jobs:
-        rows = (tmp / "artifacts" / "runs" / "smoke" / f"{algo}-lyapunov-s{seed}" / "episodes.csv").read_text()
+        run_dir = tmp / "artifacts" / "runs" / "smoke" / f"{algo}-lyapunov-s{seed}"
+        rows = (run_dir / "episodes.csv").read_text()
         assert len(rows.strip().splitlines()) == EPISODES + 1
     client = MlflowClient(tracking_uri=f"sqlite:///{tmp / 'mlflow.db'}")
     runs = client.search_runs([client.get_experiment_by_name("lyapnav-smoke").experiment_id])
@@ -51,7 +52,8 @@ def test_basic_launcher_runs_the_jobs_one_after_another(tmp_path):
     check_one_run_per_job(tmp_path, {("ppo", "0"), ("ddpg", "0")})
 
 
-@pytest.mark.skipif(importlib.util.find_spec("ray") is None, reason='needs the Ray launcher: pip install -e ".[cluster]"')
+@pytest.mark.skipif(importlib.util.find_spec("ray") is None,
+                    reason='needs the Ray launcher: pip install -e ".[cluster]"')
 def test_ray_launcher_on_a_local_ray(tmp_path):
     # RAY_ADDRESS unset: a local Ray in the sweep's process; RAY_ADDRESS=<host>:<port>: a running Ray instance
     proc = sweep(tmp_path, "hydra/launcher=ray_cluster", "algo=ppo,ddpg")

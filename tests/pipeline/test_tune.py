@@ -41,7 +41,8 @@ def run_tune(tmp: Path, *overrides: str, wait: bool = True):
     if not wait:
         return subprocess.Popen(tune_cmd(tmp, *overrides), cwd=tmp, env=env, stdout=subprocess.PIPE,
                                 stderr=subprocess.PIPE, text=True)
-    return subprocess.run(tune_cmd(tmp, *overrides), cwd=tmp, env=env, capture_output=True, text=True, timeout=300)
+    return subprocess.run(tune_cmd(tmp, *overrides), cwd=tmp, env=env, capture_output=True, text=True,
+                          timeout=300)
 
 
 def config(tmp: Path, *overrides: str):
@@ -109,8 +110,10 @@ def test_three_trial_study_writes_reports_and_nested_mlflow_runs(study3):
         assert child.data.tags["mlflow.parentRunId"] == parent.info.run_id and child.info.status == "FINISHED"
         assert float(child.data.params["shaping.eta"]) == pytest.approx(t.params["eta"])
         assert child.data.metrics["tune/objective"] == pytest.approx(t.value)
-        steps = [m.step for m in client.get_metric_history(child.info.run_id, "tune/objective")]
-        assert sorted(steps) == [4, 8]
+        # MLflow: at the episode each checkpoint landed on; Optuna: at the multiples of report_every
+        steps = sorted(m.step for m in client.get_metric_history(child.info.run_id, "tune/objective"))
+        assert len(steps) == 2 and 4 <= steps[0] < 8 and steps[1] == 8
+        assert list(t.intermediate_values) == [4, 8]
         assert child.data.params["train.run_dir"] == t.user_attrs["run_dir"]
 
 
@@ -155,16 +158,17 @@ def test_a_pruner_stops_a_poor_trial(tmp_path, monkeypatch):
 def test_two_workers_share_one_study(tmp_path):
     procs = [run_tune(tmp_path, "tune.n_trials=4", wait=False) for _ in range(2)]
     outs = [p.communicate(timeout=300) for p in procs]
-    for p, (_, err) in zip(procs, outs):
+    for p, (_, err) in zip(procs, outs, strict=True):
         assert p.returncode == 0, err[-3000:]
     trained = [json.loads(out.strip().splitlines()[-1])["trained_here"] for out, _ in outs]
     study = load(tmp_path)
     trials = done(study)
-    # n_trials between them: none lost, none run twice, and nothing else trained (a surplus trial never trains)
+    # n_trials between them: none lost, none run twice, nothing else trained (a surplus trial never trains)
     assert len(trials) == 4 and sum(trained) == 4
     assert all(t.user_attrs.get("surplus") for t in study.get_trials(states=(TrialState.FAIL,)))
     assert len({t.params["eta"] for t in trials}) == 4
-    assert len({t.user_attrs["run_id"] for t in trials}) == 4 and len({t.user_attrs["run_dir"] for t in trials}) == 4
+    assert len({t.user_attrs["run_id"] for t in trials}) == 4
+    assert len({t.user_attrs["run_dir"] for t in trials}) == 4
     _, parents, children = tune_runs(tmp_path)
     assert len(parents) == 1 and len(children) == 4
     assert {r.data.tags["mlflow.parentRunId"] for r in children} == {parents[0].info.run_id}
@@ -185,11 +189,12 @@ def test_sampler_is_seeded_per_trial_number():
 
 @pytest.mark.parametrize("name", sorted(tune.PRUNERS))
 def test_every_pruner_builds_from_the_config(tmp_path, name):
-    assert isinstance(tune.make_pruner(config(tmp_path, f"tune.pruner.name={name}").tune), optuna.pruners.BasePruner)
+    pruner = tune.make_pruner(config(tmp_path, f"tune.pruner.name={name}").tune)
+    assert isinstance(pruner, optuna.pruners.BasePruner)
 
 
 BAD = [
-    (("tune.space.eta.low=0.5", "tune.space.eta.high=0.5"), "tune.space.eta.low = 0.5 is invalid: must be below"),
+    (("tune.space.eta.low=0.5", "tune.space.eta.high=0.5"), "tune.space.eta.low = 0.5 is invalid: must be"),
     (("tune.space.eta.low=0.8", "tune.space.eta.high=0.2"), "the range is empty or inverted"),
     (("tune.space.eta.high=1.5",), "tune.space.eta.high = 1.5 is invalid: training refuses it"),
     (("tune.space.eta.type=beta",), "tune.space.eta.type = 'beta' is invalid: must be one of categorical"),

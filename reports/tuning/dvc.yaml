@@ -1,0 +1,37 @@
+# The tune stage: one Optuna study of eta per algorithm (pipeline.tune, conf/tune/eta.yaml), kept out of
+# the default `dvc repro` (which runs ./dvc.yaml at the project root only). Run it with
+#   dvc repro reports/tuning/dvc.yaml            both algorithms
+#   dvc repro reports/tuning/dvc.yaml:tune@ppo   one
+# optuna.db and mlflow.db are shared state the stage writes into, not outputs.
+vars:
+  - ../../params.yaml
+
+stages:
+  tune:
+    matrix:
+      algo: ${report.matrix.algo}
+    wdir: ../..
+    cmd: >-
+      python -m pipeline.tune env=${env.name} reward=${env.reward.name} experiment=${experiment_name}
+      tune=${tune.name} algo=${item.algo} shaping=lyapunov train.progress=false
+    deps:
+      - artifacts/params_checked.txt
+      - envs
+      - pipeline/tune.py
+      - pipeline/train.py
+      - pipeline/evaluate.py
+      - pipeline/algorithms
+      - pipeline/runners
+      - pipeline/shaping.py
+      - pipeline/recorder.py
+      - pipeline/tracking.py
+    params:
+      - env
+      - train
+      - tune
+      - conf/algo/${item.algo}.yaml:
+      - conf/shaping/lyapunov.yaml:
+      - conf/experiment/${experiment_name}.yaml:
+    outs:
+      - reports/tuning/${tune.name}-${item.algo}-lyapunov-${experiment_name}:
+          cache: false
