@@ -80,14 +80,14 @@ def emit(result: dict[str, Any]) -> None:
     print(json.dumps({**result, "peak_rss_mb": round(peak_rss_mb(), 1)}), flush=True)
 
 
-def spread(values: Iterable[float]) -> str:
-    """ "median (min–max)" of the values, or "–" for none."""
+def spread(values: Iterable[float], fmt: str = ".2f") -> str:
+    """ "median (min–max)" of the values in format `fmt` (e.g. ",.0f" for rates), or "–" for none."""
     v = [x for x in values if x is not None]
     if not v:
         return "–"
     if len(v) == 1:
-        return f"{v[0]:.2f}"
-    return f"{statistics.median(v):.2f} ({min(v):.2f}–{max(v):.2f})"
+        return format(v[0], fmt)
+    return f"{format(statistics.median(v), fmt)} ({format(min(v), fmt)}–{format(max(v), fmt)})"
 
 
 def median(values: Iterable[float]) -> float | None:

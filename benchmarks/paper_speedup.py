@@ -292,10 +292,10 @@ def repro_table(stages: list[dict], total: float, workdir: Path, all_stages: lis
     rows.append(
         ["(dvc before the first stage)", f"{stages[0]['start_s'] if stages else total:.1f}", "", "", ""]
     )
-    subset = " ".join(s["name"] for s in stages) if len(stages) < len(all_stages) else ""
+    label = "**dvc repro --force**" if len(stages) == len(all_stages) else f"**these {len(stages)} stages**"
     rows.append(
         [
-            f"**dvc repro --force {subset}".rstrip() + "**",
+            label,
             f"{total:.1f}",
             "",
             f"{sim_total / 3600:.1f}",

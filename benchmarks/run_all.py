@@ -22,8 +22,9 @@ import time
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
-# the paper's two algorithms with its shaping, one seed: their upstream stages run too
-PAPER_TARGETS = ["evaluate@ppo-lyapunov-0", "evaluate@ddpg-lyapunov-0"]
+# the paper's two algorithms with its shaping, one seed (their upstream params stage runs too), and
+# build_world, which no train stage depends on: every kind of stage but report gets measured
+PAPER_TARGETS = ["build_world", "evaluate@ppo-lyapunov-0", "evaluate@ddpg-lyapunov-0"]
 
 
 def main() -> None:

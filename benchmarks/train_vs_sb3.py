@@ -698,8 +698,8 @@ def throughput_tables(a: argparse.Namespace, pairs: dict[str, list[tuple[dict, d
         rows.append(
             [
                 algo.upper(),
-                spread(o["steps_per_s"] for o, _ in ps if _ok(o)),
-                spread(s["steps_per_s"] for _, s in ps if _ok(s)),
+                spread((o["steps_per_s"] for o, _ in ps if _ok(o)), ",.0f"),
+                spread((s["steps_per_s"] for _, s in ps if _ok(s)), ",.0f"),
                 spread(ratios),
                 spread(o["steps_per_cpu_s"] / s["steps_per_cpu_s"] for o, s in ok),
                 f"≥ {TARGETS[algo]:g}×",
