@@ -2,7 +2,8 @@
 # the default `dvc repro` (which runs ./dvc.yaml at the project root only). Run it with
 #   dvc repro reports/tuning/dvc.yaml            both algorithms
 #   dvc repro reports/tuning/dvc.yaml:tune@ppo   one
-# optuna.db and mlflow.db are shared state the stage writes into, not outputs.
+# optuna.db and mlflow.db are shared state the stage writes into, not outputs. The tune searches eta itself, so
+# conf/shaping/lyapunov.yaml's eta is not a param of this stage (editing it reruns only the training cells).
 vars:
   - ../../params.yaml
 
@@ -30,7 +31,6 @@ stages:
       - train
       - tune
       - conf/algo/${item.algo}.yaml:
-      - conf/shaping/lyapunov.yaml:
       - conf/experiment/${experiment_name}.yaml:
     outs:
       - reports/tuning/${tune.name}-${item.algo}-lyapunov-${experiment_name}:

@@ -130,7 +130,8 @@ def test_changing_eta_touches_only_what_depends_on_it(smoke_pipeline, tmp_path):
     # recomposed as dvc exp run does, the check passes and writes the same token: only eta's dependants change
     compose_and_dump(repo / "params.yaml", str(repo / "conf"), None, "config", str(repo), ["experiment=tiny"])
     assert dvc(repo, "repro", "params").returncode == 0
-    changed = set(json.loads(dvc(repo, "status", "--json").stdout))
+    # the default pipeline only: reports/tuning/dvc.yaml's never-run tune stages always show as changed
+    changed = set(json.loads(dvc(repo, "status", "dvc.yaml", "--json").stdout))
     assert changed == {"train@ddpg-lyapunov-0"}, changed
 
 
