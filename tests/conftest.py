@@ -30,3 +30,15 @@ def make_env(cfg, n=NUM_ENVS, backend="batched", seed=0, **overrides):
     for key, value in overrides.items():
         OmegaConf.update(cfg, key, value, merge=False)
     return envs.make(cfg, n, backend=backend, seed=seed)
+
+
+def stage_cli(module: str, cwd, *overrides: str, timeout: int = 300):
+    """Run `python -m <module> <overrides>` in `cwd` as a user would (this checkout on PYTHONPATH)."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    return subprocess.run([sys.executable, "-m", module, *overrides], cwd=cwd, capture_output=True, text=True,
+                          env={**os.environ, "PYTHONPATH": str(root)}, timeout=timeout)

@@ -3,18 +3,14 @@
 from __future__ import annotations
 
 import json
-import os
-import subprocess
-import sys
-from pathlib import Path
 
 import torch
 from test_dvc import CELLS, smoke_pipeline  # noqa: F401  (the session fixture: a repo the pipeline ran in)
 
 import envs
 from pipeline.evaluate import metrics, rollout
+from tests.conftest import stage_cli
 
-ROOT = Path(__file__).resolve().parents[2]
 KEYS = {
     "eval/success_rate",
     "eval/collision_rate",
@@ -54,23 +50,9 @@ def test_same_policy_same_episodes_same_metrics(smoke_pipeline):  # noqa: F811
 def test_run_dir_without_policy_is_one_sentence_and_writes_nothing(tmp_path):
     empty = tmp_path / "runs" / "ppo-none-s0"
     empty.mkdir(parents=True)
-    cmd = [
-        sys.executable,
-        "-m",
-        "pipeline.evaluate",
-        "experiment=smoke",
-        f"evaluate.run_dir={empty}",
-        f"artifacts_dir={tmp_path / 'artifacts'}",
-        f"tracking.uri=sqlite:///{tmp_path / 'mlflow.db'}",
-    ]
-    proc = subprocess.run(
-        cmd,
-        cwd=tmp_path,
-        env={**os.environ, "PYTHONPATH": str(ROOT)},
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+    proc = stage_cli("pipeline.evaluate", tmp_path, "experiment=smoke", f"evaluate.run_dir={empty}",
+                     f"artifacts_dir={tmp_path / 'artifacts'}", f"tracking.uri=sqlite:///{tmp_path / 'mlflow.db'}",
+                     timeout=120)
     assert proc.returncode == 2
     lines = [line for line in proc.stderr.splitlines() if line.startswith("error:")]
     assert (

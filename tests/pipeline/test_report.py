@@ -4,10 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
-import os
 import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -17,6 +14,7 @@ from mlflow.tracking import MlflowClient
 
 from envs.config import CONF_DIR, ConfigError
 from pipeline import report
+from tests.conftest import stage_cli
 
 ROOT = Path(__file__).resolve().parents[2]
 EPISODES = 4
@@ -171,23 +169,9 @@ def test_a_matrix_value_naming_no_config_is_one_sentence(runs):
 
 
 def test_no_runs_is_one_sentence_exit_2_and_no_report(tmp_path):
-    cmd = [
-        sys.executable,
-        "-m",
-        "pipeline.report",
-        "experiment=smoke",
-        f"artifacts_dir={tmp_path / 'a'}",
-        f"report.out_dir={tmp_path / 'reports'}",
-        f"tracking.uri=sqlite:///{tmp_path / 'mlflow.db'}",
-    ]
-    proc = subprocess.run(
-        cmd,
-        cwd=tmp_path,
-        env={**os.environ, "PYTHONPATH": str(ROOT)},
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+    proc = stage_cli("pipeline.report", tmp_path, "experiment=smoke", f"artifacts_dir={tmp_path / 'a'}",
+                     f"report.out_dir={tmp_path / 'reports'}", f"tracking.uri=sqlite:///{tmp_path / 'mlflow.db'}",
+                     timeout=120)
     assert proc.returncode == 2
     errors = [line for line in proc.stderr.splitlines() if line.startswith("error:")]
     assert len(errors) == 1, proc.stderr[-1000:]
