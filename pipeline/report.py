@@ -35,7 +35,7 @@ from scipy import stats  # noqa: E402
 from envs.config import require, to_dict  # noqa: E402
 from pipeline.cli import run_stage  # noqa: E402
 from pipeline.params import validate_matrix  # noqa: E402
-from pipeline.tracking import Tracker, check_uri, git_commit  # noqa: E402
+from pipeline.tracking import Tracker, check_uri, flatten, git_commit  # noqa: E402
 
 # the paper's Table 2 (min / max / avg reward), keyed by (algo, shaping)
 PAPER_TABLE2 = {
@@ -632,7 +632,7 @@ def log_to_mlflow(cfg: DictConfig, out: Path, metrics: dict[str, Any]) -> str:
     tracker.start(
         "report",
         {"stage": "report", "experiment": str(cfg.experiment_name), "git_commit": git_commit()},
-        {f"report.{k}": v for k, v in sorted(_flat(to_dict(cfg.report)).items())},
+        {f"report.{k}": v for k, v in sorted(flatten(to_dict(cfg.report)).items())},
     )
     try:
         tracker.metrics(
@@ -653,11 +653,6 @@ def log_to_mlflow(cfg: DictConfig, out: Path, metrics: dict[str, Any]) -> str:
     return tracker.run_id
 
 
-def _flat(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for k, v in d.items():
-        out.update(_flat(v, f"{prefix}{k}.") if isinstance(v, dict) else {f"{prefix}{k}": v})
-    return out
 
 
 def run(cfg: DictConfig) -> dict[str, Any]:

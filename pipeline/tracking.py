@@ -90,6 +90,14 @@ def git_commit() -> str:
         return "unknown"
 
 
+def flatten(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    """Nested dict -> {"a.b.c": value}, the form MLflow params take."""
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        out.update(flatten(v, f"{prefix}{k}.") if isinstance(v, dict) else {f"{prefix}{k}": v})
+    return out
+
+
 def _retry(call: Callable[[], T], attempts: int = 8) -> T:
     """SQLite allows one writer at a time; a parallel run's write can raise "database is locked": retry it."""
     for i in range(attempts):

@@ -34,7 +34,7 @@ from pipeline.algorithms.ppo import build_ppo_train_cfg
 from pipeline.cli import run_stage
 from pipeline.recorder import COLUMNS, EpisodeLog, EpisodeRecorder
 from pipeline.runners import OffPolicyRunner
-from pipeline.tracking import Tracker, check_uri, git_commit
+from pipeline.tracking import Tracker, check_uri, flatten, git_commit
 
 
 class NaNError(RuntimeError):
@@ -131,10 +131,6 @@ class DDPGTrainer:
 TRAINERS = {"ppo": PPOTrainer, "ddpg": DDPGTrainer}
 
 
-def run_dir(cfg: DictConfig) -> Path:
-    return Path(cfg.train.run_dir)
-
-
 def validate(cfg: DictConfig) -> None:
     """Every check a user can fail, before any MLflow run or file exists."""
     choose(TRAINERS, "algo", cfg.algo.name)
@@ -172,16 +168,6 @@ def _finite(trainer, losses: dict[str, float]) -> bool:
     return all(bool(torch.isfinite(p).all()) for m in trainer.modules() for p in m.parameters())
 
 
-def _flat(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for k, v in d.items():
-        if isinstance(v, dict):
-            out.update(_flat(v, f"{prefix}{k}."))
-        else:
-            out[f"{prefix}{k}"] = v
-    return out
-
-
 Callback = Callable[[int, Callable[[], torch.nn.Module], Tracker], None]
 """on_checkpoint(episodes, policy, tracker): called after each checkpoint; may raise to stop the run
 (e.g. optuna.TrialPruned, which ends the MLflow run as KILLED and is re-raised)."""
@@ -193,7 +179,7 @@ def run(cfg: DictConfig, on_checkpoint: Callback | None = None) -> dict[str, Any
     `on_checkpoint` lets a caller (the tune stage) evaluate the policy at intermediate points.
     """
     validate(cfg)
-    out = run_dir(cfg)
+    out = Path(cfg.train.run_dir)
     ckpt_path = out / "checkpoint.pt"
     resuming = bool(cfg.resume) and ckpt_path.exists()
     if not resuming and out.exists():
@@ -218,7 +204,7 @@ def run(cfg: DictConfig, on_checkpoint: Callback | None = None) -> dict[str, Any
         resolved = to_dict(cfg)
         tags = {"algo": cfg.algo.name, "shaping": cfg.shaping.name, "seed": str(cfg.seed),
                 "experiment": cfg.experiment_name, "git_commit": git_commit(), "env": cfg.env.name}
-        tracker.start(f"{cfg.algo.name}-{cfg.shaping.name}-s{cfg.seed}", tags, _flat(resolved))
+        tracker.start(f"{cfg.algo.name}-{cfg.shaping.name}-s{cfg.seed}", tags, flatten(resolved))
         (out / "run.json").write_text(json.dumps({"run_id": tracker.run_id, "tracking_uri": cfg.tracking.uri}) + "\n")
 
     budget_key = "episodes" if cfg.train.episodes is not None else "env_steps"

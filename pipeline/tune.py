@@ -46,7 +46,7 @@ from envs.config import ConfigError, choose, require, to_dict  # noqa: E402
 from pipeline import train  # noqa: E402
 from pipeline.cli import run_stage  # noqa: E402
 from pipeline.evaluate import metrics, rollout  # noqa: E402
-from pipeline.tracking import Tracker, git_commit, store_lock  # noqa: E402
+from pipeline.tracking import Tracker, flatten, git_commit, store_lock  # noqa: E402
 
 DONE = (TrialState.COMPLETE, TrialState.PRUNED)
 CLAIMED = (*DONE, TrialState.RUNNING)
@@ -400,7 +400,7 @@ def parent_run(cfg: DictConfig, study: optuna.Study, created: bool) -> Tracker:
             pass
     tags = {"optuna.study": t.study_name, "optuna.storage": _masked(t.storage), "algo": cfg.algo.name,
             "shaping": cfg.shaping.name, "experiment": cfg.experiment_name, "git_commit": git_commit()}
-    params = train._flat({"tune": {**to_dict(t), "storage": _masked(t.storage)}, "algo": cfg.algo.name,
+    params = flatten({"tune": {**to_dict(t), "storage": _masked(t.storage)}, "algo": cfg.algo.name,
                           "shaping": cfg.shaping.name, "seed": cfg.seed})
     tracker.start(t.study_name, tags, params)
     study.set_user_attr(PARENT_ATTR, tracker.run_id)
