@@ -1,23 +1,69 @@
-"""What every stage's __main__ shares: run the stage, turn a ConfigError into one sentence and exit 2."""
+"""What every stage's __main__ shares: the only place where errors become exit codes.
+
+`run_stage(run, cfg)` calls a stage and turns its typed errors (pipeline.errors.EXIT_CODES: ConfigError 2,
+NaNError 3) into one line on stderr and that exit status. `hydra_main(main)` calls a stage's @hydra.main
+function and does the same for a config that cannot be composed (an unknown group choice, a YAML syntax
+error in conf/), which Hydra would report in many lines with exit status 1.
+"""
 
 from __future__ import annotations
 
 import json
+import os
+import re
 import sys
 from collections.abc import Callable
 from typing import Any
 
 from omegaconf import DictConfig
 
-from envs.config import ConfigError
+from pipeline.errors import EXIT_CODES, ConfigError
+from pipeline.tracking import mask_uri, masked
+
+
+def fail(err: BaseException, code: int) -> None:
+    """Print `err` as one line `error: ...` on stderr (credentials masked) and exit with `code`."""
+    print(f"error: {mask_uri(' '.join(str(err).split()))}", file=sys.stderr)
+    sys.exit(code)
 
 
 def run_stage(run: Callable[[DictConfig], dict[str, Any]], cfg: DictConfig) -> dict[str, Any]:
-    """Call `run(cfg)`; print its result as JSON, or the config error as one line on stderr and exit 2."""
+    """Call `run(cfg)`; print its result as JSON, or a typed error as one line on stderr and exit."""
     try:
         result = run(cfg)
-    except ConfigError as err:
-        print(f"error: {err}", file=sys.stderr)
-        sys.exit(2)
-    print(json.dumps(result))
+    except tuple(EXIT_CODES) as err:
+        fail(err, next(code for kind, code in EXIT_CODES.items() if isinstance(err, kind)))
+    print(json.dumps(masked(result)))
     return result
+
+
+def composition_error(err: BaseException) -> ConfigError:
+    """One sentence for an error Hydra raised while composing conf/ with the command line's overrides."""
+    from hydra.errors import MissingConfigException
+
+    text = " ".join(str(err).split())
+    if isinstance(err, MissingConfigException) and err.missing_cfg_file:
+        group, _, name = err.missing_cfg_file.rpartition("/")
+        if group and err.options:
+            return ConfigError(f"{group} = {name!r} is invalid: must be one of {', '.join(sorted(err.options))}.")
+        return ConfigError(f"config {err.missing_cfg_file!r} is invalid: conf/ has no such file.")
+    cause = err.__cause__ or err.__context__
+    if cause is not None and "yaml" in type(cause).__module__:
+        mark = getattr(cause, "problem_mark", None)
+        where = f" ({mark.name}, line {mark.line + 1})" if mark is not None else ""
+        return ConfigError(f"conf/ is invalid: a YAML file has a syntax error{where}: {' '.join(str(cause).split()[:12])}.")
+    first = re.split(r"(?<=\.)\s", text, maxsplit=1)[0].rstrip(".")
+    return ConfigError(f"the command line is invalid: conf/ cannot be composed with it ({first[:300]}).")
+
+
+def hydra_main(main: Callable[[], None]) -> None:
+    """Run a stage's @hydra.main function; a config that cannot be composed is one sentence and exit 2."""
+    from hydra.errors import HydraException
+    from omegaconf.errors import OmegaConfBaseException
+    from yaml import YAMLError
+
+    os.environ["HYDRA_FULL_ERROR"] = "1"  # Hydra re-raises instead of printing its many-line report
+    try:
+        main()
+    except (HydraException, OmegaConfBaseException, YAMLError) as err:
+        fail(composition_error(err), EXIT_CODES[ConfigError])

@@ -7,7 +7,9 @@
 from __future__ import annotations
 
 import fcntl
+import os
 import random
+import re
 import subprocess
 import time
 import urllib.request
@@ -32,35 +34,80 @@ def metric_name(tag: str) -> str:
     return tag.lstrip("/")
 
 
+# scheme://user:password@ -> scheme://user:***@ (the password ends at the last "@" before the host)
+_CREDENTIALS = re.compile(r"(?P<head>[A-Za-z][A-Za-z0-9+.\-]*://[^\s:/@'\"]*):(?P<password>[^\s'\"]*)@")
+SQLITE_MAGIC = b"SQLite format 3\x00"
+POSTGRES_HINT = "install the driver with pip install -e '.[postgres]' (psycopg 3)"
+
+
+def mask_uri(text: Any) -> str:
+    """`text` (a URI, a message, a YAML dump) with the password of every URI in it replaced by ***.
+
+    The one masking function: whatever is printed, logged, saved or raised passes through it.
+    """
+    return _CREDENTIALS.sub(r"\g<head>:***@", str(text))
+
+
+def masked(obj: Any) -> Any:
+    """A copy of a nested dict/list with every string passed through `mask_uri` (numbers stay numbers)."""
+    if isinstance(obj, dict):
+        return {k: masked(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return type(obj)(masked(v) for v in obj)
+    return mask_uri(obj) if isinstance(obj, str) else obj
+
+
 def _sqlite_path(uri: str) -> Path:
     return Path(uri.removeprefix("sqlite:///"))
 
 
-def check_uri(uri: str) -> None:
+def check_sqlite_file(db: Path, key: str, value: str) -> None:
+    """Raise ConfigError unless `db` can become or already is an SQLite database this process can write."""
+    folder = db.resolve().parent
+    require(folder.is_dir() and os.access(folder, os.W_OK | os.X_OK), key, value,
+            f"the folder {folder} does not exist or is not writable")
+    if db.exists():
+        require(db.is_file() and os.access(db, os.R_OK | os.W_OK), key, value,
+                f"{db} is not a file this process can read and write")
+        with open(db, "rb") as fh:
+            head = fh.read(len(SQLITE_MAGIC))
+        require(head in (b"", SQLITE_MAGIC), key, value, f"{db} is not an SQLite database")
+
+
+def check_database(url: str, key: str) -> None:
+    """Raise ConfigError unless the SQLAlchemy URL `url` opens (one sentence, password masked)."""
+    import sqlalchemy
+
+    try:
+        sqlalchemy.create_engine(url).connect().close()
+    except Exception as err:  # any driver error means the store cannot be opened
+        missing_driver = isinstance(err, ModuleNotFoundError | sqlalchemy.exc.NoSuchModuleError)
+        first = " ".join(str(err).split())[:300].rstrip(".")
+        why = f"its database driver is missing ({first}); {POSTGRES_HINT}" if missing_driver and \
+            url.startswith("postgres") else f"the database cannot be opened ({first})"
+        raise ConfigError(mask_uri(f"{key} = {url!r} is invalid: {why}.")) from None
+
+
+def check_uri(uri: str, key: str = "tracking.uri") -> None:
     """Raise ConfigError unless `uri` is an MLflow store this process can reach (checked before any run)."""
-    key = "tracking.uri"
+    require(isinstance(uri, str) and uri != "", key, uri, "must be a store URI such as sqlite:///mlflow.db")
+    shown = mask_uri(uri)
     if uri.startswith("sqlite:///"):
-        parent = _sqlite_path(uri).resolve().parent
-        require(parent.is_dir(), key, uri, f"the folder {parent} does not exist")
+        check_sqlite_file(_sqlite_path(uri), key, shown)
     elif uri.startswith(("http://", "https://")):
         try:
             with urllib.request.urlopen(uri.rstrip("/") + "/health", timeout=5) as resp:
                 ok = resp.status == 200
-        except OSError as err:
-            ok, why = False, str(err)
+        except (OSError, ValueError) as err:
+            ok, why = False, " ".join(str(err).split())
         else:
             why = "it did not answer /health with 200"
-        require(ok, key, uri, f"no MLflow server answers there ({why})")
+        require(ok, key, shown, mask_uri(f"no MLflow server answers there ({why})"))
     elif "://" in uri and not uri.startswith("file:"):
-        import sqlalchemy
-
-        try:
-            sqlalchemy.create_engine(uri, connect_args={}).connect().close()
-        except Exception as err:  # any driver error means the store cannot be opened
-            raise ConfigError(f"{key} = {uri!r} is invalid: the database cannot be opened ({err}).") from None
+        check_database(uri, key)
     else:
         raise ConfigError(
-            f"{key} = {uri!r} is invalid: use sqlite:///<file>.db, an http(s) MLflow server or a database URL "
+            f"{key} = {shown!r} is invalid: use sqlite:///<file>.db, an http(s) MLflow server or a database URL "
             "(MLflow 3 refuses the plain file store)."
         )
 
@@ -124,9 +171,10 @@ class Tracker:
 
     def start(self, run_name: str, tags: dict[str, str], params: dict[str, Any]) -> str:
         """Create the run with its tags and params (MLflow caps a param value at 6000 characters)."""
+        tags = {k: mask_uri(v) for k, v in tags.items()}
         run = _retry(lambda: self.client.create_run(self.experiment_id, run_name=run_name, tags=tags))
         self.run_id = run.info.run_id
-        items = [Param(k, str(v)[:6000]) for k, v in sorted(params.items())]
+        items = [Param(k, mask_uri(v)[:6000]) for k, v in sorted(params.items())]
         for i in range(0, len(items), 100):
             _retry(lambda i=i: self.client.log_batch(self.run_id, params=items[i : i + 100]))
         return self.run_id
@@ -135,6 +183,34 @@ class Tracker:
         """Continue an existing run (after a kill): mark it RUNNING again."""
         self.run_id = run_id
         _retry(lambda: self.client.update_run(run_id, status="RUNNING"))
+
+    def exists(self, run_id: str | None) -> bool:
+        """Whether this store holds the run `run_id` (in any state)."""
+        if not run_id:
+            return False
+        try:
+            _retry(lambda: self.client.get_run(run_id))
+        except MlflowException:
+            return False
+        return True
+
+    def status(self, run_id: str) -> str:
+        """RUNNING, FINISHED, FAILED or KILLED."""
+        return _retry(lambda: self.client.get_run(run_id)).info.status
+
+    def running_runs(self, tag: str, value: str) -> list[str]:
+        """Ids of this experiment's RUNNING runs tagged `tag` = `value`, newest first."""
+        if "'" in value:
+            return []
+        found = _retry(lambda: self.client.search_runs(
+            [self.experiment_id], filter_string=f"tags.`{tag}` = '{value}' and attributes.status = 'RUNNING'",
+            order_by=["attributes.start_time DESC"]))
+        return [r.info.run_id for r in found]
+
+    def last_steps(self, keys: Iterable[str]) -> dict[str, int]:
+        """The highest step each metric of `keys` has in the run (-1: none), from the store's history."""
+        return {k: max((m.step for m in _retry(lambda k=k: self.client.get_metric_history(self.run_id, k))),
+                       default=-1) for k in keys}
 
     def attach(self, run_id: str) -> None:
         """Log into an existing run and leave its status alone (e.g. tag a finished trial as a child run)."""

@@ -3,9 +3,14 @@
     python -m pipeline.train algo=ppo shaping=lyapunov seed=0 [experiment=smoke] [resume=true]
     python -m pipeline.train -m algo=ppo,ddpg shaping=none,lyapunov seed=0,1,2 [hydra/launcher=joblib]
 
-Writes run_dir (artifacts/runs/<experiment>/<algo>-<shaping>-s<seed>/): checkpoint.pt (atomic, every
-train.checkpoint_every episodes), run.json (the MLflow run id), and at the end config.yaml,
-episodes.csv, policy.pt (TorchScript) and policy.onnx, all logged to the run's MLflow artifacts.
+Writes run_dir (artifacts/runs/<experiment>/<algo>-<shaping>-s<seed>/, inside artifacts_dir): run.json (the
+MLflow run id, written before training starts: it marks the folder as ours), checkpoint.pt (atomic, every
+train.checkpoint_every episodes; tensors, numbers and strings only, loaded with weights_only=True), and at the
+end config.yaml, episodes.csv, policy.pt (TorchScript) and policy.onnx, all logged to the run's MLflow artifacts.
+
+`run(cfg)` is `plan(cfg)` (every check, reads only) then `Session(cfg, plan).train()` (every side effect):
+nothing is written, created or deleted before all checks have passed. It raises ConfigError or NaNError;
+pipeline.cli turns them into exit statuses 2 and 3.
 """
 
 from __future__ import annotations
@@ -17,7 +22,8 @@ import os
 import shutil
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -25,20 +31,26 @@ import hydra
 import torch
 from omegaconf import DictConfig, OmegaConf
 from rsl_rl.runners import OnPolicyRunner
+from rsl_rl.utils import resolve_callable
 from tqdm import tqdm
 
 import envs
-from envs.config import ConfigError, choose, require, to_dict
+from envs.config import CONF_DIR, ConfigError, _load_group_file, choose, require, to_dict
 from pipeline.algorithms.ddpg import build_ddpg_train_cfg
 from pipeline.algorithms.ppo import build_ppo_train_cfg
-from pipeline.cli import run_stage
+from pipeline.cli import hydra_main, run_stage
+from pipeline.errors import NaNError
+from pipeline.paths import check_writable, confine
+from pipeline.policy_io import export_policy
 from pipeline.recorder import COLUMNS, EpisodeLog, EpisodeRecorder
 from pipeline.runners import OffPolicyRunner
-from pipeline.tracking import Tracker, check_uri, flatten, git_commit
+from pipeline.tracking import Tracker, check_uri, flatten, git_commit, mask_uri, masked
 
-
-class NaNError(RuntimeError):
-    """A loss or a parameter became NaN or infinite."""
+CHECKPOINT_KEYS = ("trainer", "rows", "env_steps", "wall_time", "torch_rng", "env_rng", "run_id")
+EPISODE_METRICS = {"train/episode_return": "return", "train/episode_length": "length", "train/goals": "goals",
+                   "train/collision": "collision", "train/env_steps": "env_steps"}
+"""MLflow metric (step = episode) -> episodes.csv column."""
+RUN_DIR_TAG = "lyapnav.run_dir"  # every train run is tagged with its folder: resume finds a run started there
 
 
 class PPOTrainer:
@@ -81,9 +93,14 @@ class PPOTrainer:
         self.runner.alg.load(state["alg"], None, True)
         self.runner.current_learning_iteration = state["iter"]
 
-    def export(self, out_dir: Path) -> None:
-        self.runner.export_policy_to_jit(str(out_dir), "policy.pt")
-        self.runner.export_policy_to_onnx(str(out_dir), "policy.onnx")
+    def optimizers(self) -> list[torch.optim.Optimizer]:
+        return [self.runner.alg.optimizer]
+
+    def set_learning_rate(self, lr: float) -> None:
+        self.runner.alg.learning_rate = lr
+        for opt in self.optimizers():
+            for group in opt.param_groups:
+                group["lr"] = lr
 
     def policy(self) -> torch.nn.Module:
         """A deterministic copy of the current policy: obs tensor [N, 26] -> actions [N, 2]."""
@@ -119,9 +136,14 @@ class DDPGTrainer:
         for k in self._COUNTERS:
             setattr(self.runner, k, state[k])
 
-    def export(self, out_dir: Path) -> None:
-        self.runner.export_policy_to_jit(str(out_dir), "policy.pt")
-        self.runner.export_policy_to_onnx(str(out_dir), "policy.onnx")
+    def optimizers(self) -> list[torch.optim.Optimizer]:
+        return [self.runner.alg.actor_optimizer, self.runner.alg.critic_optimizer]
+
+    def set_learning_rate(self, lr: float) -> None:
+        self.runner.alg.learning_rate = lr
+        for opt in self.optimizers():
+            for group in opt.param_groups:
+                group["lr"] = lr
 
     def policy(self) -> torch.nn.Module:
         """A deterministic copy of the current policy: obs tensor [N, 26] -> actions [N, 2]."""
@@ -131,25 +153,160 @@ class DDPGTrainer:
 TRAINERS = {"ppo": PPOTrainer, "ddpg": DDPGTrainer}
 
 
+BUILDERS = {"ppo": build_ppo_train_cfg, "ddpg": build_ddpg_train_cfg}
+
+
+def _is_int(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+# a value must have the type its default in conf/ has: train.episodes=true or shaping.eta=abc are refused
+TYPES: dict[type, tuple[Callable[[Any], bool], str]] = {
+    int: (_is_int, "must be an integer"),
+    float: (lambda v: isinstance(v, int | float) and not isinstance(v, bool), "must be a number"),
+    bool: (lambda v: isinstance(v, bool), "must be true or false"),
+    str: (lambda v: isinstance(v, str), "must be a string"),
+}
+
+
+def _check_types(values: Mapping[str, Any], defaults: Mapping[str, Any], prefix: str) -> None:
+    """Each value of `values` has the type of its default in `defaults` (a null value stays allowed)."""
+    for k, default in defaults.items():
+        if k not in values or k == "defaults":
+            continue
+        value, key = values[k], f"{prefix}{k}"
+        if isinstance(default, Mapping):
+            if isinstance(value, Mapping):
+                _check_types(value, default, f"{key}.")
+            continue
+        if value is None or (isinstance(default, str) and "${" in default) or type(default) not in TYPES:
+            continue
+        ok, allowed = TYPES[type(default)]
+        require(ok(value), key, value, allowed)
+
+
+def _check_device(device: Any) -> None:
+    try:
+        parsed = torch.device(device)
+    except (RuntimeError, TypeError):
+        parsed = None
+    count = torch.cuda.device_count() if torch.cuda.is_available() else 0
+    ok = parsed is not None and (parsed.type == "cpu" or (parsed.type == "cuda" and (parsed.index or 0) < count))
+    require(ok, "device", device, f"must be cpu or cuda[:<index>] ({count} CUDA device(s) on this machine)")
+
+
+def _class_names(node: Mapping[str, Any], prefix: str):
+    """(key, value) of every class_name in a nested config section."""
+    for k, v in node.items():
+        if isinstance(v, Mapping):
+            yield from _class_names(v, f"{prefix}{k}.")
+        elif k == "class_name":
+            yield f"{prefix}{k}", v
+
+
 def validate(cfg: DictConfig) -> None:
-    """Every check a user can fail, before any MLflow run or file exists."""
+    """Every check of the config alone (files are not read): the first failure is one ConfigError sentence."""
     choose(TRAINERS, "algo", cfg.algo.name)
+    root = OmegaConf.to_container(OmegaConf.load(CONF_DIR / "config.yaml"), resolve=False)
+    plain = to_dict(cfg)
+    _check_types(plain, {k: v for k, v in root.items() if k not in ("hydra", "tune", "report")}, "")
+    for group in ("algo", "shaping"):
+        defaults = OmegaConf.to_container(_load_group_file(group, plain[group]["name"]), resolve=False)
+        _check_types(plain[group], defaults, f"{group}.")
     t = cfg.train
     budgets = {k: t[k] for k in ("episodes", "env_steps") if t[k] is not None}
     require(len(budgets) == 1, "train.episodes", t.episodes, "set exactly one of train.episodes, train.env_steps")
     key, value = next(iter(budgets.items()))
-    require(isinstance(value, int) and value > 0, f"train.{key}", value, "must be an integer > 0")
-    require(isinstance(t.num_envs, int) and t.num_envs > 0, "train.num_envs", t.num_envs, "must be an integer > 0")
-    require(t.checkpoint_every > 0, "train.checkpoint_every", t.checkpoint_every, "must be an integer > 0")
+    require(_is_int(value) and value > 0, f"train.{key}", value, "must be an integer > 0")
+    for k in ("num_envs", "checkpoint_every", "ddpg_chunk_steps", "torch_threads"):
+        require(_is_int(t[k]) and t[k] > 0, f"train.{k}", t[k], "must be an integer > 0")
+    require(_is_int(cfg.seed), "seed", cfg.seed, "must be an integer")
+    choose(envs.BACKENDS, "backend", cfg.backend)
+    _check_device(cfg.device)
     envs.World.from_cfg(cfg.env)
-    builder = build_ppo_train_cfg if cfg.algo.name == "ppo" else build_ddpg_train_cfg
+    for key, name in _class_names(plain["algo"], "algo."):
+        try:
+            resolve_callable(name)
+        except Exception:  # an unknown module or name, or a string that is not module:Name
+            raise ConfigError(f"{key} = {name!r} is invalid: it must name an importable class as module:Name, "
+                              f"as conf/algo/{cfg.algo.name}.yaml does.") from None
     try:
-        builder(cfg.algo, cfg.shaping)
+        BUILDERS[cfg.algo.name](cfg.algo, cfg.shaping)
     except ConfigError:
         raise
-    except ValueError as err:  # the algorithm's own checks (e.g. eta outside [0, 1])
+    except (TypeError, ValueError) as err:  # the algorithm's own checks (e.g. eta outside [0, 1])
         raise ConfigError(str(err)) from None
+    require(isinstance(t.run_dir, str) and t.run_dir != "", "train.run_dir", t.run_dir, "must be a folder path")
+    confine(cfg, "train.run_dir", t.run_dir)
     check_uri(cfg.tracking.uri)
+
+
+@dataclass
+class Plan:
+    """What a run will do, decided by `plan` from the config and the files it finds (nothing written yet)."""
+
+    out: Path
+    """The run dir, resolved (inside artifacts_dir)."""
+    state: dict[str, Any] | None
+    """The checkpoint to continue from (resume=true), loaded with weights_only=True."""
+    run_id: str | None
+    """The MLflow run to continue: the checkpoint's, or run.json's for a run killed before its first checkpoint."""
+    adopt: bool
+    """Continue the RUNNING MLflow run tagged with this run dir (run.json written, run id not yet)."""
+    replace: str | None
+    """train.overwrite=true over our previous run: its folder is deleted; "" or its MLflow run id."""
+
+
+def read_marker(out: Path) -> dict[str, Any] | None:
+    """run.json, the mark of a folder this stage created ({"run_id": ..., "tracking_uri": ...}), or None."""
+    try:
+        doc = json.loads((out / "run.json").read_text())
+    except (OSError, ValueError):
+        return None
+    return doc if isinstance(doc, dict) and "run_id" in doc else None
+
+
+def _write_marker(out: Path, run_id: str | None, uri: str) -> None:
+    tmp = out / "run.json.tmp"
+    tmp.write_text(json.dumps({"run_id": run_id, "tracking_uri": mask_uri(uri)}) + "\n")
+    os.replace(tmp, out / "run.json")
+
+
+def load_checkpoint(path: Path) -> dict[str, Any]:
+    """A checkpoint of tensors, numbers, strings and plain containers; anything else is refused unread."""
+    try:
+        state = torch.load(path, weights_only=True)
+    except Exception:  # truncated (EOF, zip) or holding other objects (UnpicklingError): never executed
+        raise ConfigError(f"resume = True is invalid: {path} cannot be loaded safely (it is truncated or holds "
+                          "objects other than tensors, numbers, strings and plain containers); delete it, "
+                          "or start anew with train.overwrite=true.") from None
+    missing = sorted(set(CHECKPOINT_KEYS) - set(state)) if isinstance(state, dict) else list(CHECKPOINT_KEYS)
+    require(not missing, "resume", True, f"{path} is not a train checkpoint (it lacks {', '.join(missing)}); "
+            "delete it, or start anew with train.overwrite=true")
+    return state
+
+
+def plan(cfg: DictConfig) -> Plan:
+    """Check the config and the run dir (reading only); decide whether to resume, adopt, replace or start."""
+    validate(cfg)
+    out = confine(cfg, "train.run_dir", cfg.train.run_dir)
+    check_writable(out, "train.run_dir")
+    marker, ckpt = read_marker(out), out / "checkpoint.pt"
+    nonempty = out.is_dir() and any(out.iterdir())
+    if cfg.resume and ckpt.exists():
+        state = load_checkpoint(ckpt)
+        require(state.get("algo", cfg.algo.name) == cfg.algo.name, "algo", cfg.algo.name,
+                f"{ckpt} was trained with algo={state.get('algo')}; resume it with that algo")
+        return Plan(out, state, state["run_id"], False, None)
+    if cfg.resume and marker is not None:  # killed before its first checkpoint: continue its MLflow run
+        return Plan(out, None, marker["run_id"], marker["run_id"] is None, None)
+    require(not nonempty or marker is not None, "train.run_dir", str(out),
+            "it is a non-empty folder that no train run created (it has no run.json), so it is left alone; "
+            "name a new or empty folder")
+    require(not nonempty or cfg.train.overwrite, "train.run_dir", str(out),
+            "it holds a previous run (run.json); continue it with resume=true or replace it with "
+            "train.overwrite=true")
+    return Plan(out, None, None, False, (marker.get("run_id") or "") if nonempty else None)
 
 
 def _atomic_save(obj: Any, path: Path) -> None:
@@ -173,120 +330,173 @@ Callback = Callable[[int, Callable[[], torch.nn.Module], Tracker], None]
 (e.g. optuna.TrialPruned, which ends the MLflow run as KILLED and is re-raised)."""
 
 
+class Session:
+    """One training, built in memory from a Plan; `train()` makes every side effect (folder, MLflow run, files)."""
+
+    def __init__(self, cfg: DictConfig, plan: Plan):
+        self.cfg, self.plan = cfg, plan
+        self.ckpt_path = plan.out / "checkpoint.pt"
+        torch.manual_seed(cfg.seed)
+        torch.set_num_threads(int(cfg.train.torch_threads))
+        self.env = envs.make(cfg.env, cfg.train.num_envs, backend=cfg.backend, seed=cfg.seed, device=cfg.device)
+        self.log = EpisodeLog()
+        self.trainer = TRAINERS[cfg.algo.name](EpisodeRecorder(self.env, self.log), cfg, cfg.device)
+        self.lr = float(cfg.algo.algorithm.learning_rate)
+        if plan.state is not None:
+            self._restore(plan.state)
+        self.logged = 0  # rows of self.log already in MLflow
+
+    def _restore(self, state: dict[str, Any]) -> None:
+        try:
+            self.trainer.load(state["trainer"])
+        except (KeyError, RuntimeError, ValueError, TypeError) as err:
+            first = " ".join(str(err).split())[:200]
+            raise ConfigError(f"resume = True is invalid: {self.ckpt_path} does not fit this config ({first}); "
+                              "resume with the config it was trained with, or set train.overwrite=true.") from None
+        log = self.log
+        log.rows, log.env_steps, log.wall_time = [tuple(r) for r in state["rows"]], state["env_steps"], \
+            state["wall_time"]
+        torch.set_rng_state(state["torch_rng"])
+        self.env.gen.set_state(state["env_rng"])
+        saved = state.get("learning_rate")
+        if saved is not None and float(saved) != self.lr:
+            # e.g. resuming after a NaN with a smaller rate: the config's rate applies from here on
+            self.trainer.set_learning_rate(self.lr)
+            print(f"warning: resuming with algo.algorithm.learning_rate = {self.lr:g}, not the checkpoint's "
+                  f"{float(saved):g}: the optimizers use {self.lr:g} from here on.", file=sys.stderr)
+
+    def _open_run(self, tracker: Tracker) -> None:
+        """Continue the plan's MLflow run, or start one (run.json first: a kill leaves no unowned run)."""
+        cfg, out = self.cfg, self.plan.out
+        run_id = self.plan.run_id
+        if self.plan.adopt:
+            run_id = next(iter(tracker.running_runs(RUN_DIR_TAG, str(out))), None)
+        if tracker.exists(run_id):
+            tracker.resume(run_id)
+            self._sync(tracker)
+            return
+        _write_marker(out, None, cfg.tracking.uri)
+        tags = {"algo": cfg.algo.name, "shaping": cfg.shaping.name, "seed": str(cfg.seed),
+                "experiment": cfg.experiment_name, "git_commit": git_commit(), "env": cfg.env.name,
+                RUN_DIR_TAG: str(out)}
+        tracker.start(f"{cfg.algo.name}-{cfg.shaping.name}-s{cfg.seed}", tags, flatten(masked(to_dict(cfg))))
+        _write_marker(out, tracker.run_id, cfg.tracking.uri)
+        self._sync(tracker)
+
+    def _sync(self, tracker: Tracker) -> None:
+        """Send the episodes the checkpoint holds and the MLflow run lacks (a kill after the checkpoint)."""
+        last = tracker.last_steps(EPISODE_METRICS) if self.log.rows else {}
+        for row in self.log.rows:
+            rec = dict(zip(COLUMNS, row))
+            tracker.metrics({k: rec[col] for k, col in EPISODE_METRICS.items() if rec["episode"] > last[k]},
+                            step=rec["episode"])
+        tracker.flush()
+        self.logged = len(self.log.rows)
+
+    def _checkpoint(self, tracker: Tracker, t0: float) -> None:
+        # checkpoint first, then the episodes it holds to MLflow: a kill between the two is healed by _sync
+        log = self.log
+        state = {"trainer": self.trainer.state(), "rows": log.rows, "env_steps": log.env_steps,
+                 "wall_time": log.wall_time + time.perf_counter() - t0, "torch_rng": torch.get_rng_state(),
+                 "env_rng": self.env.gen.get_state(), "run_id": tracker.run_id, "algo": self.cfg.algo.name,
+                 "learning_rate": self.lr}
+        _atomic_save(state, self.ckpt_path)
+        for row in log.rows[self.logged:]:
+            rec = dict(zip(COLUMNS, row))
+            tracker.metrics({k: rec[col] for k, col in EPISODE_METRICS.items()}, step=rec["episode"])
+        self.logged = len(log.rows)
+        tracker.flush()
+
+    def train(self, on_checkpoint: Callback | None = None) -> dict[str, Any]:
+        """Create the run dir and the MLflow run (or continue them), train to the budget, write the outputs."""
+        cfg, out, log, trainer = self.cfg, self.plan.out, self.log, self.trainer
+        tracker = Tracker(cfg.tracking.uri, cfg.tracking.experiment)
+        if self.plan.replace is not None:  # train.overwrite=true over our own previous run
+            if tracker.exists(self.plan.replace) and tracker.status(self.plan.replace) == "RUNNING":
+                old = Tracker(cfg.tracking.uri, cfg.tracking.experiment)
+                old.attach(self.plan.replace)
+                old.finish("KILLED")
+            shutil.rmtree(out)
+        out.mkdir(parents=True, exist_ok=True)
+        self._open_run(tracker)
+
+        budget_key = "episodes" if cfg.train.episodes is not None else "env_steps"
+        budget = int(cfg.train[budget_key])
+        done_so_far = lambda: log.episodes if budget_key == "episodes" else log.env_steps  # noqa: E731
+        every = int(cfg.train.checkpoint_every)
+        next_ckpt = (log.episodes // every + 1) * every
+        t0 = time.perf_counter()
+        bar = tqdm(total=budget, initial=min(done_so_far(), budget),
+                   unit=budget_key[:-1] if budget_key == "episodes" else "step",
+                   desc=f"{cfg.algo.name}/{cfg.shaping.name}/s{cfg.seed}", file=sys.stderr,
+                   disable=not cfg.train.progress)
+        steps_at_start = log.env_steps
+        try:
+            while done_so_far() < budget:
+                before = done_so_far()
+                try:
+                    trainer.advance()
+                except envs.NaNActionError:
+                    trainer.losses = {"nan": math.nan}  # DDPG diverged between two checks: its actions are NaN
+                if not _finite(trainer, trainer.losses):
+                    raise NaNError(
+                        f"training stopped at episode {log.episodes}: a loss or parameter became NaN; the last "
+                        f"good checkpoint is {self.ckpt_path} and the MLflow run {tracker.run_id} is marked FAILED."
+                    )
+                if trainer.losses:
+                    tracker.metrics({f"losses/{k}": v for k, v in trainer.losses.items()}, step=log.episodes)
+                bar.update(min(done_so_far(), budget) - min(before, budget))
+                recent = [r[2] for r in log.rows[-20:]]
+                rate = (log.env_steps - steps_at_start) / max(time.perf_counter() - t0, 1e-9)
+                bar.set_postfix(steps_s=f"{rate:,.0f}", ret=f"{sum(recent) / max(len(recent), 1):.1f}")
+                if budget_key == "episodes" and next_ckpt <= log.episodes < budget:
+                    self._checkpoint(tracker, t0)
+                    if on_checkpoint is not None:
+                        on_checkpoint(log.episodes, trainer.policy, tracker)
+                    next_ckpt = (log.episodes // every + 1) * every
+            bar.close()
+            if budget_key == "episodes":
+                del log.rows[budget:]  # the last rollout may finish a few more episodes than the budget
+            self._checkpoint(tracker, t0)
+            _write_outputs(cfg, out, log, trainer, int(self.env.get_observations()["policy"].shape[-1]))
+            tracker.artifacts(out / f for f in ("config.yaml", "episodes.csv", "checkpoint.pt", "policy.pt",
+                                                "policy.onnx"))
+        except NaNError:
+            tracker.finish("FAILED")
+            raise
+        except BaseException as err:
+            # the tracker always closes: Ctrl-C or a caller's stop (a pruned trial) marks the run KILLED,
+            # any other error FAILED
+            stopped = isinstance(err, KeyboardInterrupt) or type(err).__name__ == "TrialPruned"
+            tracker.finish("KILLED" if stopped else "FAILED")
+            raise
+        tracker.finish("FINISHED")
+        tail = [r[2] for r in log.rows][-100:]
+        return {"run_dir": str(out), "run_id": tracker.run_id, "episodes": log.episodes,
+                "env_steps": log.env_steps, "final_return_mean100": sum(tail) / max(len(tail), 1),
+                "wall_time_s": round(log.wall_time + time.perf_counter() - t0, 1)}
+
+
 def run(cfg: DictConfig, on_checkpoint: Callback | None = None) -> dict[str, Any]:
     """Train one (algo, shaping, seed) run; returns its final figures.
 
+    Every check (config, run dir, checkpoint, tracking store) passes before anything is written.
     `on_checkpoint` lets a caller (the tune stage) evaluate the policy at intermediate points.
+
+    Raises:
+        ConfigError: Bad input (nothing was written).
+        NaNError: Training diverged (the MLflow run is FAILED, the last good checkpoint kept).
     """
-    validate(cfg)
-    out = Path(cfg.train.run_dir)
-    ckpt_path = out / "checkpoint.pt"
-    resuming = bool(cfg.resume) and ckpt_path.exists()
-    if not resuming and out.exists():
-        shutil.rmtree(out)  # a fresh run replaces an old one (DVC does the same to stage outputs)
-    out.mkdir(parents=True, exist_ok=True)
-
-    torch.manual_seed(cfg.seed)
-    torch.set_num_threads(int(cfg.train.torch_threads))
-    env = envs.make(cfg.env, cfg.train.num_envs, backend=cfg.backend, seed=cfg.seed, device=cfg.device)
-    log = EpisodeLog()
-    trainer = TRAINERS[cfg.algo.name](EpisodeRecorder(env, log), cfg, cfg.device)
-
-    tracker = Tracker(cfg.tracking.uri, cfg.tracking.experiment)
-    if resuming:
-        state = torch.load(ckpt_path, weights_only=False)
-        trainer.load(state["trainer"])
-        log.rows, log.env_steps, log.wall_time = state["rows"], state["env_steps"], state["wall_time"]
-        torch.set_rng_state(state["torch_rng"])
-        env.gen.set_state(state["env_rng"])
-        tracker.resume(state["run_id"])
-    else:
-        resolved = to_dict(cfg)
-        tags = {"algo": cfg.algo.name, "shaping": cfg.shaping.name, "seed": str(cfg.seed),
-                "experiment": cfg.experiment_name, "git_commit": git_commit(), "env": cfg.env.name}
-        tracker.start(f"{cfg.algo.name}-{cfg.shaping.name}-s{cfg.seed}", tags, flatten(resolved))
-        (out / "run.json").write_text(json.dumps({"run_id": tracker.run_id, "tracking_uri": cfg.tracking.uri}) + "\n")
-
-    budget_key = "episodes" if cfg.train.episodes is not None else "env_steps"
-    budget = int(cfg.train[budget_key])
-    done_so_far = lambda: log.episodes if budget_key == "episodes" else log.env_steps  # noqa: E731
-    logged = log.episodes  # rows already in MLflow
-    next_ckpt = (log.episodes // cfg.train.checkpoint_every + 1) * cfg.train.checkpoint_every
-
-    def checkpoint() -> None:
-        nonlocal logged
-        state = {"trainer": trainer.state(), "rows": log.rows, "env_steps": log.env_steps,
-                 "wall_time": log.wall_time + time.perf_counter() - t0, "torch_rng": torch.get_rng_state(),
-                 "env_rng": env.gen.get_state(), "run_id": tracker.run_id}
-        _atomic_save(state, ckpt_path)
-        # the store gets the episodes the checkpoint holds, so a resumed run logs none twice
-        for row in log.rows[logged:]:
-            rec = dict(zip(COLUMNS, row))
-            tracker.metrics({"train/episode_return": rec["return"], "train/episode_length": rec["length"],
-                             "train/goals": rec["goals"], "train/collision": rec["collision"],
-                             "train/env_steps": rec["env_steps"]}, step=rec["episode"])
-        logged = len(log.rows)
-        tracker.flush()
-
-    t0 = time.perf_counter()
-    bar = tqdm(total=budget, initial=min(done_so_far(), budget), unit=budget_key[:-1] if budget_key == "episodes"
-               else "step", desc=f"{cfg.algo.name}/{cfg.shaping.name}/s{cfg.seed}", file=sys.stderr,
-               disable=not cfg.train.progress)
-    steps_at_start = log.env_steps
-    try:
-        while done_so_far() < budget:
-            before = done_so_far()
-            try:
-                trainer.advance()
-            except envs.NaNActionError:
-                trainer.losses = {"nan": math.nan}  # DDPG diverged between two checks: its actions are NaN
-            if not _finite(trainer, trainer.losses):
-                raise NaNError(
-                    f"training stopped at episode {log.episodes}: a loss or parameter became NaN; the last good "
-                    f"checkpoint is {ckpt_path} and the MLflow run {tracker.run_id} is marked FAILED."
-                )
-            if trainer.losses:
-                tracker.metrics({f"losses/{k}": v for k, v in trainer.losses.items()}, step=log.episodes)
-            bar.update(min(done_so_far(), budget) - min(before, budget))
-            recent = [r[2] for r in log.rows[-20:]]
-            rate = (log.env_steps - steps_at_start) / max(time.perf_counter() - t0, 1e-9)
-            bar.set_postfix(steps_s=f"{rate:,.0f}", ret=f"{sum(recent) / max(len(recent), 1):.1f}")
-            if budget_key == "episodes" and next_ckpt <= log.episodes < budget:
-                checkpoint()
-                if on_checkpoint is not None:
-                    on_checkpoint(log.episodes, trainer.policy, tracker)
-                next_ckpt = (log.episodes // cfg.train.checkpoint_every + 1) * cfg.train.checkpoint_every
-        bar.close()
-        if budget_key == "episodes":
-            del log.rows[budget:]  # the last rollout may finish a few more episodes than the budget
-        checkpoint()
-        _write_outputs(cfg, out, log, trainer)
-        tracker.artifacts(out / f for f in ("config.yaml", "episodes.csv", "checkpoint.pt", "policy.pt", "policy.onnx"))
-    except NaNError as err:
-        tracker.finish("FAILED")
-        print(f"error: {err}", file=sys.stderr)
-        sys.exit(3)
-    except BaseException as err:
-        # the tracker always closes: Ctrl-C or a caller's stop (a pruned trial) marks the run KILLED,
-        # any other error FAILED
-        stopped = isinstance(err, KeyboardInterrupt) or type(err).__name__ == "TrialPruned"
-        tracker.finish("KILLED" if stopped else "FAILED")
-        raise
-    tracker.finish("FINISHED")
-    returns = [r[2] for r in log.rows]
-    tail = returns[-100:]
-    return {"run_dir": str(out), "run_id": tracker.run_id, "episodes": log.episodes, "env_steps": log.env_steps,
-            "final_return_mean100": sum(tail) / max(len(tail), 1),
-            "wall_time_s": round(log.wall_time + time.perf_counter() - t0, 1)}
+    return Session(cfg, plan(cfg)).train(on_checkpoint)
 
 
-def _write_outputs(cfg: DictConfig, out: Path, log: EpisodeLog, trainer) -> None:
-    (out / "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
+def _write_outputs(cfg: DictConfig, out: Path, log: EpisodeLog, trainer, num_obs: int) -> None:
+    (out / "config.yaml").write_text(mask_uri(OmegaConf.to_yaml(cfg, resolve=True)))
     with open(out / "episodes.csv", "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(COLUMNS)
         w.writerows(log.rows)
-    trainer.export(out)
+    export_policy(trainer.policy(), num_obs, out)
 
 
 @hydra.main(version_base="1.3", config_path="../conf", config_name="config")
@@ -295,4 +505,4 @@ def main(cfg: DictConfig) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    hydra_main(main)

@@ -19,7 +19,6 @@ import copy
 import json
 import math
 import os
-import sqlite3
 import tempfile
 import time
 import warnings
@@ -44,9 +43,20 @@ from optuna.trial import FrozenTrial, Trial, TrialState  # noqa: E402
 from envs import BACKENDS  # noqa: E402
 from envs.config import ConfigError, choose, require, to_dict  # noqa: E402
 from pipeline import train  # noqa: E402
-from pipeline.cli import run_stage  # noqa: E402
+from pipeline.cli import hydra_main, run_stage  # noqa: E402
 from pipeline.evaluate import metrics, rollout  # noqa: E402
-from pipeline.tracking import Tracker, flatten, git_commit, store_lock  # noqa: E402
+from pipeline.policy_io import load_policy  # noqa: E402
+from pipeline.errors import NaNError  # noqa: E402
+from pipeline.paths import check_writable, confine  # noqa: E402
+from pipeline.tracking import (  # noqa: E402
+    Tracker,
+    check_database,
+    check_sqlite_file,
+    flatten,
+    git_commit,
+    mask_uri,
+    store_lock,
+)
 
 DONE = (TrialState.COMPLETE, TrialState.PRUNED)
 CLAIMED = (*DONE, TrialState.RUNNING)
@@ -111,43 +121,22 @@ def _spec(cfg: DictConfig, name: str) -> tuple[str, str, dict[str, Any]]:
     return spec.pop("key"), spec.pop("type"), spec
 
 
-def _masked(url: str) -> str:
-    """The storage URL without its password (it goes into reports and MLflow)."""
-    try:
-        return sqlalchemy.engine.make_url(url).render_as_string(hide_password=True)
-    except sqlalchemy.exc.ArgumentError:
-        return url
-
-
 def check_storage(url: str) -> None:
     """Raise ConfigError unless `url` is an RDB storage this process can open, creating nothing on failure."""
     key = "tune.storage"
     try:
         parsed = sqlalchemy.engine.make_url(url)
     except sqlalchemy.exc.ArgumentError:
-        raise ConfigError(f"{key} = {url!r} is invalid: use an RDB URL such as sqlite:///optuna.db or "
-                          "postgresql://user@host/db.") from None
+        raise ConfigError(mask_uri(f"{key} = {url!r} is invalid: use an RDB URL such as sqlite:///optuna.db or "
+                                   "postgresql://user@host/db.")) from None
     if parsed.get_backend_name() == "sqlite":
         # connecting would create the file: check its folder, and that an existing file is a database
         db = parsed.database or ""
         require(db not in ("", ":memory:"), key, url, "an in-memory SQLite study cannot be shared or "
                 "resumed; name a file such as sqlite:///optuna.db")
-        folder = Path(db).resolve().parent
-        require(folder.is_dir() and os.access(folder, os.W_OK), key, url,
-                f"the folder {folder} does not exist or is not writable")
-        if Path(db).exists():
-            try:
-                with sqlite3.connect(f"file:{db}?mode=ro", uri=True) as con:
-                    con.execute("PRAGMA schema_version").fetchone()
-            except sqlite3.DatabaseError as err:
-                why = f"{db} is not an SQLite database ({err})"
-                raise ConfigError(f"{key} = {url!r} is invalid: {why}.") from None
+        check_sqlite_file(Path(db), key, url)
         return
-    try:
-        sqlalchemy.create_engine(url).connect().close()
-    except Exception as err:  # any driver error (unknown dialect, no server, refused login): it cannot open
-        why = f"the database cannot be opened ({err})"
-        raise ConfigError(f"{key} = {_masked(url)!r} is invalid: {why}.") from None
+    check_database(url, key)
 
 
 def _check_space(cfg: DictConfig) -> dict[str, dict[str, Any]]:
@@ -248,7 +237,7 @@ def trial_cfg(cfg: DictConfig, params: dict[str, Any], number: int) -> DictConfi
     out = copy.deepcopy(cfg)
     updates = {"train.episodes": t.budget.episodes, "train.env_steps": None,
                "train.checkpoint_every": t.budget.report_every,
-               "train.run_dir": f"{t.run_dir}/trial-{number:04d}", "resume": False,
+               "train.run_dir": f"{t.run_dir}/trial-{number:04d}", "resume": False, "train.overwrite": True,
                "tracking.experiment": t.mlflow_experiment}
     updates |= {_spec(cfg, name)[0]: value for name, value in params.items()}
     for key, value in updates.items():
@@ -274,6 +263,8 @@ def validate(cfg: DictConfig) -> None:
                     raise
                 raise ConfigError(f"tune.space.{name}.{end} = {value!r} is invalid: training refuses it "
                                   f"({str(err).rstrip('.')}).") from None
+    for key, value, root in (("tune.run_dir", t.run_dir, "artifacts_dir"), ("tune.out_dir", t.out_dir, "reports_dir")):
+        check_writable(confine(cfg, key, value, root), key)
     check_storage(t.storage)
 
 
@@ -341,16 +332,16 @@ class Objective:
         self.trained += 1
         try:
             train.run(cfg, on_checkpoint=on_checkpoint)
-        except SystemExit as err:  # the train stage exits on a NaN after marking its run FAILED
+        except NaNError as err:  # the train stage marked its run FAILED and kept its last good checkpoint
             self.failed += 1
-            raise TrainingFailed(f"trial {trial.number}: training stopped (exit status {err.code})") from None
+            raise TrainingFailed(f"trial {trial.number}: {err}") from None
         finally:
             # the trial's MLflow run becomes a child of the study's run, however it ended
             if (out / "run.json").exists():
                 tracker.attach(json.loads((out / "run.json").read_text())["run_id"])
                 trial.set_user_attr("run_id", tracker.run_id)
                 tracker.tag(self._child_tags(trial))
-        value, m = evaluate(torch.jit.load(str(out / "policy.pt")), cfg)
+        value, m = evaluate(load_policy(out / "policy.pt", "tune.run_dir"), cfg)
         tracker.metrics({"tune/objective": value, "tune/success_rate": m["eval/success_rate"],
                          "tune/return_mean": m["eval/return_mean"]}, step=int(cfg.train.episodes))
         tracker.flush()
@@ -398,9 +389,9 @@ def parent_run(cfg: DictConfig, study: optuna.Study, created: bool) -> Tracker:
             return tracker
         except MlflowException:  # the study was last tracked in another MLflow store
             pass
-    tags = {"optuna.study": t.study_name, "optuna.storage": _masked(t.storage), "algo": cfg.algo.name,
+    tags = {"optuna.study": t.study_name, "optuna.storage": mask_uri(t.storage), "algo": cfg.algo.name,
             "shaping": cfg.shaping.name, "experiment": cfg.experiment_name, "git_commit": git_commit()}
-    params = flatten({"tune": {**to_dict(t), "storage": _masked(t.storage)}, "algo": cfg.algo.name,
+    params = flatten({"tune": {**to_dict(t), "storage": mask_uri(t.storage)}, "algo": cfg.algo.name,
                           "shaping": cfg.shaping.name, "seed": cfg.seed})
     tracker.start(t.study_name, tags, params)
     study.set_user_attr(PARENT_ATTR, tracker.run_id)
@@ -448,7 +439,7 @@ def write_reports(cfg: DictConfig, study: optuna.Study) -> dict[str, Any]:
     first = min((tr.datetime_start for tr in ended), default=None)
     span = (max(tr.datetime_complete for tr in ended) - first).total_seconds() if ended else 0.0
     doc = {
-        "study": t.study_name, "storage": _masked(t.storage), "algo": cfg.algo.name,
+        "study": t.study_name, "storage": mask_uri(t.storage), "algo": cfg.algo.name,
         "shaping": cfg.shaping.name, "experiment": cfg.experiment_name, "n_trials": int(t.n_trials),
         "trials": {s.name.lower(): sum(tr.state == s for tr in trials) for s in TrialState},
         "best": None if best is None else {
@@ -518,4 +509,4 @@ def main(cfg: DictConfig) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    hydra_main(main)

@@ -169,7 +169,11 @@ class OffPolicyRunner:
         return keep_going
 
     def save(self, path: str, infos: dict | None = None) -> None:
-        """Save models, optimizers, noise, counters and RNG states (not the replay buffer), atomically."""
+        """Save models, optimizers, noise, counters and RNG states (not the replay buffer), atomically.
+
+        Everything saved is a tensor, number, string or plain container (``infos`` must be too), so that
+        ``load`` reads it with ``weights_only=True``: a checkpoint cannot run code.
+        """
         saved_dict = self.alg.save()
         saved_dict["env_steps"] = self.env_steps
         saved_dict["num_episodes"] = self.num_episodes
@@ -192,8 +196,12 @@ class OffPolicyRunner:
 
         Returns:
             The ``infos`` stored with the checkpoint.
+
+        Raises:
+            pickle.UnpicklingError: If the file holds anything but tensors, numbers, strings and containers.
         """
-        loaded_dict = torch.load(path, weights_only=False, map_location=map_location)
+        # weights_only: tensors, numbers, strings and containers only; a pickled object is refused, never run
+        loaded_dict = torch.load(path, weights_only=True, map_location=map_location)
         if self.alg.load(loaded_dict, load_cfg, strict):
             self.env_steps = loaded_dict["env_steps"]
             self.num_episodes = loaded_dict["num_episodes"]
@@ -211,24 +219,14 @@ class OffPolicyRunner:
     def export_policy_to_jit(self, path: str, filename: str = "policy.pt") -> None:
         """Export the deterministic policy as TorchScript."""
         os.makedirs(path, exist_ok=True)
-        policy = torch.jit.script(self._cpu_policy())
-        policy.save(os.path.join(path, filename))
+        torch.jit.script(self._cpu_policy()).save(os.path.join(path, filename))
 
     def export_policy_to_onnx(self, path: str, filename: str = "policy.onnx", verbose: bool = False) -> None:
-        """Export the deterministic policy as ONNX (input "obs" [1, num_obs], output "actions")."""
-        os.makedirs(path, exist_ok=True)
+        """Export the deterministic policy as ONNX: one file, input "obs" [batch, num_obs], output "actions"."""
+        from pipeline.policy_io import export_onnx
+
         policy = self._cpu_policy()
-        num_obs = policy.mlp[0].in_features
-        torch.onnx.export(
-            policy,
-            (torch.zeros(1, num_obs),),
-            os.path.join(path, filename),
-            export_params=True,
-            opset_version=18,
-            verbose=verbose,
-            input_names=["obs"],
-            output_names=["actions"],
-        )
+        export_onnx(policy, policy.mlp[0].in_features, os.path.join(path, filename))
 
     def _cpu_policy(self) -> torch.nn.Module:
         """A CPU copy of the policy in eval mode, for export."""
