@@ -1,4 +1,4 @@
-"""The report stage on hand-made runs: Table 2 and intervals by hand, wording, determinism, bad input."""
+"""The report stage on hand-made runs: Table 2 by hand, rliable verdicts, determinism, bad input."""
 
 from __future__ import annotations
 
@@ -14,6 +14,7 @@ from mlflow.tracking import MlflowClient
 
 from envs.config import CONF_DIR, ConfigError
 from pipeline import report
+from pipeline.report import stats
 from tests.conftest import stage_cli
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -37,10 +38,22 @@ def make_cfg(tmp_path: Path, *overrides: str):
                 f"report.out_dir={tmp_path / 'reports'}",
                 f"tracking.uri=sqlite:///{tmp_path / 'mlflow.db'}",
                 "report.window=2",
-                "report.bootstrap.resamples=2000",
+                f"report.matrix.seed=[{','.join(map(str, SEEDS))}]",
+                "report.rliable.reps=200",
                 *overrides,
             ],
         )
+
+
+def eval_json(c, success: float) -> dict:
+    """pipeline/evaluate.py's eval.json: from the origin `success`, from random starts 0.1 lower."""
+    def start(rate: float, episode_seed: int) -> dict:
+        return {"episode_seed": episode_seed, "episodes": 200, "success_rate": rate,
+                "collision_rate": 1 - rate, "timeout_rate": 0.0, "spl": 0.8 * rate, "time_to_goal_s": 9.0, "return_mean": 100.0,
+                "return_min": -150.0, "return_max": 300.0}
+    return {"run_dir": str(c.run_dir), "algo": c.algo, "shaping": c.shaping, "seed": c.seed,
+            "backend": "pybullet", "starts": {"origin": start(success, 100000 + c.seed),
+                                              "random": start(success - 0.1, 200000 + c.seed)}}
 
 
 def fake_runs(cfg) -> None:
@@ -55,17 +68,7 @@ def fake_runs(cfg) -> None:
             w.writerows([e, 10 * (e + 1), e + c.seed + offset, 10, 0, 0, 0.1 * e] for e in range(EPISODES))
         success = SUCCESS[(c.algo, c.shaping)][c.seed]
         c.eval_dir.mkdir(parents=True)
-        (c.eval_dir / "eval.json").write_text(
-            json.dumps(
-                {
-                    "eval/success_rate": success,
-                    "eval/collision_rate": 1 - success,
-                    "eval/timeout_rate": 0.0,
-                    "eval/spl": 0.8 * success,
-                    "eval/episodes": 200.0,
-                }
-            )
-        )
+        (c.eval_dir / "eval.json").write_text(json.dumps(eval_json(c, success)))
         shutil.copyfile(png, c.eval_dir / "trajectories.png")
 
 
@@ -77,28 +80,12 @@ def runs(tmp_path):
 
 
 def test_smooth_and_band_hand_computed():
-    assert report.smooth(np.array([1.0, 2.0, 3.0, 4.0]), 2).tolist() == [1.0, 1.5, 2.5, 3.5]
-    assert report.smooth(np.array([3.0, 0.0, 3.0]), 5).tolist() == [3.0, 1.5, 2.0]
-    mean, half = report.seed_band(np.array([[0.0, 2.0], [2.0, 4.0]]), 0.95)
+    assert stats.smooth(np.array([1.0, 2.0, 3.0, 4.0]), 2).tolist() == [1.0, 1.5, 2.5, 3.5]
+    assert stats.smooth(np.array([3.0, 0.0, 3.0]), 5).tolist() == [3.0, 1.5, 2.0]
+    mean, half = stats.seed_band(np.array([[0.0, 2.0], [2.0, 4.0]]), 0.95)
     # two seeds: t_{0.975, 1} = 12.706, s = sqrt(2), half = 12.706 * sqrt(2) / sqrt(2)
     assert mean.tolist() == [1.0, 3.0] and np.allclose(half, 12.7062047, atol=1e-6)
-    assert report.seed_band(np.array([[1.0, 2.0]]), 0.95)[1] is None
-
-
-def test_bootstrap_intervals_and_verdicts():
-    rng = np.random.default_rng(0)
-    assert report.bootstrap_ci(np.array([0.4]), 0.95, 1000, rng) is None
-    lo, hi = report.bootstrap_ci(np.array([0.1, 0.2, 0.3]), 0.95, 5000, rng)
-    assert 0.1 <= lo < 0.2 < hi <= 0.3
-    diff = report.bootstrap_diff_ci(np.array([1.0, 1.0]), np.array([0.5, 0.7]), 0.95, 5000, rng)
-    assert 0.3 <= diff[0] <= diff[1] <= 0.5
-    assert [report.verdict_sign(ci) for ci in ((0.1, 0.3), (-0.3, -0.1), (-0.1, 0.2), (0.0, 0.2), None)] == [
-        1,
-        -1,
-        0,
-        0,
-        0,
-    ]
+    assert stats.seed_band(np.array([[1.0, 2.0]]), 0.95)[1] is None
 
 
 def test_table2_curves_and_evaluation_from_the_runs(runs):
@@ -118,15 +105,34 @@ def test_table2_curves_and_evaluation_from_the_runs(runs):
     with open(out / "results/curves/ddpg-none.csv") as fh:
         assert [float(r["return_smoothed_mean"]) for r in csv.DictReader(fh)] == [1.0, 1.5, 2.5, 3.5]
     metrics = json.loads((out / "metrics.json").read_text())
-    assert metrics["ppo-lyapunov"]["success_rate"] == 1.0 and metrics["ppo-none"]["seeds"] == 3
-    assert (
-        metrics["ppo-none"]["success_rate_ci_low"] >= 0.5
-        and metrics["ppo-none"]["success_rate_ci_high"] <= 0.7
-    )
+    success = metrics["ppo"]["origin"]["success_rate"]
+    assert success["variants"]["lyapunov"]["iqm"] == 1.0 and success["variants"]["none"]["seeds"] == 3
+    none = success["variants"]["none"]
+    assert 0.5 <= none["mean_ci_low"] <= none["mean"] <= none["mean_ci_high"] <= 0.7
+    # PPO: every lyapunov seed beats every none seed; lower collision is better, so it is better there too
+    for measure in ("success_rate", "collision_rate", "spl"):
+        for start in ("origin", "random"):
+            imp = metrics["ppo"][start][measure]["improvement"]["lyapunov"]
+            assert (imp["p"], imp["p_ci_low"], imp["verdict"]) == (1.0, 1.0, "shaping better")
+            assert (imp["seeds_shaped"], imp["seeds_unshaped"]) == (3, 3)
+    # DDPG: the same three values in another seed order, so P = 0.5 and the CI holds 0.5
+    imp = metrics["ddpg"]["origin"]["success_rate"]["improvement"]["lyapunov"]
+    assert imp["p"] == 0.5 and imp["p_ci_low"] < 0.5 < imp["p_ci_high"]
+    assert imp["verdict"] == "no difference shown"
+    # training return: z = (R + 150) / 350, R_e = e + seed (+10 PPO), e < 4: AUC = (1.5 + seed + 150) / 350
+    auc = metrics["ddpg"]["train"]["return_auc"]["variants"]["none"]
+    assert auc["mean"] == round((1.5 + 1 + 150) / 350, 6) and auc["iqm"] == auc["mean"]
     md = (out / "report.md").read_text()
-    # PPO: every lyapunov seed beats every none seed, so the interval excludes 0; DDPG's includes it
-    assert "PPO, lyapunov vs none: success rate +40.0 pp" in md and "higher with shaping" in md
-    assert "DDPG, lyapunov vs none: success rate +0.0 pp" in md and "no difference shown" in md
+    assert "| PPO | lyapunov vs none | success rate from the ROBOTIS origin | 1.00 [1.00, 1.00] | +40.0 pp " \
+        "| shaping better (3 vs 3 seeds) |" in md
+    assert "| DDPG | lyapunov vs none | success rate from random free start poses | 0.50 [" in md
+    assert "## Evaluation from the ROBOTIS origin" in md
+    assert "## Evaluation from random free start poses" in md
+    with open(out / "results/verdicts.csv") as fh:
+        assert len(list(csv.DictReader(fh))) == 2 * (3 * 2 + 1)
+    for name in ("improvement", "aggregates_origin", "aggregates_random", "aggregates_train",
+                 "profiles_origin", "profiles_random", "profiles_train"):
+        assert f"(results/{name}.png)" in md and (out / f"results/{name}.png").stat().st_size > 0
     for name in (
         "reward_ddpg_wo_rs",
         "reward_ppo_wo_rs",
