@@ -47,11 +47,18 @@ def composition_error(err: BaseException) -> ConfigError:
         if group and err.options:
             return ConfigError(f"{group} = {name!r} is invalid: must be one of {', '.join(sorted(err.options))}.")
         return ConfigError(f"config {err.missing_cfg_file!r} is invalid: conf/ has no such file.")
-    cause = err.__cause__ or err.__context__
-    if cause is not None and "yaml" in type(cause).__module__:
+    from yaml import YAMLError
+
+    cause = err if isinstance(err, YAMLError) else err.__cause__ or err.__context__
+    if isinstance(cause, YAMLError):
         mark = getattr(cause, "problem_mark", None)
         where = f" ({mark.name}, line {mark.line + 1})" if mark is not None else ""
-        return ConfigError(f"conf/ is invalid: a YAML file has a syntax error{where}: {' '.join(str(cause).split()[:12])}.")
+        problem = getattr(cause, "problem", None) or type(cause).__name__
+        return ConfigError(f"conf/ is invalid: a YAML file has a syntax error{where}: {problem}.")
+    unknown = re.search(r"Could not override '([^']+)'", text)
+    if unknown:
+        return ConfigError(f"{unknown.group(1)} is invalid: the config has no such key (check its spelling, or "
+                           f"add a new key with +{unknown.group(1)}=<value>).")
     first = re.split(r"(?<=\.)\s", text, maxsplit=1)[0].rstrip(".")
     return ConfigError(f"the command line is invalid: conf/ cannot be composed with it ({first[:300]}).")
 

@@ -159,9 +159,12 @@ def run(cfg: DictConfig) -> dict[str, Any]:
             Path(cfg.token).write_text("params.yaml is the composition of conf/ for the choices it names\n")
         return result
     for override in cfg.overrides:
-        group = override.split("=", 1)[0].lstrip("+~")
-        if group in CHOICES:
-            choose(options(group), group, override.split("=", 1)[-1])
+        group, _, value = override.partition("=")
+        # only group choices: a value override would write a params.yaml that --check then refuses
+        require(group in CHOICES and "." not in group, "overrides", override,
+                f"params.yaml is composed from conf/ and may only choose config groups ({', '.join(CHOICES)}); "
+                "put values in conf/ (e.g. a new conf/experiment/<name>.yaml) and choose it with experiment=<name>")
+        choose(options(group), group, value)
     # compose and check in memory first: a bad override or matrix leaves params.yaml as it was
     validate_matrix(compose(list(cfg.overrides))["report"]["matrix"])
     write(path, list(cfg.overrides))

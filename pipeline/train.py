@@ -499,7 +499,7 @@ def _write_outputs(cfg: DictConfig, out: Path, log: EpisodeLog, trainer, num_obs
     export_policy(trainer.policy(), num_obs, out)
 
 
-@hydra.main(version_base="1.3", config_path="../conf", config_name="config")
+@hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name="config")
 def main(cfg: DictConfig) -> None:
     run_stage(run, cfg)
 

@@ -41,7 +41,7 @@ from omegaconf import DictConfig, OmegaConf  # noqa: E402
 from optuna.trial import FrozenTrial, Trial, TrialState  # noqa: E402
 
 from envs import BACKENDS  # noqa: E402
-from envs.config import ConfigError, choose, require, to_dict  # noqa: E402
+from envs.config import CONF_DIR, ConfigError, choose, require, to_dict  # noqa: E402
 from pipeline import train  # noqa: E402
 from pipeline.cli import hydra_main, run_stage  # noqa: E402
 from pipeline.evaluate import metrics, rollout  # noqa: E402
@@ -177,7 +177,8 @@ def _check_space(cfg: DictConfig) -> dict[str, dict[str, Any]]:
                 "must map parameter names of tune.space (" + ", ".join(t.space) + ") to values")
         for name, value in fixed.items():
             ends = edges[name]
-            inside = value in ends.values() if "low" not in ends else ends["low"] <= value <= ends["high"]
+            number = isinstance(value, int | float) and not isinstance(value, bool)
+            inside = value in ends.values() if "low" not in ends else number and ends["low"] <= value <= ends["high"]
             require(inside, f"{at}.{name}", value, f"must lie in tune.space.{name} ({list(ends.values())})")
     return edges
 
@@ -248,6 +249,8 @@ def trial_cfg(cfg: DictConfig, params: dict[str, Any], number: int) -> DictConfi
 def validate(cfg: DictConfig) -> None:
     """Every check a user can fail, before any storage, study, MLflow run or file exists."""
     t = cfg.tune
+    for key, value, root in (("tune.run_dir", t.run_dir, "artifacts_dir"), ("tune.out_dir", t.out_dir, "reports_dir")):
+        check_writable(confine(cfg, key, value, root), key)
     _check_counts(t)
     make_pruner(t)
     make_sampler(t)
@@ -263,8 +266,6 @@ def validate(cfg: DictConfig) -> None:
                     raise
                 raise ConfigError(f"tune.space.{name}.{end} = {value!r} is invalid: training refuses it "
                                   f"({str(err).rstrip('.')}).") from None
-    for key, value, root in (("tune.run_dir", t.run_dir, "artifacts_dir"), ("tune.out_dir", t.out_dir, "reports_dir")):
-        check_writable(confine(cfg, key, value, root), key)
     check_storage(t.storage)
 
 
@@ -503,7 +504,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
             "worker_wall_time_s": round(time.perf_counter() - t0, 1)}
 
 
-@hydra.main(version_base="1.3", config_path="../conf", config_name="config")
+@hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name="config")
 def main(cfg: DictConfig) -> None:
     run_stage(run, cfg)
 

@@ -1,0 +1,301 @@
+"""Bad input, stage by stage: exit status 2, one sentence naming the key, and nothing created or changed.
+
+Each case runs in-process (the stage's CLI path: `pipeline.cli.hydra_main` for train, `run_stage` for the
+others), in its own tmp_path holding the MLflow store and artifacts, which must be byte for byte as before.
+"""
+
+from __future__ import annotations
+
+import pickle
+import shutil
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+import pytest
+import torch
+from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
+
+from pipeline import build_world, cli, params, train, tune
+from pipeline.cli import run_stage
+from pipeline.paths import confine
+from pipeline.policy_io import load_policy
+
+ROOT = Path(__file__).resolve().parents[2]
+SECRET = "s3cretPW"
+PG = f"postgresql://alice:{SECRET}@127.0.0.1:1/db"
+
+
+def snapshot(root: Path) -> dict[str, bytes | None]:
+    """Every path under root with its bytes (None for a folder)."""
+    return {str(p.relative_to(root)): (None if p.is_dir() else p.read_bytes()) for p in sorted(root.rglob("*"))}
+
+
+def composed(tmp: Path, *overrides: str):
+    with initialize_config_dir(str(ROOT / "conf"), version_base="1.3"):
+        return compose("config", overrides=[
+            "experiment=smoke", "train.progress=false", f"artifacts_dir={tmp / 'artifacts'}",
+            f"reports_dir={tmp / 'reports'}", f"tracking.uri=sqlite:///{tmp / 'mlflow.db'}",
+            f"tune.storage=sqlite:///{tmp / 'optuna.db'}", f"build_world.out_dir={tmp / 'artifacts' / 'world'}",
+            f"build_world.figure={tmp / 'reports' / 'world.png'}", *overrides,
+        ])
+
+
+@pytest.fixture(scope="module")
+def finished(tmp_path_factory) -> Path:
+    """A finished DDPG smoke run (its own store): copied into the cases that need a previous run."""
+    tmp = tmp_path_factory.mktemp("finished")
+    train.run(composed(tmp, "algo=ddpg"))
+    return tmp
+
+
+def _copy_finished(finished: Path, tmp: Path) -> Path:
+    for name in ("artifacts", "mlflow.db"):
+        src = finished / name
+        (shutil.copytree if src.is_dir() else shutil.copy2)(src, tmp / name)
+    return next((tmp / "artifacts" / "runs").rglob("run.json")).parent
+
+
+# --- setups: prepare tmp_path (before the snapshot) and return extra overrides ------------------------------
+
+def finished_run(finished, tmp):
+    _copy_finished(finished, tmp)
+    return ["algo=ddpg"]
+
+
+def truncated_checkpoint(finished, tmp):
+    out = _copy_finished(finished, tmp)
+    data = (out / "checkpoint.pt").read_bytes()
+    (out / "checkpoint.pt").write_bytes(data[: len(data) // 2])
+    return ["algo=ddpg"]
+
+
+class Marker:
+    """A pickled object that would create a file when unpickled (torch.load(weights_only=False) runs it)."""
+
+    def __init__(self, path: str):
+        self.path = path
+
+    def __reduce__(self):
+        return (Path.touch, (Path(self.path),))
+
+
+def pickled_checkpoint(finished, tmp):
+    out = _copy_finished(finished, tmp)
+    torch.save({"trainer": Marker(str(tmp / "pwned")), "rows": []}, out / "checkpoint.pt")
+    return ["algo=ddpg"]
+
+
+def foreign_folder(finished, tmp):
+    out = tmp / "artifacts" / "runs" / "smoke" / "ppo-lyapunov" / "s0"
+    out.mkdir(parents=True)
+    (out / "precious.txt").write_text("not a run\n")
+    return []
+
+
+def text_file_as_store(finished, tmp):
+    (tmp / "notes.db").write_text("not a database\n")
+    return [f"tracking.uri=sqlite:///{tmp / 'notes.db'}"]
+
+
+def file_as_artifacts_dir(finished, tmp):
+    (tmp / "afile").write_text("a file where a folder should be\n")
+    return [f"artifacts_dir={tmp / 'afile' / 'artifacts'}"]
+
+
+def broken_yaml(finished, tmp):
+    shutil.copytree(ROOT / "conf", tmp / "conf")
+    (tmp / "conf" / "shaping" / "lyapunov.yaml").write_text("name: lyapunov\neta: [0.4\n")
+    return ["-cp", str(tmp / "conf")]
+
+
+def none(finished, tmp):
+    return []
+
+
+TRAIN = [
+    # (id, setup, overrides, the key the sentence names)
+    ("unknown-algo", none, ["algo=sac"], "algo = 'sac'"),
+    ("unknown-shaping", none, ["shaping=foo"], "shaping = 'foo'"),
+    ("unknown-env", none, ["env=mars"], "env = 'mars'"),
+    ("unknown-key", none, ["nokey=3"], "nokey"),
+    ("yaml-syntax-error", broken_yaml, [], "lyapunov.yaml"),
+    ("device-tpu", none, ["device=tpu"], "device = 'tpu'"),
+    ("seed-abc", none, ["seed=abc"], "seed = 'abc'"),
+    ("seed-float", none, ["seed=1.5"], "seed = 1.5"),
+    ("backend", none, ["backend=cuda_magic"], "backend = 'cuda_magic'"),
+    ("class-name", none, ["algo.algorithm.class_name=foo:Bar"], "algo.algorithm.class_name = 'foo:Bar'"),
+    ("eta-abc", none, ["shaping.eta=abc"], "shaping.eta = 'abc'"),
+    ("eta-above-1", none, ["shaping.eta=1.5"], "shaping.eta"),
+    ("eta-below-0", none, ["shaping.eta=-0.1"], "shaping.eta"),
+    ("episodes-true", none, ["train.episodes=true"], "train.episodes = True"),
+    ("episodes-0", none, ["train.episodes=0"], "train.episodes = 0"),
+    ("episodes-negative", none, ["train.episodes=-5"], "train.episodes = -5"),
+    ("no-budget", none, ["train.episodes=null"], "train.episodes"),
+    ("num-envs-0", none, ["train.num_envs=0"], "train.num_envs = 0"),
+    ("checkpoint-every-abc", none, ["train.checkpoint_every=abc"], "train.checkpoint_every = 'abc'"),
+    ("torch-threads-0", none, ["train.torch_threads=0"], "train.torch_threads = 0"),
+    ("run-dir-leaves-artifacts", none, ["train.run_dir=../../etc/x"], "train.run_dir = '../../etc/x'"),
+    ("run-dir-absolute-elsewhere", none, ["train.run_dir=/tmp/lyapnav-elsewhere"], "train.run_dir"),
+    ("artifacts-dir-under-a-file", file_as_artifacts_dir, [], "train.run_dir"),
+    ("tracking-no-server", none, ["tracking.uri=http://127.0.0.1:9/"], "tracking.uri = 'http://127.0.0.1:9/'"),
+    ("tracking-no-folder", none, ["tracking.uri=sqlite:////no/such/folder/m.db"], "tracking.uri"),
+    ("tracking-file-store", none, ["tracking.uri=./mlruns"], "tracking.uri = './mlruns'"),
+    ("tracking-not-a-database", text_file_as_store, [], "tracking.uri"),
+    ("tracking-password", none, [f"tracking.uri={PG}"], "tracking.uri = 'postgresql://alice:***@"),
+    ("foreign-folder", foreign_folder, [], "train.run_dir"),
+    ("our-run-without-resume", finished_run, [], "train.run_dir"),
+    ("truncated-checkpoint", truncated_checkpoint, ["resume=true"], "resume = True"),
+    ("pickled-checkpoint", pickled_checkpoint, ["resume=true"], "resume = True"),
+]
+
+
+def _one_sentence(err: str, key: str) -> str:
+    lines = [line for line in err.splitlines() if line.startswith("error:")]
+    assert len(lines) == 1, err[-3000:]
+    assert "Traceback" not in err, err[-3000:]
+    line = lines[0]
+    assert key in line and line.endswith("."), line
+    assert SECRET not in err, line
+    return line
+
+
+@pytest.mark.parametrize("case, setup, overrides, key", TRAIN, ids=[c[0] for c in TRAIN])
+def test_train_bad_input(finished, tmp_path, monkeypatch, capsys, case, setup, overrides, key):
+    extra = setup(finished, tmp_path)
+    before = snapshot(tmp_path)
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(sys, "argv", [train.__file__, "experiment=smoke", "train.progress=false",
+                                      f"artifacts_dir={tmp_path / 'artifacts'}",
+                                      f"tracking.uri=sqlite:///{tmp_path / 'mlflow.db'}", *overrides, *extra])
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as exit_:
+        cli.hydra_main(train.main)
+    assert exit_.value.code == 2
+    _one_sentence(capsys.readouterr().err, key)
+    assert snapshot(tmp_path) == before
+    assert not (tmp_path / "pwned").exists()  # the pickled checkpoint was never unpickled
+
+
+# --- the other stages, through run_stage (their CLI's code path) --------------------------------------------
+
+def _stage_exit(capsys, run: Callable, cfg) -> tuple[int, str]:
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as exit_:
+        run_stage(run, cfg)
+    return exit_.value.code, capsys.readouterr().err
+
+
+def params_cfg(tmp: Path, overrides: list[str], check: bool = False):
+    return OmegaConf.create({"check": check, "token": None, "path": str(tmp / "params.yaml"),
+                             "overrides": overrides})
+
+
+def stale_params(tmp: Path):
+    params.write(tmp / "params.yaml", ["experiment=smoke"])
+    text = (tmp / "params.yaml").read_text().replace("episodes: 12", "episodes: 5", 1)
+    (tmp / "params.yaml").write_text(text)
+
+
+def evaluate_inputs(cfg):
+    """What pipeline.evaluate must check (wired there by its owner): out_dir confinement and the policy file."""
+    run_dir = Path(cfg.evaluate.run_dir or cfg.train.run_dir)
+    confine(cfg, "evaluate.out_dir", cfg.evaluate.out_dir or Path(cfg.artifacts_dir) / "eval")
+    load_policy(run_dir / "policy.pt")
+    return {}
+
+
+def truncated_policy(tmp: Path):
+    out = tmp / "artifacts" / "run"
+    out.mkdir(parents=True)
+    (out / "policy.pt").write_bytes(b"PK\x03\x04 truncated")
+    return [f"evaluate.run_dir={out}"]
+
+
+def _report_run(cfg):
+    from pipeline import report
+
+    return report.run(cfg)
+
+
+def _evaluate_run(cfg):
+    from pipeline import evaluate
+
+    return evaluate.run(cfg)
+
+
+OTHERS = [
+    # (id, stage run, setup(tmp) -> overrides, overrides, key)
+    ("params-value-override", "params", None, ["train.episodes=5"], "overrides = 'train.episodes=5'"),
+    ("params-unknown-experiment", "params", None, ["experiment=nope"], "experiment = 'nope'"),
+    ("params-unknown-group", "params", None, ["algo=sac"], "algo = 'sac'"),
+    ("params-check-stale", "params-check", stale_params, [], "params.yaml key train.episodes = 5"),
+    ("params-check-missing", "params-check", None, [], "params.yaml"),
+    ("build-world-beams-0", build_world.run, None, ["env.lidar.beams=0"], "env.lidar.beams"),
+    ("build-world-obstacle-outside", build_world.run, None, ["env.obstacles.positions=[[2.0,0.0]]"],
+     "env.obstacles.positions[0]"),
+    ("evaluate-no-policy", evaluate_inputs, None, [], "evaluate.run_dir"),
+    ("evaluate-truncated-policy", evaluate_inputs, truncated_policy, [], "evaluate.run_dir"),
+    ("evaluate-out-dir-leaves-artifacts", evaluate_inputs, None, ["evaluate.out_dir=/etc/lyapnav"],
+     "evaluate.out_dir = '/etc/lyapnav'"),
+    ("evaluate-no-run", _evaluate_run, None, [], "evaluate.run_dir"),
+    ("report-no-runs", _report_run, None, [], "report.matrix"),
+    ("report-matrix-unknown-shaping", _report_run, None, ["report.matrix.shaping=[lyapunovv]"],
+     "report.matrix.shaping = 'lyapunovv'"),
+    ("tune-n-trials-0", tune.run, None, ["tune.n_trials=0"], "tune.n_trials = 0"),
+    ("tune-inverted-range", tune.run, None, ["tune.space.eta.low=0.9", "tune.space.eta.high=0.1"],
+     "tune.space.eta.low"),
+    ("tune-unknown-pruner", tune.run, None, ["tune.pruner.name=foo"], "tune.pruner.name = 'foo'"),
+    ("tune-space-key-missing", tune.run, None, ["shaping=none"], "tune.space.eta.key"),
+    ("tune-storage-password", tune.run, None, [f"tune.storage={PG}"], "tune.storage = 'postgresql://alice:***@"),
+    ("tune-tracking-password", tune.run, None, [f"tracking.uri={PG}"], "tracking.uri = 'postgresql://alice:***@"),
+    ("tune-run-dir-leaves-artifacts", tune.run, None, ["tune.run_dir=/tmp/lyapnav-trials"], "tune.run_dir"),
+    ("tune-out-dir-leaves-reports", tune.run, None, ["tune.out_dir=/etc/lyapnav"], "tune.out_dir"),
+    ("tune-eta-abc", tune.run, None, ["tune.enqueue=[{eta: abc}]"], "tune.enqueue[0].eta"),
+]
+
+
+@pytest.mark.parametrize("case, stage, setup, overrides, key", OTHERS, ids=[c[0] for c in OTHERS])
+def test_other_stages_bad_input(tmp_path, monkeypatch, capsys, case, stage, setup, overrides, key):
+    extra = setup(tmp_path) if setup else []
+    before = snapshot(tmp_path)
+    monkeypatch.chdir(tmp_path)
+    if stage in ("params", "params-check"):
+        code, err = _stage_exit(capsys, params.run, params_cfg(tmp_path, overrides, stage == "params-check"))
+    else:
+        code, err = _stage_exit(capsys, stage, composed(tmp_path, *overrides, *extra))
+    assert code == 2
+    _one_sentence(err, key)
+    assert snapshot(tmp_path) == before
+
+
+def test_policy_io_loads_a_real_policy(finished):
+    policy = load_policy(next((finished / "artifacts").rglob("policy.pt")))
+    assert tuple(policy(torch.zeros(3, 26)).shape) == (3, 2)
+
+
+def test_the_table_has_40_cases():
+    assert len(TRAIN) + len(OTHERS) >= 40
+
+
+def test_a_pickled_object_is_never_run_by_the_off_policy_runner(tmp_path):
+    from pipeline.runners.off_policy_runner import OffPolicyRunner
+
+    torch.save({"x": Marker(str(tmp_path / "pwned"))}, tmp_path / "model.pt")
+    runner = OffPolicyRunner.__new__(OffPolicyRunner)
+    with pytest.raises(pickle.UnpicklingError):
+        runner.load(str(tmp_path / "model.pt"))
+    assert not (tmp_path / "pwned").exists()
+
+
+def test_hydra_errors_are_one_sentence_from_the_command_line(tmp_path):
+    """The real CLI (one subprocess): an unknown group is one line and exit 2, not Hydra's report."""
+    from tests.conftest import stage_cli
+
+    proc = stage_cli("pipeline.train", tmp_path, "algo=sac", timeout=120)
+    assert proc.returncode == 2, proc.stderr[-2000:]
+    lines = [line for line in proc.stderr.splitlines() if not line.startswith("pybullet build time")]
+    assert lines == ["error: algo = 'sac' is invalid: must be one of ddpg, ppo."]
+    assert sorted(tmp_path.iterdir()) == []
+
