@@ -1,5 +1,5 @@
 # The pipeline: params (check) -> build_world, train (algo x shaping x seed) -> evaluate (same) -> report.
-#   dvc repro                          the default experiment (paper: 2 algos x 2 shapings x 3 seeds)
+#   dvc repro                          the default experiment (paper: 2 algos x 2 shapings x 10 seeds)
 #   dvc exp run -S experiment=smoke    another preset: DVC recomposes params.yaml from conf/ first
 # params.yaml is composed from conf/ (dvc exp run does it; before a plain `dvc repro` after editing conf/,
 # run `python -m pipeline.params`); never edit it. Every stage gets the config-group choices that
@@ -32,53 +32,58 @@ stages:
       - reports/figures/world.png:
           cache: false
 
+  # one stage per variant (algo x shaping); its seeds (report.matrix.seed) run in a process pool, one per core
   train:
     matrix:
       algo: ${report.matrix.algo}
       shaping: ${report.matrix.shaping}
-      seed: ${report.matrix.seed}
     cmd: >-
-      python -m pipeline.train env=${env.name} reward=${env.reward.name} experiment=${experiment_name}
-      algo=${item.algo} shaping=${item.shaping} seed=${item.seed} train.progress=false
+      python -m pipeline.variant variant.stage=train env=${env.name} reward=${env.reward.name}
+      experiment=${experiment_name} algo=${item.algo} shaping=${item.shaping} train.progress=false
     deps:
       - artifacts/params_checked.txt
       - envs
       - pipeline/train.py
+      - pipeline/variant.py
       - pipeline/algorithms
       - pipeline/runners
       - pipeline/shaping.py
       - pipeline/recorder.py
       - pipeline/tracking.py
+      - pipeline/policy_io.py
     params:
       - env
       - train
       - backend
       - device
+      - report.matrix.seed
       # the variant's own configs and the preset that may override them: a change reruns only these cells
       - conf/algo/${item.algo}.yaml:
       - conf/shaping/${item.shaping}.yaml:
       - conf/experiment/${experiment_name}.yaml:
     outs:
-      - artifacts/runs/${experiment_name}/${item.algo}-${item.shaping}-s${item.seed}
+      - artifacts/runs/${experiment_name}/${item.algo}-${item.shaping}
 
   evaluate:
     matrix:
       algo: ${report.matrix.algo}
       shaping: ${report.matrix.shaping}
-      seed: ${report.matrix.seed}
     cmd: >-
-      python -m pipeline.evaluate env=${env.name} reward=${env.reward.name} experiment=${experiment_name}
-      algo=${item.algo} shaping=${item.shaping} seed=${item.seed}
+      python -m pipeline.variant variant.stage=evaluate env=${env.name} reward=${env.reward.name}
+      experiment=${experiment_name} algo=${item.algo} shaping=${item.shaping}
     deps:
       - artifacts/params_checked.txt
-      - artifacts/runs/${experiment_name}/${item.algo}-${item.shaping}-s${item.seed}
+      - artifacts/runs/${experiment_name}/${item.algo}-${item.shaping}
       - envs
       - pipeline/evaluate.py
+      - pipeline/variant.py
+      - pipeline/policy_io.py
     params:
       - env
       - evaluate
+      - report.matrix.seed
     outs:
-      - artifacts/eval/${experiment_name}/${item.algo}-${item.shaping}-s${item.seed}
+      - artifacts/eval/${experiment_name}/${item.algo}-${item.shaping}
 
   report:
     cmd: >-
@@ -88,17 +93,17 @@ stages:
       - artifacts/runs/${experiment_name}
       - artifacts/eval/${experiment_name}
       - reports/figures/world.png
-      - pipeline/report.py
+      - pipeline/report
     params:
       - report
       - experiment_name
     outs:
-      - reports/report.md:
+      - ${report.out_dir}/report.md:
           cache: false
-      - reports/results:
+      - ${report.out_dir}/results:
           cache: false
     metrics:
-      - reports/metrics.json:
+      - ${report.out_dir}/metrics.json:
           cache: false
 
 plots:

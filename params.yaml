@@ -139,11 +139,18 @@ report:
     - 0
     - 1
     - 2
+    - 3
+    - 4
+    - 5
+    - 6
+    - 7
+    - 8
+    - 9
   out_dir: reports
   window: 20
   confidence: 0.95
-  bootstrap:
-    resamples: 10000
+  rliable:
+    reps: 2000
     seed: 0
 tune:
   name: eta
@@ -205,14 +212,24 @@ train:
   ddpg_chunk_steps: 64
   torch_threads: 1
   progress: true
-  run_dir: artifacts/runs/paper/ppo-lyapunov-s0
+  overwrite: false
+  run_dir: artifacts/runs/paper/ppo-lyapunov/s0
 evaluate:
   run_dir: null
   out_dir: null
   episodes: 200
-  seed_offset: 100000
+  starts:
+    origin:
+      random_start: false
+      seed_offset: 100000
+    random:
+      random_start: true
+      seed_offset: 300000
   backend: pybullet
   trajectories: 8
+variant:
+  stage: train
+  jobs: null
 build_world:
   out_dir: artifacts/world
   figure: reports/figures/world.png

@@ -1,5 +1,6 @@
 """The paper reproduction against the paper's Gazebo setting: wall time vs simulated time at 5 Hz control.
 
+    python benchmarks/paper_speedup.py --full-repro                           # the whole default pipeline, profiled
     python benchmarks/paper_speedup.py --repro [--workdir .] [--targets ...]   # time `dvc repro --force`
     python benchmarks/paper_speedup.py [--runs-dir artifacts/runs/paper]      # read finished train runs
     python benchmarks/paper_speedup.py --train [--runs ppo:lyapunov ddpg:lyapunov] [--quick]
@@ -65,17 +66,29 @@ def compose(overrides: list[str], workdir: Path):
 
 
 def train_overrides(cmd: str) -> list[str] | None:
-    """The Hydra overrides of a `python -m pipeline.train ...` command, or None for any other command."""
+    """The Hydra overrides of a train stage's command (`pipeline.train`, or `pipeline.variant
+    variant.stage=train`), or None for any other command."""
     words = shlex.split(cmd)
-    if "pipeline.train" not in words:
+    module = next((m for m in ("pipeline.train", "pipeline.variant") if m in words), None)
+    if module is None:
         return None
-    rest = words[words.index("pipeline.train") + 1 :]
+    rest = words[words.index(module) + 1 :]
+    overrides = [w for w in rest if "=" in w and not w.startswith("-")]
+    if module == "pipeline.variant" and "variant.stage=train" not in overrides:
+        return None
     # a multirun (-m a=1,2) has no single run dir; overrides are key=value words
-    return (
-        None
-        if "-m" in rest or "--multirun" in rest
-        else [w for w in rest if "=" in w and not w.startswith("-")]
-    )
+    return None if "-m" in rest or "--multirun" in rest else overrides
+
+
+def stage_run_dirs(cmd: str, workdir: Path) -> tuple[list[Path], float]:
+    """The run dirs a train stage's command writes (one per seed for pipeline.variant), and control_dt."""
+    overrides = train_overrides(cmd)
+    if overrides is None:
+        return [], 0.0
+    cfg = compose(overrides, workdir)
+    seeds = list(cfg.report.matrix.seed) if "pipeline.variant" in cmd else [int(cfg.seed)]
+    dirs = [workdir / compose([*overrides, f"seed={s}"], workdir).train.run_dir for s in seeds]
+    return dirs, float(cfg.env.control_dt)
 
 
 def dvc_env() -> dict[str, str]:
@@ -147,7 +160,7 @@ def repro(workdir: Path, targets: list[str]) -> tuple[list[dict], float]:
 
 
 def pipeline_stages(workdir: Path) -> list[str]:
-    """Every stage name of the default pipeline (matrix cells expanded), e.g. train@ppo-none-0."""
+    """Every stage name of the default pipeline (matrix cells expanded), e.g. train@ppo-none."""
     out = subprocess.run(
         ["dvc", "stage", "list", "--name-only"],
         cwd=workdir,
@@ -160,7 +173,7 @@ def pipeline_stages(workdir: Path) -> list[str]:
 
 
 def stage_kind(name: str) -> str:
-    """train@ppo-none-0 -> "train@ppo" (a cell's cost depends on its algo); build_world -> build_world."""
+    """train@ppo-none -> "train@ppo" (a cell's cost depends on its algo); build_world -> build_world."""
     stage, _, cell = name.partition("@")
     return f"{stage}@{cell.split('-')[0]}" if cell else stage
 
@@ -269,16 +282,16 @@ def repro_table(stages: list[dict], total: float, workdir: Path, all_stages: lis
     rows, sim_total = [], 0.0
     sims: dict[str, float] = {}
     for s in stages:
-        overrides = train_overrides(s["cmd"]) if s["cmd"] else None
+        dirs, dt = stage_run_dirs(s["cmd"], workdir) if s["cmd"] else ([], 0.0)
         steps = sim = None
-        if overrides is not None:
-            cfg = compose(overrides, workdir)
-            csv_path = workdir / cfg.train.run_dir / "episodes.csv"
-            if csv_path.exists():
-                steps = read_episodes(csv_path)["env_steps"]
-                sim = steps * float(cfg.env.control_dt)
-                sim_total += sim
-                sims[s["name"]] = sim
+        found = [read_episodes(d / "episodes.csv") for d in dirs if (d / "episodes.csv").exists()]
+        if found:
+            steps = sum(r["env_steps"] for r in found)
+            sim = steps * dt
+            sim_total += sim
+            sims[s["name"]] = sim
+            # the cells' training loops (episodes.csv) against the stage's wall time: how busy the cores were
+            s["cells"], s["loop_s"] = len(found), sum(r["wall_s"] for r in found)
         rows.append(
             [
                 s["name"],
@@ -343,10 +356,53 @@ def repro_table(stages: list[dict], total: float, workdir: Path, all_stages: lis
     return "\n".join(text)
 
 
+BUDGET_S = 15 * 60  # the issue's goal for the default `dvc repro`
+
+
+def time_profile(stages: list[dict], total: float, seeds: int, cores: int) -> str:
+    """Where the wall time of a whole `dvc repro` went, by stage kind, and how many seeds fit in 15 min."""
+    kinds: dict[str, dict] = {}
+    for st in stages:
+        kind = st["name"].partition("@")[0]
+        k = kinds.setdefault(kind, {"wall": 0.0, "stages": 0, "cells": 0, "loop": 0.0})
+        k["wall"] += st["wall_s"]
+        k["stages"] += 1
+        k["cells"] += st.get("cells", 0)
+        k["loop"] += st.get("loop_s", 0.0)
+    before = stages[0]["start_s"] if stages else total
+    rows = [["(dvc before the first stage)", "", f"{before:.1f}", f"{before / total:.0%}", ""]]
+    for kind, k in kinds.items():
+        busy = f"{k['loop'] / k['wall']:.2f} of {cores}" if k["loop"] else ""
+        rows.append([kind, k["stages"], f"{k['wall']:.1f}", f"{k['wall'] / total:.0%}", busy])
+    rows.append(["**total**", len(stages), f"{total:.1f}", "100%", ""])
+    per_seed = sum(kinds.get(k, {"wall": 0.0})["wall"] for k in ("train", "evaluate")) / max(seeds, 1)
+    fixed = total - per_seed * seeds
+    fit = int((BUDGET_S - fixed) // per_seed) if per_seed > 0 else 0
+    lines = [
+        "",
+        f"Where the time goes ({seeds} seeds per variant, {cores} cores; \"cores busy\" = the cells' "
+        "training loops (episodes.csv) over the stage's wall time — the rest is process start-up, imports, "
+        "export, MLflow and the tail where one worker waits for the other):",
+        "",
+        markdown_table(["stage kind", "stages", "wall s", "share", "cores busy in training loops"], rows),
+        "",
+        f"Whole default pipeline: **{total / 60:.1f} min** wall (goal ≤ 15 min: "
+        f"{'met' if total <= BUDGET_S else 'missed'}). Train + evaluate cost {per_seed:.0f} s of wall time per "
+        f"seed (all variants); the rest ({fixed:.0f} s) does not grow with seeds. At that rate "
+        f"**{fit} seeds** per variant fit in 15 min.",
+    ]
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument(
         "--repro", action="store_true", help="time `dvc repro --force` stage by stage (needs dvc.yaml)"
+    )
+    ap.add_argument(
+        "--full-repro",
+        action="store_true",
+        help="the whole default pipeline (every stage) in a fresh copy of the work tree, with where the time goes",
     )
     ap.add_argument("--workdir", type=Path, default=ROOT, help="the project whose pipeline to run")
     ap.add_argument(
@@ -358,7 +414,7 @@ def main(argv: list[str] | None = None) -> None:
         "--targets",
         nargs="*",
         default=[],
-        help="dvc repro targets, e.g. evaluate@ppo-lyapunov-0 (default: the whole pipeline)",
+        help="dvc repro targets, e.g. evaluate@ppo-lyapunov (default: the whole pipeline)",
     )
     ap.add_argument("--runs-dir", type=Path, default=ROOT / "artifacts" / "runs" / "paper")
     ap.add_argument("--train", action="store_true", help="train the runs first (into a temporary folder)")
@@ -372,6 +428,8 @@ def main(argv: list[str] | None = None) -> None:
     a = ap.parse_args(argv)
     if a.quick:
         a.episodes = min(a.episodes, 100)
+    if a.full_repro:
+        a.repro, a.targets, a.in_place = True, [], False
 
     head = [
         "## 3. The paper reproduction vs the paper's Gazebo setting (simulated real time at 5 Hz)",
@@ -393,6 +451,9 @@ def main(argv: list[str] | None = None) -> None:
             stages, total = repro(where, a.targets)
             label = str(workdir) if a.in_place else f"a temporary copy of {workdir}'s work tree"
             body = repro_table(stages, total, where, all_stages, label)
+            if a.full_repro:
+                seeds = len(compose([], where).report.matrix.seed)
+                body += "\n" + time_profile(stages, total, seeds, os.cpu_count() or 1)
     elif a.train:
         with tempfile.TemporaryDirectory(prefix="bench-paper-") as tmp:
             results = train_runs(a.runs, a.episodes, Path(tmp))

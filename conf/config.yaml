@@ -28,15 +28,24 @@ train:
   ddpg_chunk_steps: 64     # DDPG: vector steps between progress / NaN checks
   torch_threads: 1
   progress: true           # tqdm bar on stderr
-  run_dir: ${artifacts_dir}/runs/${experiment_name}/${algo.name}-${shaping.name}-s${seed}
+  overwrite: false         # true: replace run_dir's previous run (a folder with our run.json; no other is ever deleted)
+  run_dir: ${artifacts_dir}/runs/${experiment_name}/${algo.name}-${shaping.name}/s${seed}
 
 evaluate:
   run_dir: null            # a train run dir; default: train.run_dir of this config
-  out_dir: null            # default: <artifacts_dir>/eval/<experiment_name>/<run name>, beside the run (its dir is the train stage's DVC output)
-  episodes: 200            # single-goal episodes, all at once (one per env)
-  seed_offset: 100000      # episodes use seed_offset + seed: never a training seed
+  out_dir: null            # default: <artifacts_dir>/eval/<experiment_name>/<algo>-<shaping>/s<seed>, beside the run (its dir is the train stage's DVC output)
+  episodes: 200            # single-goal episodes per start mode, all at once (one per env); why 200:
+                           # python benchmarks/eval_power.py (README, "How many evaluation episodes")
+  starts:                  # one evaluation per start mode, each its own table in the report
+    origin: {random_start: false, seed_offset: 100000}   # ROBOTIS spawn (0, 0, 0) to grid goals
+    random: {random_start: true, seed_offset: 300000}    # random free poses to grid goals >= 1 m away
+  # episodes of a start mode use its seed_offset + seed: never a training seed, nor tune's 200000
   backend: pybullet        # the reference engine, whichever engine trained the policy
-  trajectories: 8          # episodes drawn in trajectories.png
+  trajectories: 8          # episodes drawn in each trajectories_<start>.png
+
+variant:                   # python -m pipeline.variant: one stage for every seed of report.matrix.seed
+  stage: train             # train | evaluate
+  jobs: null               # worker processes; null: one per core
 
 build_world:
   out_dir: ${artifacts_dir}/world

@@ -2,10 +2,12 @@
 
     python -m pipeline.evaluate algo=ppo shaping=lyapunov seed=0 [evaluate.run_dir=<a train run dir>]
 
-Episodes are drawn from the seed evaluate.seed_offset + seed, a range training never uses (training
-seeds are small integers). Writes eval.json and trajectories.png into evaluate.out_dir (default
-<artifacts_dir>/eval/<experiment_name>/<run dir name>: beside the train run, never inside it, because the
-run dir is the train stage's DVC output) and logs eval/* and both files into the run's MLflow run.
+Each start mode of evaluate.starts (origin: the ROBOTIS spawn; random: random free poses) runs
+evaluate.episodes episodes drawn from its seed_offset + seed, a range training never uses (training seeds
+are small integers). Writes eval.json ({"starts": {<mode>: {success_rate, collision_rate, spl, ...}}}) and
+trajectories_<mode>.png into evaluate.out_dir (default <artifacts_dir>/eval/<experiment>/<algo>-<shaping>/s<seed>:
+beside the train run, never inside it, because the run dir is the train stage's DVC output) and logs
+eval/<mode>/* and the files into the run's MLflow run.
 """
 
 from __future__ import annotations
@@ -30,22 +32,35 @@ from omegaconf import DictConfig, OmegaConf  # noqa: E402
 import envs  # noqa: E402
 from envs.config import choose, require  # noqa: E402
 from pipeline.cli import run_stage  # noqa: E402
+from pipeline.paths import check_writable, confine  # noqa: E402
+from pipeline.policy_io import load_policy  # noqa: E402
 from pipeline.tracking import Tracker, check_uri  # noqa: E402
 
 
 def rollout(
-    policy: torch.nn.Module, env_cfg: DictConfig, episodes: int, seed: int, backend: str = "pybullet"
+    policy: torch.nn.Module,
+    env_cfg: DictConfig,
+    episodes: int,
+    seed: int,
+    backend: str = "pybullet",
+    random_start: bool = False,
 ):
     """Run `episodes` single-goal episodes at once (one per env) with the deterministic `policy`.
+
+    `random_start=False` starts every episode at the ROBOTIS spawn (the origin) with a goal uniform over
+    ROBOTIS's goal grid; `random_start=True` starts at a uniform free pose (position at least
+    env.robot.spawn_clearance from every obstacle and wall, uniform yaw) with a goal from the grid that
+    ROBOTIS's respawn rule keeps away from the start (not within |dx| < 1 and |dy| < 1 m).
 
     Returns per-episode tensors: success, collision, timeout, steps, path length, straight-line
     distance start -> goal, return; and the [T, episodes, 2] paths.
     """
-    cfg = OmegaConf.merge(env_cfg, {"goal": {"respawn_on_reach": False}})
-    env = envs.make(cfg, episodes, backend=backend, seed=seed)
-    obs = env.reset()["policy"]
-    # goals uniform over ROBOTIS's goal grid (no previous goal to keep away from), from this evaluation's seed
-    goals = env.sample_goals(torch.full_like(env.goal, math.inf))
+    overrides = {"goal": {"respawn_on_reach": False}, "robot": {"randomize_spawn": bool(random_start)}}
+    env = envs.make(OmegaConf.merge(env_cfg, overrides), episodes, backend=backend, seed=seed)
+    env.reset()  # the start poses: the spawn, or random free poses drawn from this evaluation's seed
+    # origin: no previous goal to keep away from (uniform over the grid); random: keep away from the start
+    previous = env.pose[:, :2].clone() if random_start else torch.full_like(env.goal, math.inf)
+    goals = env.sample_goals(previous)
     obs = env.reset_to(env.pose.clone(), goals)["policy"]
     start = env.pose[:, :2].clone()
     d_start = torch.hypot(*(goals - start).T)
@@ -102,13 +117,41 @@ BACKENDS = ("pybullet", "batched")
 
 
 def default_out_dir(cfg: DictConfig, run_dir: Path) -> Path:
-    """Where an evaluation of `run_dir` goes when evaluate.out_dir is null (the report reads it there)."""
-    return Path(cfg.artifacts_dir) / "eval" / str(cfg.experiment_name) / run_dir.name
+    """Where an evaluation of `run_dir` goes when evaluate.out_dir is null (the report reads it there).
+
+    It mirrors the run's place under <artifacts_dir>/runs/<experiment>: runs/paper/ppo-none/s0 is evaluated
+    into eval/paper/ppo-none/s0 (beside the run, never inside it: the run dir is the train stage's output).
+    """
+    root = Path(cfg.artifacts_dir)
+    runs = (root / "runs" / str(cfg.experiment_name)).resolve()
+    resolved = run_dir.resolve()
+    rel = resolved.relative_to(runs) if resolved.is_relative_to(runs) else Path(run_dir.name)
+    return root / "eval" / str(cfg.experiment_name) / rel
 
 
-def validate(cfg: DictConfig, run_dir: Path) -> None:
-    """Every check a user can fail, before anything is run or written."""
+def _starts(cfg: DictConfig) -> dict[str, dict[str, Any]]:
+    """evaluate.starts checked: {name: {random_start: bool, seed_offset: int}}, at least one."""
+    starts = cfg.evaluate.starts
+    require(isinstance(starts, DictConfig) and len(starts) > 0, "evaluate.starts",
+            OmegaConf.to_container(starts) if isinstance(starts, DictConfig) else starts,
+            "must map start-mode names to {random_start: true|false, seed_offset: <integer>}")
+    out = {}
+    for name, s in starts.items():
+        key = f"evaluate.starts.{name}"
+        require(isinstance(s, DictConfig) and set(s) == {"random_start", "seed_offset"}, key,
+                OmegaConf.to_container(s) if isinstance(s, DictConfig) else s,
+                "must be {random_start: true|false, seed_offset: <integer>}")
+        require(isinstance(s.random_start, bool), f"{key}.random_start", s.random_start, "must be true or false")
+        require(isinstance(s.seed_offset, int) and not isinstance(s.seed_offset, bool) and s.seed_offset >= 1000,
+                f"{key}.seed_offset", s.seed_offset, "must be an integer >= 1000 (clear of training seeds)")
+        out[str(name)] = {"random_start": bool(s.random_start), "seed_offset": int(s.seed_offset)}
+    return out
+
+
+def validate(cfg: DictConfig) -> tuple[Path, Path, dict[str, dict[str, Any]]]:
+    """Every check a user can fail, before anything is run or written: (run dir, out dir, start modes)."""
     e = cfg.evaluate
+    run_dir = Path(e.run_dir or cfg.train.run_dir)
     require(
         (run_dir / "policy.pt").is_file(),
         "evaluate.run_dir",
@@ -117,19 +160,24 @@ def validate(cfg: DictConfig, run_dir: Path) -> None:
         f"algo={cfg.algo.name} shaping={cfg.shaping.name} seed={cfg.seed}, or name a finished train run dir",
     )
     require(
-        isinstance(e.episodes, int) and e.episodes > 0,
+        isinstance(e.episodes, int) and not isinstance(e.episodes, bool) and e.episodes > 0,
         "evaluate.episodes",
         e.episodes,
         "must be an integer > 0",
     )
     require(
-        isinstance(e.trajectories, int) and 0 <= e.trajectories <= e.episodes,
+        isinstance(e.trajectories, int) and not isinstance(e.trajectories, bool)
+        and 0 <= e.trajectories <= e.episodes,
         "evaluate.trajectories",
         e.trajectories,
         "must be an integer in [0, evaluate.episodes]",
     )
     choose(dict.fromkeys(BACKENDS), "evaluate.backend", e.backend)
+    starts = _starts(cfg)
+    out = confine(cfg, "evaluate.out_dir", e.out_dir or default_out_dir(cfg, run_dir))
+    check_writable(out, "evaluate.out_dir")
     check_uri(cfg.tracking.uri)
+    return run_dir, out, starts
 
 
 def draw_trajectories(
@@ -180,49 +228,52 @@ def draw_trajectories(
     plt.close(fig)
 
 
-def run(cfg: DictConfig) -> dict[str, Any]:
-    """Evaluate the run in evaluate.run_dir (default: this config's train.run_dir)."""
+def evaluate_start(
+    policy: torch.nn.Module, cfg: DictConfig, name: str, start: dict[str, Any], png: Path
+) -> dict[str, Any]:
+    """One start mode's episodes: its eval.json entry (strict JSON: NaN becomes null) and its trajectory plot."""
     e = cfg.evaluate
-    run_dir = Path(e.run_dir or cfg.train.run_dir)
-    validate(cfg, run_dir)
-    run_info = json.loads((run_dir / "run.json").read_text()) if (run_dir / "run.json").exists() else {}
-    policy = torch.jit.load(str(run_dir / "policy.pt"))
-    torch.set_num_threads(int(cfg.train.torch_threads))
-    seed = int(e.seed_offset) + int(cfg.seed)
-    r, paths = rollout(policy, cfg.env, int(e.episodes), seed, backend=e.backend)
+    seed = start["seed_offset"] + int(cfg.seed)
+    r, paths = rollout(policy, cfg.env, int(e.episodes), seed, backend=e.backend, random_start=start["random_start"])
     m = metrics(r, float(cfg.env.control_dt), float(cfg.env.goal.reach_distance))
-    out = Path(e.out_dir) if e.out_dir else default_out_dir(cfg, run_dir)
+    title = (
+        f"{cfg.algo.name} / {cfg.shaping.name} / seed {cfg.seed}, {name} starts: success "
+        f"{m['eval/success_rate']:.0%}, collision {m['eval/collision_rate']:.0%}, SPL {m['eval/spl']:.2f} "
+        f"({e.episodes} episodes)"
+    )
+    draw_trajectories(envs.World.from_cfg(cfg.env), r, paths, int(e.trajectories), png, title)
+    values = {k.removeprefix("eval/"): (None if math.isnan(v) else v) for k, v in m.items()}
+    return {"episode_seed": seed, "random_start": start["random_start"], **values}
+
+
+def run(cfg: DictConfig) -> dict[str, Any]:
+    """Evaluate the run in evaluate.run_dir (default: this config's train.run_dir) from every start mode."""
+    run_dir, out, starts = validate(cfg)
+    policy = load_policy(run_dir / "policy.pt")
+    run_info = json.loads((run_dir / "run.json").read_text()) if (run_dir / "run.json").exists() else {}
+    torch.set_num_threads(int(cfg.train.torch_threads))
+    files = ["eval.json"] + [f"trajectories_{name}.png" for name in starts]
     # stage outputs into a temporary folder, then move: nothing half-written on failure
     with tempfile.TemporaryDirectory() as tmp:
         t = Path(tmp)
-        # strict JSON: a rate with no episode behind it (no success: no time to goal) is null, not NaN
-        doc = {
-            "run_dir": str(run_dir),
-            "algo": cfg.algo.name,
-            "shaping": cfg.shaping.name,
-            "seed": int(cfg.seed),
-            "episode_seed": seed,
-            "backend": e.backend,
-            **{k: (None if math.isnan(v) else v) for k, v in m.items()},
-        }
+        results = {name: evaluate_start(policy, cfg, name, s, t / f"trajectories_{name}.png")
+                   for name, s in starts.items()}
+        doc = {"run_dir": str(run_dir), "algo": cfg.algo.name, "shaping": cfg.shaping.name,
+               "seed": int(cfg.seed), "backend": cfg.evaluate.backend, "starts": results}
         (t / "eval.json").write_text(json.dumps(doc, indent=2) + "\n")
-        title = (
-            f"{cfg.algo.name} / {cfg.shaping.name} / seed {cfg.seed}: success {m['eval/success_rate']:.0%}, "
-            f"collision {m['eval/collision_rate']:.0%}, SPL {m['eval/spl']:.2f} ({e.episodes} episodes)"
-        )
-        draw_trajectories(
-            envs.World.from_cfg(cfg.env), r, paths, int(e.trajectories), t / "trajectories.png", title
-        )
         out.mkdir(parents=True, exist_ok=True)
-        for f in ("eval.json", "trajectories.png"):
+        for f in files:
             shutil.move(str(t / f), out / f)
+    # MLflow: eval/<start>/<measure> (null values are not metrics)
+    flat = {f"eval/{name}/{k}": v for name, res in results.items() for k, v in res.items()
+            if isinstance(v, (int, float)) and not isinstance(v, bool) and k != "episode_seed"}
     if run_info.get("run_id"):
         tracker = Tracker(cfg.tracking.uri, cfg.tracking.experiment)
         tracker.run_id = run_info["run_id"]
-        tracker.metrics(m, step=0)
+        tracker.metrics(flat, step=0)
         tracker.flush()
-        tracker.artifacts([out / "eval.json", out / "trajectories.png"])
-    return {"out_dir": str(out), **m}
+        tracker.artifacts([out / f for f in files])
+    return {"out_dir": str(out), **flat}
 
 
 @hydra.main(version_base="1.3", config_path="../conf", config_name="config")

@@ -8,11 +8,12 @@ defaults:
 matrix:
   algo: [ppo, ddpg]            # conf/algo/<name>.yaml
   shaping: [none, lyapunov]    # conf/shaping/<name>.yaml; lyapunov_value, potential may be added
-  seed: [0, 1, 2]
+  # ten seeds per variant: a statistical choice, not a paper number (experiment=quick runs three)
+  seed: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]
 
 out_dir: ${reports_dir}      # report.md, metrics.json and results/ (figures, tables, plot series)
 window: 20                   # episodes in the trailing moving average of the reward curves and Table 2
-confidence: 0.95             # level of the curve bands (t over seeds) and of the bootstrap intervals
-bootstrap:
-  resamples: 10000           # seed-level resamples
-  seed: 0                    # the bootstrap's generator: the same inputs give the same report
+confidence: 0.95             # level of the curve bands (t over seeds) and of rliable's bootstrap CIs
+rliable:                     # IQM / mean CIs, P(improvement) CIs and profile bands (stratified bootstrap)
+  reps: 2000                 # bootstrap resamples per quantity
+  seed: 0                    # seeds each quantity's resampling: the same inputs give the same report

@@ -84,8 +84,15 @@ def write_report(cfg: DictConfig, summary: Summary, runs, out: Path) -> dict[str
         t.write_csv(res)
     for t in tables.curve_rows(summary).values():
         t.write_csv(res / "curves")
+    # the first seed's trajectories of each variant, one figure per start mode (evaluate's trajectories_<start>.png)
+    eval_starts = [g for g, ms in summary.groups.items() if ms[0].group == "eval"]
+    trajectories = []
     for name, v in summary.variants.items():
-        shutil.copyfile(v.runs[0].cell.eval_dir / "trajectories.png", res / f"trajectories_{name}.png")
+        for start in eval_starts:
+            shutil.copyfile(v.runs[0].cell.eval_dir / f"trajectories_{start}.png",
+                            res / f"trajectories_{name}_{start}.png")
+            trajectories.append({"file": f"trajectories_{name}_{start}.png", "variant": name,
+                                 "label": group_label(start)})
     world = Path(cfg.build_world.figure)
     if world.is_file():
         shutil.copyfile(world, res / "world.png")
@@ -109,7 +116,7 @@ def write_report(cfg: DictConfig, summary: Summary, runs, out: Path) -> dict[str
         "groups": groups,
         "panels": panels,
         "table2": table2,
-        "trajectories": list(summary.variants),
+        "trajectories": trajectories,
     }))
     return metrics
 

@@ -169,3 +169,21 @@ def test_paper_speedup_times_dvc_stages(tmp_path):
     assert stages[1]["cmd"].strip() == "cat a.txt > b.txt"
     assert paper_speedup.train_overrides("python -m pipeline.train algo=ppo seed=1") == ["algo=ppo", "seed=1"]
     assert paper_speedup.train_overrides("python -m pipeline.evaluate algo=ppo") is None
+    # the per-variant stages of dvc.yaml: train counts, evaluate does not
+    assert paper_speedup.train_overrides("python -m pipeline.variant variant.stage=train algo=ppo") == [
+        "variant.stage=train", "algo=ppo"]
+    assert paper_speedup.train_overrides("python -m pipeline.variant variant.stage=evaluate algo=ppo") is None
+
+
+def test_time_profile_hand_computed():
+    # 2 seeds: train 100 s + evaluate 20 s = 60 s per seed; the other 30 s are fixed; (900 - 30) // 60 = 14
+    stages = [
+        {"name": "params", "start_s": 5.0, "wall_s": 5.0},
+        {"name": "train@ppo-none", "start_s": 10.0, "wall_s": 100.0, "cells": 2, "loop_s": 180.0},
+        {"name": "evaluate@ppo-none", "start_s": 110.0, "wall_s": 20.0},
+        {"name": "report", "start_s": 130.0, "wall_s": 20.0},
+    ]
+    text = paper_speedup.time_profile(stages, 150.0, seeds=2, cores=2)
+    assert "**14 seeds** per variant fit in 15 min" in text
+    assert "| train | 1 | 100.0 | 67% | 1.80 of 2 |" in text
+    assert "**2.5 min** wall (goal ≤ 15 min: met)" in text

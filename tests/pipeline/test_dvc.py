@@ -20,7 +20,8 @@ from dvc.utils.hydra import compose_and_dump
 
 ROOT = Path(__file__).resolve().parents[2]
 TINY_MATRIX = {"algo": ["ddpg"], "shaping": ["none", "lyapunov"], "seed": [0]}
-CELLS = [f"ddpg-{s}-s0" for s in TINY_MATRIX["shaping"]]
+# each cell's folder under runs/<experiment>/ and eval/<experiment>/: <algo>-<shaping>/s<seed>
+CELLS = [f"ddpg-{s}/s0" for s in TINY_MATRIX["shaping"]]
 
 
 def sh(repo: Path, *cmd: str, timeout: int = 300) -> subprocess.CompletedProcess:
@@ -82,7 +83,8 @@ def run_pipeline(tmp_path_factory) -> Path:
         assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
         stages = ran(proc)
         assert stages[:2] == ["params", "build_world"] and stages[-1] == "report", stages
-        cells = [f"{s}@ddpg-{v}-0" for s in ("train", "evaluate") for v in TINY_MATRIX["shaping"]]
+        # one train and one evaluate stage per variant (its seeds run in a process pool)
+        cells = [f"{s}@ddpg-{v}" for s in ("train", "evaluate") for v in TINY_MATRIX["shaping"]]
         assert sorted(stages) == sorted(["params", "build_world", "report", *cells])
         _RAN["repo"] = repo
     return _RAN["repo"]
@@ -102,11 +104,15 @@ def test_exp_run_composes_params_and_writes_every_output(smoke_pipeline):
         assert (repo / "artifacts/runs/tiny" / cell / "policy.pt").is_file()
         assert (repo / "artifacts/eval/tiny" / cell / "eval.json").is_file()
     metrics = json.loads((repo / "reports/metrics.json").read_text())
-    assert sorted(metrics) == ["ddpg-lyapunov", "ddpg-none"]
+    # per algorithm and measure: aggregates per variant, P(improvement) and its verdict per shaping
+    assert sorted(metrics) == ["ddpg"] and sorted(metrics["ddpg"]) == ["origin", "random", "train"]
+    success = metrics["ddpg"]["random"]["success_rate"]
+    assert sorted(success["variants"]) == ["lyapunov", "none"]
+    assert success["improvement"]["lyapunov"]["verdict"] == "no difference shown"  # one seed: no interval
     assert "![all variants](results/reward_all.png)" in (repo / "reports/report.md").read_text()
     # DVC sees the metrics and the plot series
     shown = dvc(repo, "metrics", "show", "--json")
-    assert shown.returncode == 0 and "ddpg-none" in shown.stdout
+    assert shown.returncode == 0 and "success_rate" in shown.stdout
     # mlflow.db and the artifact store are shared state, never DVC outputs
     lock = (repo / "dvc.lock").read_text()
     assert "mlflow.db" not in lock and "mlruns" not in lock
@@ -132,26 +138,24 @@ def test_changing_eta_touches_only_what_depends_on_it(smoke_pipeline, tmp_path):
     assert dvc(repo, "repro", "params").returncode == 0
     # the default pipeline only: reports/tuning/dvc.yaml's never-run tune stages always show as changed
     changed = set(json.loads(dvc(repo, "status", "dvc.yaml", "--json").stdout))
-    assert changed == {"train@ddpg-lyapunov-0"}, changed
+    assert changed == {"train@ddpg-lyapunov"}, changed
 
 
 def test_matrix_value_naming_no_config_is_one_sentence(smoke_pipeline, tmp_path):
-    before = (smoke_pipeline / "params.yaml").read_text()
-    proc = sh(
-        smoke_pipeline,
-        sys.executable,
-        "-m",
-        "pipeline.params",
-        "experiment=tiny",
-        "report.matrix.shaping=[none,lyapunovv]",
-    )
+    # a preset's matrix that names a shaping with no conf/shaping/<name>.yaml
+    repo = tmp_path / "badmatrix"
+    shutil.copytree(smoke_pipeline, repo, symlinks=True, ignore=shutil.ignore_patterns("artifacts", "mlruns"))
+    bad = {**TINY_MATRIX, "shaping": ["none", "lyapunovv"]}
+    (repo / "conf/report/matrix/tiny.yaml").write_text(yaml.safe_dump(bad))
+    before = (repo / "params.yaml").read_text()
+    proc = sh(repo, sys.executable, "-m", "pipeline.params", "experiment=tiny")
     assert proc.returncode == 2
     err = proc.stderr.strip().splitlines()[-1]
     assert err == (
         "error: report.matrix.shaping = 'lyapunovv' is invalid: must be one of lyapunov, lyapunov_value, "
         "none, potential."
     )
-    assert (smoke_pipeline / "params.yaml").read_text() == before
+    assert (repo / "params.yaml").read_text() == before
 
 
 def test_committed_params_yaml_is_the_composition_of_conf():

@@ -12,39 +12,75 @@ from pipeline.evaluate import metrics, rollout
 from tests.conftest import stage_cli
 
 KEYS = {
-    "eval/success_rate",
-    "eval/collision_rate",
-    "eval/timeout_rate",
-    "eval/spl",
-    "eval/time_to_goal_s",
-    "eval/return_mean",
-    "eval/return_min",
-    "eval/return_max",
-    "eval/episodes",
+    "success_rate",
+    "collision_rate",
+    "timeout_rate",
+    "spl",
+    "time_to_goal_s",
+    "return_mean",
+    "return_min",
+    "return_max",
+    "episodes",
+    "episode_seed",
+    "random_start",
 }
 
 
-def test_eval_json_holds_every_metric_as_strict_json(smoke_pipeline):  # noqa: F811
+def test_eval_json_holds_every_start_mode_as_strict_json(smoke_pipeline):  # noqa: F811
     for cell in CELLS:
         out = smoke_pipeline / "artifacts/eval/tiny" / cell
         doc = json.loads(
             (out / "eval.json").read_text(),
             parse_constant=lambda c: (_ for _ in ()).throw(AssertionError(f"{c} in eval.json")),
         )
-        assert KEYS <= set(doc) and doc["eval/episodes"] == 8 and doc["backend"] == "pybullet"
-        # rates add up: every single-goal episode ends in exactly one way
-        assert (
-            abs(doc["eval/success_rate"] + doc["eval/collision_rate"] + doc["eval/timeout_rate"] - 1) < 1e-6
-        )
-        assert (out / "trajectories.png").stat().st_size > 0
+        assert doc["backend"] == "pybullet" and set(doc["starts"]) == {"origin", "random"}
+        for name, m in doc["starts"].items():
+            assert KEYS <= set(m) and m["episodes"] == 8 and m["random_start"] == (name == "random")
+            # rates add up: every single-goal episode ends in exactly one way
+            assert abs(m["success_rate"] + m["collision_rate"] + m["timeout_rate"] - 1) < 1e-6
+            assert (out / f"trajectories_{name}.png").stat().st_size > 0
+        # the two modes draw their episodes from different seeds
+        assert doc["starts"]["origin"]["episode_seed"] != doc["starts"]["random"]["episode_seed"]
+
+
+def test_random_starts_are_free_poses_away_from_the_goal():
+    """rollout(random_start=True) starts at varied free poses, each goal off the start's 1 m box."""
+    from pipeline.evaluate import rollout
+
+    cfg = envs.load_env_cfg()
+    cfg.max_episode_steps = 1
+    idle = torch.jit.script(_Idle())
+    r, paths = rollout(idle, cfg, 64, seed=300000, backend="batched", random_start=True)
+    start = paths[0]
+    assert len({tuple(p) for p in start.tolist()}) > 50  # not all at the origin
+    world = envs.World.from_cfg(cfg)
+    clearance = cfg.robot.spawn_clearance
+    for c in world.cylinders:
+        assert bool((torch.hypot(start[:, 0] - c.x, start[:, 1] - c.y) >= c.r + clearance - 1e-6).all())
+    assert bool((start.abs() <= world.half - clearance + 1e-6).all())
+    # ROBOTIS's respawn rule relative to the start: never within |dx| < 1 and |dy| < 1
+    near = ((r["goals"] - start).abs() < cfg.goal.min_separation - 1e-6).all(1)
+    assert not bool(near.any())
+    # origin mode: every start is the ROBOTIS spawn
+    r0, paths0 = rollout(idle, cfg, 16, seed=100000, backend="batched", random_start=False)
+    assert bool((paths0[0] == 0).all())
+
+
+class _Idle(torch.nn.Module):
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return torch.zeros(obs.shape[0], 2)
 
 
 def test_same_policy_same_episodes_same_metrics(smoke_pipeline):  # noqa: F811
     policy = torch.jit.load(str(smoke_pipeline / "artifacts/runs/tiny" / CELLS[0] / "policy.pt"))
     cfg = envs.load_env_cfg()
     cfg.max_episode_steps = 30
-    first, second = (metrics(rollout(policy, cfg, 4, seed=100000)[0], 0.2, 0.2) for _ in range(2))
-    assert first == second
+    for random_start in (False, True):
+        first, second = (
+            metrics(rollout(policy, cfg, 4, seed=100000, random_start=random_start)[0], 0.2, 0.2)
+            for _ in range(2)
+        )
+        assert first == second
 
 
 def test_run_dir_without_policy_is_one_sentence_and_writes_nothing(tmp_path):

@@ -57,7 +57,7 @@ def eval_json(c, success: float) -> dict:
 
 
 def fake_runs(cfg) -> None:
-    """episodes.csv with return_e = e + seed (+ 10 for PPO), eval.json and a trajectories.png per cell."""
+    """episodes.csv with return_e = e + seed (+ 10 for PPO), eval.json, a trajectories_<start>.png per start."""
     png = ROOT / "reports/figures/world.png"
     for c in report.cells(cfg):
         c.run_dir.mkdir(parents=True)
@@ -69,7 +69,8 @@ def fake_runs(cfg) -> None:
         success = SUCCESS[(c.algo, c.shaping)][c.seed]
         c.eval_dir.mkdir(parents=True)
         (c.eval_dir / "eval.json").write_text(json.dumps(eval_json(c, success)))
-        shutil.copyfile(png, c.eval_dir / "trajectories.png")
+        for start in ("origin", "random"):
+            shutil.copyfile(png, c.eval_dir / f"trajectories_{start}.png")
 
 
 @pytest.fixture

@@ -1,0 +1,179 @@
+"""Stage runner for one variant (algo x shaping): train or evaluate every seed of report.matrix.seed, on every core.
+
+    python -m pipeline.variant variant.stage=train algo=ppo shaping=none [experiment=paper] [variant.jobs=2]
+    python -m pipeline.variant variant.stage=evaluate algo=ppo shaping=none
+
+DVC runs one stage at a time; a stage per (algo, shaping) whose seeds run in a process pool keeps every core
+busy while keeping DVC's granularity (changing eta in conf/shaping/lyapunov.yaml reruns only the lyapunov
+variants). Each seed is still its own cell: its own run dir, its own MLflow run, the same numbers as
+`python -m pipeline.<stage> seed=<s>` in a fresh process (a worker reseeds every generator per cell).
+
+Every cell is validated before any worker starts, so bad input writes nothing. Workers are forked from a
+forkserver that has already imported the stage (torch, mlflow, pybullet: seconds per process otherwise).
+A worker's own output (library banners, exporter chatter) goes to a scratch log that is shown only if the
+cell fails; the user sees one line per finished cell: which cell, how many are done, and an ETA.
+"""
+
+from __future__ import annotations
+
+import importlib
+import multiprocessing as mp
+import os
+import sys
+import tempfile
+import time
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from pathlib import Path
+from typing import Any
+
+import hydra
+from omegaconf import DictConfig, OmegaConf
+
+from envs.config import ConfigError, choose, require
+from pipeline.cli import run_stage
+
+# stage -> (module with validate/run, the file whose presence marks a finished cell, in the cell's output dir)
+STAGES = {
+    "train": ("pipeline.train", "policy.pt"),
+    "evaluate": ("pipeline.evaluate", "eval.json"),
+}
+DONE_WORD = {"train": "trained", "evaluate": "evaluated"}
+
+
+def cell_cfg(cfg: DictConfig, seed: int) -> DictConfig:
+    """This config with `seed` set; run dirs and out dirs interpolate it."""
+    c = OmegaConf.create(OmegaConf.to_container(cfg, resolve=False))
+    c.seed = seed
+    return c
+
+
+def output_dir(stage: str, cfg: DictConfig) -> Path:
+    """Where a cell's stage writes: the train run dir, or its evaluation's out dir."""
+    if stage == "train":
+        return Path(cfg.train.run_dir)
+    from pipeline.evaluate import default_out_dir
+
+    return Path(cfg.evaluate.out_dir) if cfg.evaluate.out_dir else default_out_dir(cfg, Path(cfg.train.run_dir))
+
+
+def matrix_done(stage: str, cfg: DictConfig) -> tuple[int, int]:
+    """(cells of the whole report.matrix whose output is on disk, cells in the matrix): the pipeline's progress."""
+    m = cfg.report.matrix
+    marker = STAGES[stage][1]
+    total = done = 0
+    for algo in m.algo:
+        for shaping in m.shaping:
+            for seed in m.seed:
+                c = OmegaConf.create(OmegaConf.to_container(cfg, resolve=False))
+                c.seed = seed
+                # the dirs interpolate algo.name / shaping.name: set them as the matrix names them
+                c.algo.name, c.shaping.name = algo, shaping
+                total += 1
+                done += (output_dir(stage, c) / marker).is_file()
+    return done, total
+
+
+def validate(cfg: DictConfig) -> tuple[str, int, list[int]]:
+    """(stage, jobs, seeds), every seed's cell checked by its stage's own validation; raises ConfigError."""
+    v = cfg.variant
+    stage = str(v.stage)
+    choose(STAGES, "variant.stage", stage)
+    jobs = v.jobs if v.jobs is not None else os.cpu_count() or 1
+    require(isinstance(jobs, int) and not isinstance(jobs, bool) and jobs > 0, "variant.jobs", v.jobs,
+            "must be an integer > 0, or null for every core")
+    seeds = list(cfg.report.matrix.seed)
+    require(len(seeds) > 0, "report.matrix.seed", seeds, "must list at least one seed")
+    module = importlib.import_module(STAGES[stage][0])
+    for s in seeds:
+        require(isinstance(s, int) and not isinstance(s, bool) and s >= 0, "report.matrix.seed", seeds,
+                "must list integers >= 0")
+        module.validate(cell_cfg(cfg, s))
+    return stage, min(jobs, len(seeds)), seeds
+
+
+def _run_cell(stage: str, cfg_yaml: str, log_path: str) -> dict[str, Any]:
+    """In a worker: run one cell with stdout/stderr (the C level too) sent to `log_path`."""
+    module = importlib.import_module(STAGES[stage][0])
+    cfg = OmegaConf.create(cfg_yaml)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    saved = os.dup(1), os.dup(2)
+    with open(log_path, "w") as log:
+        os.dup2(log.fileno(), 1)
+        os.dup2(log.fileno(), 2)
+        try:
+            return module.run(cfg)
+        finally:
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os.dup2(saved[0], 1)
+            os.dup2(saved[1], 2)
+            os.close(saved[0])
+            os.close(saved[1])
+
+
+def _minutes(seconds: float) -> str:
+    m, s = divmod(int(round(seconds)), 60)
+    return f"{m}m{s:02d}s"
+
+
+def _tail(path: Path, lines: int = 20) -> str:
+    text = path.read_text(errors="replace").splitlines() if path.exists() else []
+    return "\n".join("    " + line for line in text[-lines:])
+
+
+def run(cfg: DictConfig) -> dict[str, Any]:
+    """Run the stage for every seed of the matrix in `variant.jobs` workers; returns each cell's result."""
+    stage, jobs, seeds = validate(cfg)
+    variant = f"{cfg.algo.name}-{cfg.shaping.name}"
+    module_name = STAGES[stage][0]
+    ctx = mp.get_context("forkserver")
+    ctx.set_forkserver_preload([module_name])
+    t0 = time.perf_counter()
+    results: dict[int, dict[str, Any]] = {}
+    print(f"[{stage} {variant}] {len(seeds)} seeds on {jobs} worker(s)", file=sys.stderr, flush=True)
+    with tempfile.TemporaryDirectory(prefix="lyapnav-logs-") as logs, \
+            ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
+        pending: dict[Future, tuple[int, float]] = {}
+        queue = list(seeds)
+
+        def submit() -> None:
+            s = queue.pop(0)
+            yaml = OmegaConf.to_yaml(cell_cfg(cfg, s))
+            pending[pool.submit(_run_cell, stage, yaml, str(Path(logs) / f"s{s}.log"))] = (s, time.perf_counter())
+
+        for _ in range(min(jobs, len(queue))):
+            submit()
+        while pending:
+            finished, _ = wait(pending, return_when=FIRST_COMPLETED)
+            for fut in finished:
+                seed, started = pending.pop(fut)
+                err = fut.exception()
+                if err is not None:
+                    for other in pending:
+                        other.cancel()
+                    log = _tail(Path(logs) / f"s{seed}.log")
+                    print(f"[{stage} {variant}] s{seed} failed; its last output:\n{log}", file=sys.stderr, flush=True)
+                    raise err
+                results[seed] = fut.result()
+                if queue:
+                    submit()
+                elapsed = time.perf_counter() - t0
+                left = len(seeds) - len(results)
+                # ETA: the mean wall time per finished cell so far, over the workers that stay busy
+                eta = elapsed / len(results) * left
+                done, total = matrix_done(stage, cfg)
+                print(f"[{stage} {variant} {len(results)}/{len(seeds)}] s{seed} done in "
+                      f"{time.perf_counter() - started:.0f} s · variant ETA {_minutes(eta)} · "
+                      f"matrix: {done}/{total} cells {DONE_WORD[stage]}", file=sys.stderr, flush=True)
+    return {"stage": stage, "variant": variant, "jobs": jobs, "wall_time_s": round(time.perf_counter() - t0, 1),
+            "cells": [results[s] for s in seeds]}
+
+
+@hydra.main(version_base="1.3", config_path="../conf", config_name="config")
+def main(cfg: DictConfig) -> None:
+    run_stage(run, cfg)
+
+
+if __name__ == "__main__":
+    main()
