@@ -81,7 +81,7 @@ def check_database(url: str, key: str) -> None:
     try:
         sqlalchemy.create_engine(url).connect().close()
     except Exception as err:  # any driver error means the store cannot be opened
-        missing_driver = isinstance(err, ModuleNotFoundError | sqlalchemy.exc.NoSuchModuleError)
+        missing_driver = isinstance(err, ImportError | sqlalchemy.exc.NoSuchModuleError)
         first = " ".join(str(err).split())[:300].rstrip(".")
         why = f"its database driver is missing ({first}); {POSTGRES_HINT}" if missing_driver and \
             url.startswith("postgres") else f"the database cannot be opened ({first})"
@@ -127,6 +127,21 @@ def store_lock(uri: str):
             fcntl.flock(fh, fcntl.LOCK_UN)
 
 
+def _create_sqlite_store(uri: str) -> None:
+    """Create a new SQLite store whole or not at all: its tables are made in a file beside, then renamed.
+
+    MLflow creates its tables one migration at a time; a kill in between would leave a store that no later
+    process can open. Called under `store_lock`.
+    """
+    if not uri.startswith("sqlite:///") or _sqlite_path(uri).exists():
+        return
+    db = _sqlite_path(uri)
+    staged = db.with_name(db.name + ".creating")
+    staged.unlink(missing_ok=True)  # left by a creator killed mid-way: ours, by its name
+    MlflowClient(tracking_uri=f"sqlite:///{staged}").search_experiments(max_results=1)
+    os.replace(staged, db)
+
+
 def git_commit() -> str:
     """The project's git commit (a tag on every run), or "unknown" outside a checkout."""
     try:
@@ -163,6 +178,7 @@ class Tracker:
     def __init__(self, uri: str, experiment: str):
         self.uri = uri
         with store_lock(uri):
+            _create_sqlite_store(uri)
             self.client = MlflowClient(tracking_uri=uri)
             found = self.client.get_experiment_by_name(experiment)
             self.experiment_id = found.experiment_id if found else self.client.create_experiment(experiment)

@@ -1,0 +1,237 @@
+"""Hardening (issue 10): nothing lost or doubled on a kill, no orphaned run, no folder deleted that is not ours,
+no credential written anywhere, and a policy.onnx that loads from the MLflow store."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from mlflow.tracking import MlflowClient
+
+from envs.config import ConfigError
+from pipeline import train, tune
+from pipeline.cli import run_stage
+from pipeline.tracking import Tracker, mask_uri
+from tests.pipeline.test_bad_input import composed
+
+ROOT = Path(__file__).resolve().parents[2]
+SECRET = "s3cretPW"
+PG = f"postgresql://alice:{SECRET}@127.0.0.1:1/db"
+EPISODE_KEYS = list(train.EPISODE_METRICS)
+
+
+def store(tmp: Path) -> MlflowClient:
+    return MlflowClient(tracking_uri=f"sqlite:///{tmp / 'mlflow.db'}")
+
+
+def all_runs(tmp: Path, experiment: str = "lyapnav-smoke"):
+    client = store(tmp)
+    exp = client.get_experiment_by_name(experiment)
+    return [] if exp is None else client.search_runs([exp.experiment_id])
+
+
+def episodes_csv(run_dir: Path) -> list[dict[str, str]]:
+    with open(run_dir / "episodes.csv") as fh:
+        return list(csv.DictReader(fh))
+
+
+def assert_each_episode_once(tmp: Path, run_dir: Path, n: int) -> None:
+    """Exactly one FINISHED run, and one value per episode per metric, equal to episodes.csv."""
+    found = all_runs(tmp)
+    assert len(found) == 1 and found[0].info.status == "FINISHED", [(r.info.run_id, r.info.status) for r in found]
+    rows = episodes_csv(run_dir)
+    assert len(rows) == n
+    client = store(tmp)
+    for key in EPISODE_KEYS:
+        history = client.get_metric_history(found[0].info.run_id, key)
+        assert sorted(m.step for m in history) == list(range(n)), key  # no gap, no duplicate
+    returns = {m.step: m.value for m in client.get_metric_history(found[0].info.run_id, "train/episode_return")}
+    assert [returns[i] for i in range(n)] == pytest.approx([float(r["return"]) for r in rows])
+
+
+# --- item 4 + 5: a seeded schedule of SIGKILLs over one smoke run -------------------------------------------
+
+def test_sigkill_at_20_seeded_moments_loses_and_doubles_nothing(tmp_path):
+    overrides = ["experiment=smoke", "algo=ppo", "train.progress=false", "train.episodes=300",
+                 "train.checkpoint_every=2", f"artifacts_dir={tmp_path / 'artifacts'}",
+                 f"tracking.uri=sqlite:///{tmp_path / 'mlflow.db'}"]
+    cmd = [sys.executable, "-m", "pipeline.train", *overrides]
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    rng = random.Random(10)
+    kills = 0
+    ckpt = None
+    for attempt in range(20):
+        # every 4th kill lands in start-up and restore (the first: before any checkpoint, an orphaned run);
+        # the others land in training, at a random time after this process's first checkpoint
+        early = attempt % 4 == 0
+        delay = rng.uniform(2.5, 6.0) if early else rng.uniform(0.0, 1.5)
+        proc = subprocess.Popen(cmd + (["resume=true"] if attempt else []), cwd=tmp_path, env=env,
+                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        if not early:
+            ckpt = ckpt or next((tmp_path / "artifacts").rglob("checkpoint.pt"), None)
+            seen = ckpt.stat().st_mtime_ns if ckpt and ckpt.exists() else 0
+            deadline = time.time() + 60
+            while proc.poll() is None and time.time() < deadline:
+                ckpt = ckpt or next((tmp_path / "artifacts").rglob("checkpoint.pt"), None)
+                if ckpt and ckpt.exists() and ckpt.stat().st_mtime_ns != seen:
+                    break
+                time.sleep(0.02)
+        time.sleep(delay)
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGKILL)
+            kills += 1
+        _, err = proc.communicate()
+        assert proc.returncode in (0, -signal.SIGKILL), err.decode()[-2000:]
+    final = subprocess.run(cmd + ["resume=true"], cwd=tmp_path, env=env, capture_output=True, text=True,
+                           timeout=300)
+    assert final.returncode == 0, final.stderr[-2000:]
+    assert kills >= 16, kills  # a few may land after a run had already finished
+    run_dir = Path(json.loads(final.stdout.strip().splitlines()[-1])["run_dir"])
+    assert_each_episode_once(tmp_path, run_dir, 300)
+
+
+def test_a_kill_before_the_first_checkpoint_is_continued_in_the_same_run(tmp_path, monkeypatch):
+    class Killed(BaseException):
+        pass
+
+    def die(self, tracker, t0):  # as a SIGKILL: no checkpoint, no finish, the run stays RUNNING
+        raise Killed
+
+    monkeypatch.setattr(train.Session, "_checkpoint", die)
+    monkeypatch.setattr(Tracker, "finish", lambda self, status="FINISHED": None)
+    with pytest.raises(Killed):
+        train.run(composed(tmp_path, "algo=ddpg"))
+    monkeypatch.undo()
+    (orphan,) = all_runs(tmp_path)
+    assert orphan.info.status == "RUNNING"
+    result = train.run(composed(tmp_path, "algo=ddpg", "resume=true"))
+    assert result["run_id"] == orphan.info.run_id
+    assert_each_episode_once(tmp_path, Path(result["run_dir"]), 12)
+
+
+def test_a_kill_between_run_json_and_the_run_id_is_adopted_by_its_tag(tmp_path, monkeypatch):
+    class Killed(BaseException):
+        pass
+
+    real_start = Tracker.start
+
+    def start_then_die(self, *args):
+        real_start(self, *args)
+        raise Killed  # the MLflow run exists, run.json still says run_id null
+
+    monkeypatch.setattr(Tracker, "start", start_then_die)
+    monkeypatch.setattr(Tracker, "finish", lambda self, status="FINISHED": None)
+    with pytest.raises(Killed):
+        train.run(composed(tmp_path, "algo=ddpg"))
+    monkeypatch.undo()
+    run_dir = next((tmp_path / "artifacts").rglob("run.json")).parent
+    assert json.loads((run_dir / "run.json").read_text())["run_id"] is None
+    result = train.run(composed(tmp_path, "algo=ddpg", "resume=true"))
+    assert_each_episode_once(tmp_path, Path(result["run_dir"]), 12)
+
+
+# --- item 2: no folder deleted that is not ours ---------------------------------------------------------------
+
+def test_overwrite_replaces_our_run_and_only_ours(tmp_path):
+    first = train.run(composed(tmp_path, "algo=ddpg"))
+    run_dir = Path(first["run_dir"])
+    with pytest.raises(ConfigError, match="resume=true or replace it with train.overwrite=true"):
+        train.run(composed(tmp_path, "algo=ddpg"))
+    second = train.run(composed(tmp_path, "algo=ddpg", "train.overwrite=true"))
+    assert second["run_id"] != first["run_id"] and len(episodes_csv(run_dir)) == 12
+    (run_dir / "run.json").unlink()  # no longer ours: even overwrite leaves it alone
+    with pytest.raises(ConfigError, match="no train run created"):
+        train.run(composed(tmp_path, "algo=ddpg", "train.overwrite=true"))
+    assert (run_dir / "policy.pt").exists()
+
+
+def test_resuming_with_another_learning_rate_says_so_and_applies_it(tmp_path, capsys):
+    train.run(composed(tmp_path, "algo=ddpg"))
+    capsys.readouterr()
+    session = train.Session(*(lambda c: (c, train.plan(c)))(
+        composed(tmp_path, "algo=ddpg", "resume=true", "algo.algorithm.learning_rate=1e-5")))
+    err = capsys.readouterr().err
+    assert "warning: resuming with algo.algorithm.learning_rate = 1e-05, not the checkpoint's 0.0003" in err
+    assert all(g["lr"] == 1e-5 for opt in session.trainer.optimizers() for g in opt.param_groups)
+
+
+# --- item 6 and 7: credentials masked everywhere; policy.onnx loads from MLflow ------------------------------
+
+@pytest.fixture(scope="module")
+def planted(tmp_path_factory):
+    """A PPO and a DDPG smoke run and a 1-trial study, each with a password planted in a URI of its config."""
+    tmp = tmp_path_factory.mktemp("planted")
+    out = {}
+    import io
+    from contextlib import redirect_stderr, redirect_stdout
+
+    buf_out, buf_err = io.StringIO(), io.StringIO()
+    with redirect_stdout(buf_out), redirect_stderr(buf_err):
+        for algo in ("ppo", "ddpg"):
+            out[algo] = run_stage(train.run, composed(tmp, f"algo={algo}", f"tune.storage={PG}", f"+note={PG}"))
+        out["tune"] = run_stage(tune.run, composed(tmp, "algo=ddpg", "tune.n_trials=1", "tune.enqueue=[]",
+                                                   f"+note={PG}", "tune.budget.episodes=4",
+                                                   "tune.budget.report_every=4", "tune.eval.episodes=4"))
+        for uri_key in ("tracking.uri", "tune.storage"):
+            try:
+                run_stage(tune.run, composed(tmp, "algo=ddpg", f"{uri_key}={PG}"))
+            except SystemExit:
+                pass
+    return tmp, out, buf_out.getvalue() + buf_err.getvalue()
+
+
+def test_mask_uri_masks_every_uri_in_a_text():
+    text = f"error: {PG} and http://bob:hunter2@h:5000/x, sqlite:///a.db"
+    assert mask_uri(text) == "error: postgresql://alice:***@127.0.0.1:1/db and http://bob:***@h:5000/x, sqlite:///a.db"
+
+
+def test_no_password_in_any_output_file_stdout_stderr_or_mlflow(planted):
+    tmp, _, printed = planted
+    assert "postgresql://alice:***@" in printed  # the failing stores were named, masked
+    assert SECRET not in printed
+    for path in tmp.rglob("*"):
+        if path.is_file():
+            assert SECRET.encode() not in path.read_bytes(), path
+    client = store(tmp)
+    for exp in client.search_experiments():
+        for run in client.search_runs([exp.experiment_id]):
+            values = [*run.data.params.values(), *run.data.tags.values()]
+            assert not [v for v in values if SECRET in v], run.info.run_name
+            for art in client.list_artifacts(run.info.run_id):
+                if not art.is_dir:
+                    local = client.download_artifacts(run.info.run_id, art.path, str(tmp / "dl"))
+                    assert SECRET.encode() not in Path(local).read_bytes()
+    ppo = next(r for r in all_runs(tmp) if r.data.tags["algo"] == "ppo")
+    assert ppo.data.params["tune.storage"] == "postgresql://alice:***@127.0.0.1:1/db"
+
+
+@pytest.mark.parametrize("algo", ["ppo", "ddpg"])
+def test_logged_policy_onnx_is_self_contained_and_matches_policy_pt(planted, algo, tmp_path):
+    import onnxruntime as ort
+
+    tmp, out, _ = planted
+    run_id = out[algo]["run_id"]
+    client = store(tmp)
+    names = {a.path for a in client.list_artifacts(run_id)}
+    assert "policy.onnx" in names and not any(n.endswith(".data") for n in names)
+    onnx_path = client.download_artifacts(run_id, "policy.onnx", str(tmp_path))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["policy.onnx"]
+    session = ort.InferenceSession(onnx_path, providers=["CPUExecutionProvider"])
+    obs = torch.randn(64, 26, generator=torch.Generator().manual_seed(0))
+    (got,) = session.run(None, {"obs": obs.numpy()})
+    want = torch.jit.load(str(Path(out[algo]["run_dir"]) / "policy.pt"))(obs).detach().numpy()
+    assert got.shape == (64, 2)
+    np.testing.assert_allclose(got, want, atol=1e-5)
+    # the checkpoint beside it holds plain data only: it loads with weights_only=True
+    state = torch.load(Path(out[algo]["run_dir"]) / "checkpoint.pt", weights_only=True)
+    assert set(train.CHECKPOINT_KEYS) <= set(state)
