@@ -136,6 +136,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
             ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
         pending: dict[Future, tuple[int, float]] = {}
         queue = list(seeds)
+        durations: list[float] = []
 
         def submit() -> None:
             s = queue.pop(0)
@@ -156,15 +157,19 @@ def run(cfg: DictConfig) -> dict[str, Any]:
                     print(f"[{stage} {variant}] s{seed} failed; its last output:\n{log}", file=sys.stderr, flush=True)
                     raise err
                 results[seed] = fut.result()
+                now = time.perf_counter()
+                durations.append(now - started)
                 if queue:
                     submit()
-                elapsed = time.perf_counter() - t0
-                left = len(seeds) - len(results)
-                # ETA: the mean wall time per finished cell so far, over the workers that stay busy
-                eta = elapsed / len(results) * left
+                # ETA: the cells still to finish at the mean cell time so far, shared by the busy workers,
+                # less what the running ones have already done
+                mean = sum(durations) / len(durations)
+                running = [now - t for _, t in pending.values()]
+                todo = mean * (len(queue) + len(running)) - sum(min(r, mean) for r in running)
+                eta = max(todo, 0.0) / max(min(jobs, len(queue) + len(running)), 1)
                 done, total = matrix_done(stage, cfg)
                 print(f"[{stage} {variant} {len(results)}/{len(seeds)}] s{seed} done in "
-                      f"{time.perf_counter() - started:.0f} s · variant ETA {_minutes(eta)} · "
+                      f"{durations[-1]:.0f} s · variant ETA {_minutes(eta)} · "
                       f"matrix: {done}/{total} cells {DONE_WORD[stage]}", file=sys.stderr, flush=True)
     return {"stage": stage, "variant": variant, "jobs": jobs, "wall_time_s": round(time.perf_counter() - t0, 1),
             "cells": [results[s] for s in seeds]}

@@ -28,7 +28,7 @@ def sweep(tmp: Path, *overrides: str) -> subprocess.CompletedProcess:
 def check_one_run_per_job(tmp: Path, jobs: set[tuple[str, str]]) -> None:
     """Each (algo, seed) job: its own run dir with every episode, one FINISHED MLflow run, every metric."""
     for algo, seed in jobs:
-        run_dir = tmp / "artifacts" / "runs" / "smoke" / f"{algo}-lyapunov-s{seed}"
+        run_dir = tmp / "artifacts" / "runs" / "smoke" / f"{algo}-lyapunov" / f"s{seed}"
         rows = (run_dir / "episodes.csv").read_text()
         assert len(rows.strip().splitlines()) == EPISODES + 1
     client = MlflowClient(tracking_uri=f"sqlite:///{tmp / 'mlflow.db'}")

@@ -41,7 +41,7 @@ def train_cli(tmp_path: Path, *overrides: str, wait: bool = True):
 
 
 def run_dir(tmp_path: Path, algo: str, shaping: str = "lyapunov", seed: int = 0) -> Path:
-    return tmp_path / "artifacts" / "runs" / "smoke" / f"{algo}-{shaping}-s{seed}"
+    return tmp_path / "artifacts" / "runs" / "smoke" / f"{algo}-{shaping}" / f"s{seed}"
 
 
 def read_returns(path: Path) -> list[float]:
