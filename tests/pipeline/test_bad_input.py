@@ -166,7 +166,9 @@ def test_train_bad_input(finished, tmp_path, monkeypatch, capsys, case, setup, o
     extra = setup(finished, tmp_path)
     before = snapshot(tmp_path)
     monkeypatch.chdir(tmp_path)
-    monkeypatch.setattr(sys, "argv", [train.__file__, "experiment=smoke", "train.progress=false",
+    # hydra/job_logging=none: Hydra would bind a logging handler to the captured stdout of this test
+    monkeypatch.setattr(sys, "argv", [train.__file__, "hydra/job_logging=none", "hydra/hydra_logging=none",
+                                      "experiment=smoke", "train.progress=false",
                                       f"artifacts_dir={tmp_path / 'artifacts'}",
                                       f"tracking.uri=sqlite:///{tmp_path / 'mlflow.db'}", *overrides, *extra])
     capsys.readouterr()
