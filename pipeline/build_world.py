@@ -16,9 +16,10 @@ import torch
 from omegaconf import DictConfig
 
 import envs
+from envs.config import CONF_DIR
 from envs.render import render_world
 from envs.urdf import write_urdfs
-from pipeline.cli import run_stage
+from pipeline.cli import hydra_main, run_stage
 
 
 def run(cfg: DictConfig) -> dict[str, Any]:
@@ -53,10 +54,10 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     return {"world": str(out_dir / "world.json"), "figure": str(figure), "goals": len(world.goal_grid)}
 
 
-@hydra.main(version_base="1.3", config_path="../conf", config_name="config")
+@hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name="config")
 def main(cfg: DictConfig) -> None:
     run_stage(run, cfg)
 
 
 if __name__ == "__main__":
-    main()
+    hydra_main(main)

@@ -30,8 +30,8 @@ import torch  # noqa: E402
 from omegaconf import DictConfig, OmegaConf  # noqa: E402
 
 import envs  # noqa: E402
-from envs.config import choose, require  # noqa: E402
-from pipeline.cli import run_stage  # noqa: E402
+from envs.config import CONF_DIR, choose, require  # noqa: E402
+from pipeline.cli import hydra_main, run_stage  # noqa: E402
 from pipeline.paths import check_writable, confine  # noqa: E402
 from pipeline.policy_io import load_policy  # noqa: E402
 from pipeline.tracking import Tracker, check_uri  # noqa: E402
@@ -276,10 +276,10 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     return {"out_dir": str(out), **flat}
 
 
-@hydra.main(version_base="1.3", config_path="../conf", config_name="config")
+@hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name="config")
 def main(cfg: DictConfig) -> None:
     run_stage(run, cfg)
 
 
 if __name__ == "__main__":
-    main()
+    hydra_main(main)

@@ -29,8 +29,8 @@ from typing import Any
 import hydra
 from omegaconf import DictConfig, OmegaConf
 
-from envs.config import ConfigError, choose, require
-from pipeline.cli import run_stage
+from envs.config import CONF_DIR, ConfigError, choose, require
+from pipeline.cli import hydra_main, run_stage
 
 # stage -> (module with validate/run, the file whose presence marks a finished cell, in the cell's output dir)
 STAGES = {
@@ -175,10 +175,10 @@ def run(cfg: DictConfig) -> dict[str, Any]:
             "cells": [results[s] for s in seeds]}
 
 
-@hydra.main(version_base="1.3", config_path="../conf", config_name="config")
+@hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name="config")
 def main(cfg: DictConfig) -> None:
     run_stage(run, cfg)
 
 
 if __name__ == "__main__":
-    main()
+    hydra_main(main)

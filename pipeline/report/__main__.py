@@ -5,14 +5,15 @@ from __future__ import annotations
 import hydra
 from omegaconf import DictConfig
 
-from pipeline.cli import run_stage
+from envs.config import CONF_DIR
+from pipeline.cli import hydra_main, run_stage
 from pipeline.report import run
 
 
-@hydra.main(version_base="1.3", config_path="../../conf", config_name="config")
+@hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name="config")
 def main(cfg: DictConfig) -> None:
     run_stage(run, cfg)
 
 
 if __name__ == "__main__":
-    main()
+    hydra_main(main)

@@ -13,6 +13,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from envs.config import require, to_dict
 from pipeline.params import validate_matrix
+from pipeline.paths import check_writable, confine
 from pipeline.tracking import check_uri
 
 # the reward terms that fix the training-return normalisation, by their function name in conf/reward
@@ -95,6 +96,8 @@ def reward_scale(cfg: DictConfig) -> RewardScale:
 def validate(cfg: DictConfig, runs: list[Cell]) -> None:
     """Every check a user can fail, before anything is read in full or written."""
     r = cfg.report
+    # the report writes only inside reports_dir (report.out_dir=../../etc is refused, as train's run dirs are)
+    check_writable(confine(cfg, "report.out_dir", r.out_dir, "reports_dir"), "report.out_dir")
     require(isinstance(r.window, int) and r.window >= 1, "report.window", r.window, "must be an integer >= 1")
     require(0 < r.confidence < 1, "report.confidence", r.confidence, "must be in (0, 1)")
     require(isinstance(r.rliable.reps, int) and r.rliable.reps >= 100, "report.rliable.reps",

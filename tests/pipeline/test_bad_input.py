@@ -215,6 +215,12 @@ def truncated_policy(tmp: Path):
     return [f"evaluate.run_dir={out}"]
 
 
+def _variant_run(cfg):
+    from pipeline import variant
+
+    return variant.run(cfg)
+
+
 def _report_run(cfg):
     from pipeline import report
 
@@ -245,6 +251,10 @@ OTHERS = [
     ("report-no-runs", _report_run, None, [], "report.matrix"),
     ("report-matrix-unknown-shaping", _report_run, None, ["report.matrix.shaping=[lyapunovv]"],
      "report.matrix.shaping = 'lyapunovv'"),
+    ("report-out-dir-leaves-reports", _report_run, None, ["report.out_dir=/etc/lyapnav"],
+     "report.out_dir = '/etc/lyapnav'"),
+    ("variant-unknown-stage", _variant_run, None, ["variant.stage=report"], "variant.stage = 'report'"),
+    ("variant-jobs-0", _variant_run, None, ["variant.jobs=0"], "variant.jobs = 0"),
     ("tune-n-trials-0", tune.run, None, ["tune.n_trials=0"], "tune.n_trials = 0"),
     ("tune-inverted-range", tune.run, None, ["tune.space.eta.low=0.9", "tune.space.eta.high=0.1"],
      "tune.space.eta.low"),

@@ -86,19 +86,22 @@ def test_every_run_of_the_experiment_is_served_with_its_metrics(server):
     exp = api(server, "experiments/get-by-name", experiment_name="lyapnav-tiny")["experiment"]
     runs = api(server, "runs/search", {"experiment_ids": [exp["experiment_id"]], "max_results": 100})["runs"]
     by_name = {r["info"]["run_name"]: r for r in runs}
-    assert set(by_name) == {*CELLS, "report"}
-    for cell in CELLS:
+    # a cell's folder is <algo>-<shaping>/s<seed>; its MLflow run is named <algo>-<shaping>-s<seed>
+    names = [cell.replace("/", "-") for cell in CELLS]
+    assert set(by_name) == {*names, "report"}
+    for cell in names:
         run = by_name[cell]
         tags = {t["key"]: t["value"] for t in run["data"]["tags"]}
         assert tags["algo"] == "ddpg" and tags["seed"] == "0" and tags["shaping"] in TINY_MATRIX["shaping"]
         assert run["info"]["status"] == "FINISHED"
         metrics = {m["key"] for m in run["data"]["metrics"]}
-        assert {"train/episode_return", "eval/success_rate", "eval/spl", "eval/collision_rate"} <= metrics
+        assert {"train/episode_return", "eval/origin/success_rate", "eval/random/spl",
+                "eval/random/collision_rate"} <= metrics
         history = api(
             server, "metrics/get-history", run_id=run["info"]["run_id"], metric_key="train/episode_return"
         )
         assert sorted(int(m["step"]) for m in history["metrics"]) == list(range(12))
     report = by_name["report"]
-    assert any(m["key"].startswith("report/ddpg-none/") for m in report["data"]["metrics"])
+    assert any(m["key"].startswith("report/ddpg/random/success_rate/") for m in report["data"]["metrics"])
     files = api(server, "artifacts/list", run_id=report["info"]["run_id"]).get("files", [])
     assert {"report.md", "metrics.json", "results"} <= {f["path"] for f in files}

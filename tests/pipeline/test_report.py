@@ -35,7 +35,7 @@ def make_cfg(tmp_path: Path, *overrides: str):
             "config",
             [
                 f"artifacts_dir={tmp_path / 'artifacts'}",
-                f"report.out_dir={tmp_path / 'reports'}",
+                f"reports_dir={tmp_path / 'reports'}",
                 f"tracking.uri=sqlite:///{tmp_path / 'mlflow.db'}",
                 "report.window=2",
                 f"report.matrix.seed=[{','.join(map(str, SEEDS))}]",
