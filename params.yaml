@@ -152,6 +152,9 @@ report:
   rliable:
     reps: 2000
     seed: 0
+  verdict:
+    familywise: true
+    reps: 10000
 tune:
   name: eta
   study_name: eta-ppo-lyapunov-paper

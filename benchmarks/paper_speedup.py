@@ -404,6 +404,12 @@ def main(argv: list[str] | None = None) -> None:
         action="store_true",
         help="the whole default pipeline (every stage) in a fresh copy of the work tree, with where the time goes",
     )
+    ap.add_argument(
+        "--keep",
+        type=Path,
+        help="with --full-repro: run in this new folder (a fresh copy of the work tree) and keep it, outputs "
+        "and MLflow store included",
+    )
     ap.add_argument("--workdir", type=Path, default=ROOT, help="the project whose pipeline to run")
     ap.add_argument(
         "--in-place",
@@ -445,8 +451,11 @@ def main(argv: list[str] | None = None) -> None:
                 f"error: --workdir is {workdir}, which has no dvc.yaml; allowed: a folder with the "
                 "pipeline's dvc.yaml (or leave out --repro to read finished train runs)."
             )
+        if a.keep is not None and (a.keep.exists() and any(a.keep.iterdir())):
+            raise SystemExit(f"error: --keep is {a.keep}, which is not empty; allowed: a new or empty folder.")
         with tempfile.TemporaryDirectory(prefix="bench-repro-") as tmp:
-            where = workdir if a.in_place else copy_work_tree(workdir, Path(tmp))
+            scratch = a.keep.resolve() if a.keep is not None else Path(tmp)
+            where = workdir if a.in_place else copy_work_tree(workdir, scratch)
             all_stages = pipeline_stages(where)
             stages, total = repro(where, a.targets)
             label = str(workdir) if a.in_place else f"a temporary copy of {workdir}'s work tree"

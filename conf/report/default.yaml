@@ -14,6 +14,9 @@ matrix:
 out_dir: ${reports_dir}      # report.md, metrics.json and results/ (figures, tables, plot series)
 window: 20                   # episodes in the trailing moving average of the reward curves and Table 2
 confidence: 0.95             # level of the curve bands (t over seeds) and of rliable's bootstrap CIs
-rliable:                     # IQM / mean CIs, P(improvement) CIs and profile bands (stratified bootstrap)
+rliable:                     # IQM / mean CIs and profile bands (stratified bootstrap)
   reps: 2000                 # bootstrap resamples per quantity
   seed: 0                    # seeds each quantity's resampling: the same inputs give the same report
+verdict:                     # what "shaping better / worse" reads: the P(improvement) interval
+  familywise: true           # Bonferroni over the report's comparisons: each CI at 1 - (1 - confidence) / count
+  reps: 10000                # resamples of each P(improvement) (its far tails need more than report.rliable.reps)

@@ -76,7 +76,7 @@ def write_report(cfg: DictConfig, summary: Summary, runs, out: Path) -> dict[str
     for group in summary.groups:
         figures.aggregates(summary, group, res / f"aggregates_{group}.png", conf)
         figures.profiles(summary, group, res / f"profiles_{group}.png", reps, conf, seed)
-    figures.improvement(summary.comparisons, res / "improvement.png", conf)
+    figures.improvement(summary.comparisons, res / "improvement.png", summary.verdict_level)
 
     groups = _groups(cfg, summary, runs)
     verdicts, table2 = tables.verdict_table(summary, conf), tables.table2(summary, conf)
@@ -110,6 +110,10 @@ def write_report(cfg: DictConfig, summary: Summary, runs, out: Path) -> dict[str
         "starts": starts,
         "world": world.is_file(),
         "confidence_pct": int(100 * conf),
+        "verdict_pct": tables.pct(summary.verdict_level),
+        "comparisons": len(summary.comparisons),
+        "familywise": bool(cfg.report.verdict.familywise),
+        "verdict_reps": int(cfg.report.verdict.reps),
         "reps": reps,
         "window": window,
         "verdicts": verdicts,

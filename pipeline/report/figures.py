@@ -160,7 +160,7 @@ def improvement(comparisons: list[Comparison], path: Path, confidence: float) ->
         cis = {k: c.improvement.ci or (c.improvement.p, c.improvement.p) for k, c in zip(est, rows)}
         plot_utils.plot_probability_of_improvement(
             est, cis, pair_separator="|", ax=ax, xticks=[0.0, 0.25, 0.5, 0.75, 1.0],
-            xlabel=f"P(shaped better than unshaped), {int(100 * confidence)}% CI", left_ylabel="",
+            xlabel=f"P(shaped better than unshaped), {100 * confidence:.4g}% CI", left_ylabel="",
             right_ylabel="", labelsize="medium", ticklabelsize="small",
         )
         ax.axvline(0.5, color="k", lw=0.8, ls=":")

@@ -104,6 +104,10 @@ def validate(cfg: DictConfig, runs: list[Cell]) -> None:
             r.rliable.reps, "must be an integer >= 100")
     require(isinstance(r.rliable.seed, int) and 0 <= r.rliable.seed < 2**32, "report.rliable.seed",
             r.rliable.seed, "must be an integer in [0, 2^32)")
+    require(isinstance(r.verdict.familywise, bool), "report.verdict.familywise", r.verdict.familywise,
+            "must be true or false")
+    require(isinstance(r.verdict.reps, int) and not isinstance(r.verdict.reps, bool) and r.verdict.reps >= 100,
+            "report.verdict.reps", r.verdict.reps, "must be an integer >= 100")
     reward_scale(cfg)
     trained = [c for c in runs if (c.run_dir / "episodes.csv").is_file()]
     require(

@@ -69,6 +69,8 @@ class Summary:
     comparisons: list[Comparison]
     episodes: int
     """The span of the training-return AUC."""
+    verdict_level: float
+    """The level of the P(improvement) intervals the verdicts read (family-wise over all comparisons)."""
 
 
 def measure_groups(runs: list[SeedRun]) -> dict[str, list[Measure]]:
@@ -95,25 +97,43 @@ def _variants(cfg: DictConfig, runs: list[SeedRun]) -> dict[str, Variant]:
     return variants
 
 
+def verdict_level(confidence: float, comparisons: int, familywise: bool) -> float:
+    """The level of the P(improvement) intervals that verdicts read.
+
+    A report asks one question per (algorithm, shaping, measure) at once; at 95% each, 14 questions with
+    no effect anywhere still give a "better" or "worse" about half the time. Family-wise (Bonferroni),
+    each interval is at 1 - (1 - confidence) / comparisons, so the chance of any false verdict in the
+    whole report stays below 1 - confidence.
+    """
+    return 1.0 - (1.0 - confidence) / max(comparisons, 1) if familywise else confidence
+
+
+def _pairs(variants: dict[str, Variant]) -> list[tuple[str, str]]:
+    """(shaped variant, its baseline) for every shaped variant whose algorithm has a baseline run."""
+    return [(n, f"{v.algo}-{BASELINE}") for n, v in variants.items()
+            if v.shaping != BASELINE and f"{v.algo}-{BASELINE}" in variants]
+
+
 def summarise(cfg: DictConfig, runs: list[SeedRun]) -> Summary:
     r = cfg.report
     conf, reps, seed = float(r.confidence), int(r.rliable.reps), int(r.rliable.seed)
     variants = _variants(cfg, runs)
     groups = measure_groups(runs)
+    pairs = _pairs(variants)
+    count = len(pairs) * sum(len(ms) for ms in groups.values())
+    level = verdict_level(conf, count, bool(r.verdict.familywise))
     scores, comparisons = [], []
     for group, measures in groups.items():
         for m in measures:
             values = {n: np.array([m.per_seed(r, group) for r in v.runs]) for n, v in variants.items()}
             aggs = {n: stats.aggregate(x, reps, conf, seed, n, group, m.key) for n, x in values.items()}
             scores.append(Scores(group, m, values, aggs))
-            for n, v in variants.items():
-                base = f"{v.algo}-{BASELINE}"
-                if v.shaping == BASELINE or base not in variants:
-                    continue
-                imp = stats.improvement(values[n], values[base], m.higher_is_better, reps, conf, seed,
-                                        n, base, group, m.key)
+            for n, base in pairs:
+                v = variants[n]
+                imp = stats.improvement(values[n], values[base], m.higher_is_better, int(r.verdict.reps),
+                                        level, seed, n, base, group, m.key)
                 comparisons.append(Comparison(
                     v.algo, v.shaping, group, m, imp, stats.verdict(imp.ci),
                     (len(values[n]), len(values[base])), aggs[n].iqm - aggs[base].iqm,
                 ))
-    return Summary(variants, groups, scores, comparisons, runs[0].span)
+    return Summary(variants, groups, scores, comparisons, runs[0].span, level)

@@ -91,6 +91,11 @@ def scores_table(summary: Summary, group: str) -> Table:
     return Table(f"scores_{group}", header, rows, csv_header, csv_rows)
 
 
+def pct(level: float) -> str:
+    """A confidence level as the report writes it: 95%, 99.64%."""
+    return f"{100 * level:.4g}%"
+
+
 def verdict_table(summary: Summary, confidence: float) -> Table:
     """Each shaping against the baseline: P(improvement) [CI], IQM difference, verdict and seeds."""
     rows, csv_rows = [], []
@@ -103,7 +108,7 @@ def verdict_table(summary: Summary, confidence: float) -> Table:
                          *(num(x) for x in imp.ci or (None, None)), num(c.iqm_diff), c.verdict, *c.seeds])
     return Table(
         "verdicts",
-        ["algorithm", "shaping", "measure", f"P(improvement) [{int(100 * confidence)}% CI]",
+        ["algorithm", "shaping", "measure", f"P(improvement) [{pct(summary.verdict_level)} CI]",
          "IQM shaped - unshaped", "verdict (seeds shaped vs unshaped)"],
         rows,
         ["algo", "shaping", "group", "measure", "p_improvement", "p_ci_low", "p_ci_high", "iqm_diff",
@@ -141,6 +146,7 @@ def metrics(summary: Summary) -> dict[str, Any]:
         ci = c.improvement.ci or (None, None)
         out[c.algo][c.group][c.measure.key]["improvement"][c.shaping] = {
             "p": num(c.improvement.p), "p_ci_low": num(ci[0]), "p_ci_high": num(ci[1]),
+            "ci_level": num(summary.verdict_level),
             "verdict": c.verdict, "seeds_shaped": c.seeds[0], "seeds_unshaped": c.seeds[1],
         }
     return out

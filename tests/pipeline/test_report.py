@@ -40,6 +40,7 @@ def make_cfg(tmp_path: Path, *overrides: str):
                 "report.window=2",
                 f"report.matrix.seed=[{','.join(map(str, SEEDS))}]",
                 "report.rliable.reps=200",
+                "report.verdict.reps=200",
                 *overrides,
             ],
         )

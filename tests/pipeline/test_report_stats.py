@@ -90,3 +90,22 @@ def test_intervals_are_seeded_per_quantity_and_leave_numpy_alone():
     assert (np.random.get_state()[1] == before).all()
     assert stats.improvement(x, y, True, REPS, CONF, 7, "a", "b") == first
     assert stats.aggregate(x, REPS, CONF, 7, "a") == stats.aggregate(x, REPS, CONF, 7, "a")
+
+
+def test_familywise_verdict_level_hand_computed():
+    from pipeline.report.summary import verdict_level
+
+    # 2 algorithms x 7 measures at 95%: each interval at 1 - 0.05 / 14
+    assert verdict_level(0.95, 14, True) == pytest.approx(0.99642857142857)
+    assert verdict_level(0.95, 14, False) == 0.95
+    assert verdict_level(0.95, 1, True) == pytest.approx(0.95)
+
+
+def test_familywise_intervals_are_wider_and_claim_less():
+    # a moderate effect: 8 of 10 shaped seeds above every unshaped one, 2 among them
+    x = np.array([0.9, 0.91, 0.92, 0.93, 0.94, 0.95, 0.96, 0.97, 0.5, 0.55])
+    y = np.array([0.5, 0.52, 0.54, 0.56, 0.58, 0.6, 0.62, 0.64, 0.66, 0.68])
+    single = stats.improvement(x, y, True, 4000, 0.95, 0, "t")
+    family = stats.improvement(x, y, True, 4000, 1 - 0.05 / 14, 0, "t")
+    assert single.p == family.p
+    assert family.ci[0] < single.ci[0] and family.ci[1] >= single.ci[1]
