@@ -2,16 +2,17 @@
 
     python benchmarks/eval_power.py [--seeds 10] [--sims 300] [--reps 2000]
 
-The report's verdict on a measure is "shaping better" only where the 95% stratified-bootstrap interval of
-P(shaped > unshaped) (rliable's probability of improvement over seeds) lies above 0.5. Each seed's success
+The report's verdict on a measure is "shaping better" only where the stratified-bootstrap interval of
+P(shaped > unshaped) (rliable's probability of improvement over seeds) lies above 0.5; that interval is
+family-wise (Bonferroni over the report's 14 comparisons: 2 algorithms x 7 measures), at 1 - 0.05 / 14 =
+99.64% (`--comparisons 1` gives the single-comparison 95%). Each seed's success
 rate is itself an estimate from `episodes` evaluation episodes, and that binomial noise blurs the ranking of
 the seeds. This script simulates it: every seed of the unshaped variant succeeds with probability p, every
 seed of the shaped one with p + 5 pp (optionally each seed's p drawn with a seed-to-seed spread), and counts
 how often the verdict says "better" (power) -- and, with no difference at all, how often it wrongly says
 "better" or "worse" (false-positive rate). The estimator is rliable's: the script checks its vectorised
 Mann-Whitney bootstrap against `rliable.library.get_interval_estimates` on one case before it starts.
-The chosen count (conf/config.yaml evaluate.episodes) is the smallest with power >= 80% at p = 0.5 (the
-binomial worst case) with no seed-to-seed spread: more episodes cannot buy what seeds must.
+The table shows where the episode count stops mattering: past it, the seeds' own spread decides.
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ def p_improvement(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     return gt + 0.5 * eq
 
 
-def verdict_rate(rng, p_base, diff, spread, episodes, seeds, sims, reps, conf=0.95):
+def verdict_rate(rng, p_base, diff, spread, episodes, seeds, sims, reps, conf):
     """Share of simulated studies whose P(improvement) interval lies above 0.5, and below 0.5."""
     p_x = np.clip(rng.normal(p_base + diff, spread, (sims, seeds)), 0, 1)
     p_y = np.clip(rng.normal(p_base, spread, (sims, seeds)), 0, 1)
@@ -68,24 +69,30 @@ def main() -> None:
     ap.add_argument("--reps", type=int, default=2000, help="bootstrap resamples per simulated study")
     ap.add_argument("--episodes", type=int, nargs="+", default=[25, 50, 100, 200, 400, 800])
     ap.add_argument("--diff", type=float, default=0.05)
+    ap.add_argument("--comparisons", type=int, default=14, help="the report's comparisons (Bonferroni)")
+    ap.add_argument("--confidence", type=float, default=0.95, help="report.confidence")
     args = ap.parse_args()
+    conf = 1 - (1 - args.confidence) / args.comparisons
     rng = np.random.default_rng(0)
     check_against_rliable(rng, 4000)
     print(f"{args.seeds} seeds per variant, {args.sims} simulated studies per cell, {args.reps} bootstrap "
-          f"resamples; verdict 'better' = 95% CI of P(improvement) above 0.5\n")
+          f"resamples; verdict 'better' = {100 * conf:.4g}% CI of P(improvement) above 0.5 "
+          f"({args.comparisons} comparisons)\n")
     print(f"| episodes per run | power, p = 0.50 -> {0.5 + args.diff:.2f} | power, p = 0.80 -> {0.8 + args.diff:.2f} "
           f"| power, 0.80 -> {0.8 + args.diff:.2f}, seed spread 5 pp | false verdicts, no difference (p = 0.50) |")
     print("|---:|---:|---:|---:|---:|")
-    chosen = None
+    chosen, chosen_high = None, None
     for n in args.episodes:
-        worst, _ = verdict_rate(rng, 0.5, args.diff, 0.0, n, args.seeds, args.sims, args.reps)
-        high, _ = verdict_rate(rng, 0.8, args.diff, 0.0, n, args.seeds, args.sims, args.reps)
-        spread, _ = verdict_rate(rng, 0.8, args.diff, 0.05, n, args.seeds, args.sims, args.reps)
-        fa, fb = verdict_rate(rng, 0.5, 0.0, 0.0, n, args.seeds, args.sims, args.reps)
+        worst, _ = verdict_rate(rng, 0.5, args.diff, 0.0, n, args.seeds, args.sims, args.reps, conf)
+        high, _ = verdict_rate(rng, 0.8, args.diff, 0.0, n, args.seeds, args.sims, args.reps, conf)
+        spread, _ = verdict_rate(rng, 0.8, args.diff, 0.05, n, args.seeds, args.sims, args.reps, conf)
+        fa, fb = verdict_rate(rng, 0.5, 0.0, 0.0, n, args.seeds, args.sims, args.reps, conf)
         print(f"| {n} | {worst:.0%} | {high:.0%} | {spread:.0%} | {fa + fb:.0%} |")
         if chosen is None and worst >= 0.8:
             chosen = n
-    print(f"\nsmallest count with >= 80% power at p = 0.5: {chosen}")
+        if chosen_high is None and high >= 0.8:
+            chosen_high = n
+    print(f"\nsmallest count with >= 80% power at p = 0.5: {chosen}; at p = 0.8: {chosen_high}")
 
 
 if __name__ == "__main__":

@@ -99,7 +99,7 @@ def write_report(cfg: DictConfig, summary: Summary, runs, out: Path) -> dict[str
 
     metrics = tables.metrics(summary)
     tables.write_metrics(out / "metrics.json", metrics)
-    starts = [{"label": group_label(g), "episodes": runs[0].eval["starts"][g]["episodes"]}
+    starts = [{"label": group_label(g), "episodes": int(runs[0].eval["starts"][g]["episodes"])}
               for g, ms in summary.groups.items() if ms[0].group == "eval"]
     (out / "report.md").write_text(markdown.render({
         "experiment": cfg.experiment_name,
