@@ -472,10 +472,11 @@ def main(argv: list[str] | None = None) -> None:
             "algo=... shaping=... seed=0` processes, timed whole (start-up and export included)",
         )
     else:
-        files = sorted(a.runs_dir.glob("*/episodes.csv"))
+        # runs/<experiment>/<algo>-<shaping>/s<seed>/episodes.csv (and older flat <algo>-<shaping>-s<seed>/)
+        files = sorted(a.runs_dir.rglob("episodes.csv"))
         if not files:
             raise SystemExit(
-                f"error: --runs-dir is {a.runs_dir}, which holds no */episodes.csv; allowed: a folder "
+                f"error: --runs-dir is {a.runs_dir}, which holds no episodes.csv; allowed: a folder "
                 "of finished train runs (or pass --train to train them, --repro to run dvc)."
             )
         results = []
@@ -486,7 +487,8 @@ def main(argv: list[str] | None = None) -> None:
                 from omegaconf import OmegaConf
 
                 dt = float(OmegaConf.load(cfg_file).env.control_dt)
-            results.append({"run": f.parent.name, "dt": dt, **read_episodes(f)})
+            name = f.parent.relative_to(a.runs_dir).as_posix().replace("/", "-")
+            results.append({"run": name, "dt": dt, **read_episodes(f)})
         when = time.strftime("%Y-%m-%d %H:%M", time.localtime(max(f.stat().st_mtime for f in files)))
         body = runs_table(
             results, f"{len(files)} finished runs' episodes.csv in {a.runs_dir} (newest {when})"
