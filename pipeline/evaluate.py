@@ -129,6 +129,11 @@ def default_out_dir(cfg: DictConfig, run_dir: Path) -> Path:
     return root / "eval" / str(cfg.experiment_name) / rel
 
 
+def eval_dir(cfg: DictConfig, run_dir: Path) -> Path:
+    """The folder an evaluation of `run_dir` writes: evaluate.out_dir, or default_out_dir beside the run."""
+    return Path(cfg.evaluate.out_dir) if cfg.evaluate.out_dir else default_out_dir(cfg, run_dir)
+
+
 def _starts(cfg: DictConfig) -> dict[str, dict[str, Any]]:
     """evaluate.starts checked: {name: {random_start: bool, seed_offset: int}}, at least one."""
     starts = cfg.evaluate.starts
@@ -174,7 +179,7 @@ def validate(cfg: DictConfig) -> tuple[Path, Path, dict[str, dict[str, Any]]]:
     )
     choose(dict.fromkeys(BACKENDS), "evaluate.backend", e.backend)
     starts = _starts(cfg)
-    out = confine(cfg, "evaluate.out_dir", e.out_dir or default_out_dir(cfg, run_dir))
+    out = confine(cfg, "evaluate.out_dir", eval_dir(cfg, run_dir))
     check_writable(out, "evaluate.out_dir")
     check_uri(cfg.tracking.uri)
     return run_dir, out, starts

@@ -3,7 +3,7 @@
     python -m pipeline.train algo=ppo shaping=lyapunov seed=0 [experiment=smoke] [resume=true]
     python -m pipeline.train -m algo=ppo,ddpg shaping=none,lyapunov seed=0,1,2 [hydra/launcher=joblib]
 
-Writes run_dir (artifacts/runs/<experiment>/<algo>-<shaping>-s<seed>/, inside artifacts_dir): run.json (the
+Writes run_dir (artifacts/runs/<experiment>/<algo>-<shaping>/s<seed>/, inside artifacts_dir): run.json (the
 MLflow run id, written before training starts: it marks the folder as ours), checkpoint.pt (atomic, every
 train.checkpoint_every episodes; tensors, numbers and strings only, loaded with weights_only=True), and at the
 end config.yaml, episodes.csv, policy.pt (TorchScript) and policy.onnx, all logged to the run's MLflow artifacts.
@@ -96,12 +96,6 @@ class PPOTrainer:
     def optimizers(self) -> list[torch.optim.Optimizer]:
         return [self.runner.alg.optimizer]
 
-    def set_learning_rate(self, lr: float) -> None:
-        self.runner.alg.learning_rate = lr
-        for opt in self.optimizers():
-            for group in opt.param_groups:
-                group["lr"] = lr
-
     def policy(self) -> torch.nn.Module:
         """A deterministic copy of the current policy: obs tensor [N, 26] -> actions [N, 2]."""
         return self.runner.alg.get_policy().as_jit().eval()
@@ -139,18 +133,20 @@ class DDPGTrainer:
     def optimizers(self) -> list[torch.optim.Optimizer]:
         return [self.runner.alg.actor_optimizer, self.runner.alg.critic_optimizer]
 
-    def set_learning_rate(self, lr: float) -> None:
-        self.runner.alg.learning_rate = lr
-        for opt in self.optimizers():
-            for group in opt.param_groups:
-                group["lr"] = lr
-
     def policy(self) -> torch.nn.Module:
         """A deterministic copy of the current policy: obs tensor [N, 26] -> actions [N, 2]."""
         return self.runner._cpu_policy()
 
 
 TRAINERS = {"ppo": PPOTrainer, "ddpg": DDPGTrainer}
+
+
+def set_learning_rate(trainer: PPOTrainer | DDPGTrainer, lr: float) -> None:
+    """Use `lr` from now on: the algorithm's own value and every param group of its optimizers."""
+    trainer.runner.alg.learning_rate = lr
+    for opt in trainer.optimizers():
+        for group in opt.param_groups:
+            group["lr"] = lr
 
 
 BUILDERS = {"ppo": build_ppo_train_cfg, "ddpg": build_ddpg_train_cfg}
@@ -361,7 +357,7 @@ class Session:
         saved = state.get("learning_rate")
         if saved is not None and float(saved) != self.lr:
             # e.g. resuming after a NaN with a smaller rate: the config's rate applies from here on
-            self.trainer.set_learning_rate(self.lr)
+            set_learning_rate(self.trainer, self.lr)
             print(f"warning: resuming with algo.algorithm.learning_rate = {self.lr:g}, not the checkpoint's "
                   f"{float(saved):g}: the optimizers use {self.lr:g} from here on.", file=sys.stderr)
 

@@ -29,7 +29,8 @@ from typing import Any
 import hydra
 from omegaconf import DictConfig, OmegaConf
 
-from envs.config import CONF_DIR, ConfigError, choose, require
+from envs.config import CONF_DIR, choose, require
+from pipeline.cells import cells, with_values
 from pipeline.cli import hydra_main, run_stage
 
 # stage -> (module with validate/run, the file whose presence marks a finished cell, in the cell's output dir)
@@ -40,37 +41,10 @@ STAGES = {
 DONE_WORD = {"train": "trained", "evaluate": "evaluated"}
 
 
-def cell_cfg(cfg: DictConfig, seed: int) -> DictConfig:
-    """This config with `seed` set; run dirs and out dirs interpolate it."""
-    c = OmegaConf.create(OmegaConf.to_container(cfg, resolve=False))
-    c.seed = seed
-    return c
-
-
-def output_dir(stage: str, cfg: DictConfig) -> Path:
-    """Where a cell's stage writes: the train run dir, or its evaluation's out dir."""
-    if stage == "train":
-        return Path(cfg.train.run_dir)
-    from pipeline.evaluate import default_out_dir
-
-    return Path(cfg.evaluate.out_dir) if cfg.evaluate.out_dir else default_out_dir(cfg, Path(cfg.train.run_dir))
-
-
-def matrix_done(stage: str, cfg: DictConfig) -> tuple[int, int]:
-    """(cells of the whole report.matrix whose output is on disk, cells in the matrix): the pipeline's progress."""
-    m = cfg.report.matrix
+def finished_markers(stage: str, cfg: DictConfig) -> list[Path]:
+    """The file that marks each cell of the whole report.matrix as done by `stage` (the pipeline's progress)."""
     marker = STAGES[stage][1]
-    total = done = 0
-    for algo in m.algo:
-        for shaping in m.shaping:
-            for seed in m.seed:
-                c = OmegaConf.create(OmegaConf.to_container(cfg, resolve=False))
-                c.seed = seed
-                # the dirs interpolate algo.name / shaping.name: set them as the matrix names them
-                c.algo.name, c.shaping.name = algo, shaping
-                total += 1
-                done += (output_dir(stage, c) / marker).is_file()
-    return done, total
+    return [(c.run_dir if stage == "train" else c.eval_dir) / marker for c in cells(cfg)]
 
 
 def validate(cfg: DictConfig) -> tuple[str, int, list[int]]:
@@ -87,7 +61,7 @@ def validate(cfg: DictConfig) -> tuple[str, int, list[int]]:
     for s in seeds:
         require(isinstance(s, int) and not isinstance(s, bool) and s >= 0, "report.matrix.seed", seeds,
                 "must list integers >= 0")
-        module.validate(cell_cfg(cfg, s))
+        module.validate(with_values(cfg, {"seed": s}))
     return stage, min(jobs, len(seeds)), seeds
 
 
@@ -125,6 +99,7 @@ def _tail(path: Path, lines: int = 20) -> str:
 def run(cfg: DictConfig) -> dict[str, Any]:
     """Run the stage for every seed of the matrix in `variant.jobs` workers; returns each cell's result."""
     stage, jobs, seeds = validate(cfg)
+    markers = finished_markers(stage, cfg)  # resolved once: the folders do not move while cells run
     variant = f"{cfg.algo.name}-{cfg.shaping.name}"
     module_name = STAGES[stage][0]
     ctx = mp.get_context("forkserver")
@@ -140,7 +115,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
 
         def submit() -> None:
             s = queue.pop(0)
-            yaml = OmegaConf.to_yaml(cell_cfg(cfg, s))
+            yaml = OmegaConf.to_yaml(with_values(cfg, {"seed": s}))
             pending[pool.submit(_run_cell, stage, yaml, str(Path(logs) / f"s{s}.log"))] = (s, time.perf_counter())
 
         for _ in range(min(jobs, len(queue))):
@@ -167,10 +142,10 @@ def run(cfg: DictConfig) -> dict[str, Any]:
                 running = [now - t for _, t in pending.values()]
                 todo = mean * (len(queue) + len(running)) - sum(min(r, mean) for r in running)
                 eta = max(todo, 0.0) / max(min(jobs, len(queue) + len(running)), 1)
-                done, total = matrix_done(stage, cfg)
+                done = sum(m.is_file() for m in markers)
                 print(f"[{stage} {variant} {len(results)}/{len(seeds)}] s{seed} done in "
                       f"{durations[-1]:.0f} s · variant ETA {_minutes(eta)} · "
-                      f"matrix: {done}/{total} cells {DONE_WORD[stage]}", file=sys.stderr, flush=True)
+                      f"matrix: {done}/{len(markers)} cells {DONE_WORD[stage]}", file=sys.stderr, flush=True)
     return {"stage": stage, "variant": variant, "jobs": jobs, "wall_time_s": round(time.perf_counter() - t0, 1),
             "cells": [results[s] for s in seeds]}
 

@@ -23,7 +23,8 @@ from typing import Any
 from omegaconf import DictConfig
 
 from pipeline.report import figures, markdown, tables
-from pipeline.report.inputs import cells, load, validate
+from pipeline.cells import cells
+from pipeline.report.inputs import load, validate
 from pipeline.report.measures import PAPER_FIGURES, group_label, label
 from pipeline.report.mlflow_log import log_report
 from pipeline.report.summary import Summary, summarise

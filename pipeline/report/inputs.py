@@ -9,30 +9,15 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
 from envs.config import require, to_dict
-from pipeline.params import validate_matrix
+from pipeline.cells import Cell
 from pipeline.paths import check_writable, confine
 from pipeline.tracking import check_uri
 
 # the reward terms that fix the training-return normalisation, by their function name in conf/reward
 FLOOR_TERM, REFERENCE_TERM = "collision", "goal_reached"
-
-
-@dataclass(frozen=True)
-class Cell:
-    """One run of the matrix: where its training and its evaluation are."""
-
-    algo: str
-    shaping: str
-    seed: int
-    run_dir: Path
-    eval_dir: Path
-
-    @property
-    def variant(self) -> str:
-        return f"{self.algo}-{self.shaping}"
 
 
 @dataclass(frozen=True)
@@ -61,24 +46,6 @@ class SeedRun:
     reward: RewardScale
     span: int
     """Episodes every run of the report has: the training-return AUC is taken over these."""
-
-
-def cells(cfg: DictConfig) -> list[Cell]:
-    """The matrix's runs, their dirs resolved by the same config rules train and evaluate use."""
-    from pipeline.evaluate import default_out_dir
-
-    m = validate_matrix(cfg.report.matrix)
-    out = []
-    for algo in m["algo"]:
-        for shaping in m["shaping"]:
-            for seed in m["seed"]:
-                # this cell's config: train.run_dir and evaluate.out_dir interpolate algo, shaping and seed
-                c = OmegaConf.create(OmegaConf.to_container(cfg, resolve=False))
-                c.algo.name, c.shaping.name, c.seed = algo, shaping, seed
-                run_dir = Path(c.train.run_dir)
-                eval_dir = Path(c.evaluate.out_dir) if c.evaluate.out_dir else default_out_dir(c, run_dir)
-                out.append(Cell(algo, shaping, seed, run_dir, eval_dir))
-    return out
 
 
 def reward_scale(cfg: DictConfig) -> RewardScale:
