@@ -127,6 +127,7 @@ shaping:
 tracking:
   uri: sqlite:///mlflow.db
   experiment: lyapnav-paper
+  model: register
 report:
   matrix:
     algo:
@@ -219,6 +220,7 @@ train:
   run_dir: artifacts/runs/paper/ppo-lyapunov/s0
 evaluate:
   run_dir: null
+  model_uri: null
   out_dir: null
   episodes: 200
   starts:

@@ -33,6 +33,7 @@ train:
 
 evaluate:
   run_dir: null            # a train run dir; default: train.run_dir of this config
+  model_uri: null          # or an MLflow model to evaluate instead: models:/lyapnav-<algo>-<shaping>/<version|latest>, runs:/<id>/policy
   out_dir: null            # default: <artifacts_dir>/eval/<experiment_name>/<algo>-<shaping>/s<seed>, beside the run (its dir is the train stage's DVC output)
   episodes: 200            # single-goal episodes per start mode, all at once (one per env); why 200:
                            # python benchmarks/eval_power.py (README, "How many evaluation episodes")

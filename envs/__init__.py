@@ -14,7 +14,7 @@ from omegaconf import DictConfig
 
 from envs.batched import BatchedNavEnv
 from envs.config import ConfigError, choose, load_env_cfg
-from envs.nav_env import NaNActionError, NavVecEnv
+from envs.nav_env import NaNActionError, NavVecEnv, observation_size
 from envs.pybullet_engine import PybulletNavEnv
 from envs.world import World
 
@@ -31,4 +31,4 @@ def make(
 
 gymnasium.register(id="lyapnav/TurtleBot3Stage2-v0", entry_point="envs.gym_env:TurtleBot3NavEnv")
 
-__all__ = ["BACKENDS", "ConfigError", "NaNActionError", "NavVecEnv", "World", "load_env_cfg", "make"]
+__all__ = ["BACKENDS", "ConfigError", "NaNActionError", "NavVecEnv", "World", "load_env_cfg", "make", "observation_size"]

@@ -24,6 +24,12 @@ class NaNActionError(ValueError):
     """An action was NaN: the policy that produced it has diverged."""
 
 
+def observation_size(cfg) -> int:
+    """Length of an observation: the LiDAR beams, distance and heading to the goal, and (obstacle_info)
+    distance and angle of the nearest obstacle."""
+    return int(cfg["lidar"]["beams"]) + 2 + 2 * bool(cfg["observation"]["obstacle_info"])
+
+
 class NavVecEnv(VecEnv):
     """N TurtleBot3 envs: per-env auto-reset, ROBOTIS goal respawn, collision, goal and timeout."""
 
@@ -43,7 +49,7 @@ class NavVecEnv(VecEnv):
         self.collision_range, self.reach = float(c["collision_range"]), float(g["reach_distance"])
         self.respawn_goal = bool(g["respawn_on_reach"])
         self.obstacle_info = bool(c["observation"]["obstacle_info"])
-        self.num_obs = self.beams + 2 + 2 * self.obstacle_info
+        self.num_obs = observation_size(c)
         self.reward = Reward(c["reward"])
         self.gen = torch.Generator(device=self.device).manual_seed(int(seed))
 

@@ -1,6 +1,7 @@
 """Stage evaluate: a trained policy, deterministic, on the pybullet engine, in single-goal episodes.
 
     python -m pipeline.evaluate algo=ppo shaping=lyapunov seed=0 [evaluate.run_dir=<a train run dir>]
+    python -m pipeline.evaluate evaluate.model_uri=models:/lyapnav-ppo-lyapunov/latest
 
 Each start mode of evaluate.starts (origin: the ROBOTIS spawn; random: random free poses) runs
 evaluate.episodes episodes drawn from its seed_offset + seed, a range training never uses (training seeds
@@ -8,14 +9,21 @@ are small integers). Writes eval.json ({"starts": {<mode>: {success_rate, collis
 trajectories_<mode>.png into evaluate.out_dir (default <artifacts_dir>/eval/<experiment>/<algo>-<shaping>/s<seed>:
 beside the train run, never inside it, because the run dir is the train stage's DVC output) and logs
 eval/<mode>/* and the files into the run's MLflow run.
+
+With evaluate.model_uri, the policy is that MLflow model (pipeline.models) instead, the default out dir is
+<artifacts_dir>/eval/<experiment>/models/<uri as a name>, and the figures go into a new MLflow run
+eval-<uri as a name>, a child of the run that logged the model.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import re
 import shutil
 import tempfile
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -33,8 +41,9 @@ import envs  # noqa: E402
 from envs.config import CONF_DIR, choose, require  # noqa: E402
 from pipeline.cli import hydra_main, run_stage  # noqa: E402
 from pipeline.paths import check_writable, confine  # noqa: E402
+from pipeline.models import load_policy_model  # noqa: E402
 from pipeline.policy_io import load_policy  # noqa: E402
-from pipeline.tracking import Tracker, check_uri  # noqa: E402
+from pipeline.tracking import Tracker, check_uri, mask_uri  # noqa: E402
 
 
 def rollout(
@@ -129,9 +138,32 @@ def default_out_dir(cfg: DictConfig, run_dir: Path) -> Path:
     return root / "eval" / str(cfg.experiment_name) / rel
 
 
+def model_slug(model_uri: str) -> str:
+    """A model URI as a folder and run name: models:/lyapnav-ppo-none/latest -> lyapnav-ppo-none-latest."""
+    body = re.sub(r"^[a-z]+:/+", "", mask_uri(model_uri))
+    return re.sub(r"[^A-Za-z0-9._-]+", "-", body).strip("-.") or "model"
+
+
 def eval_dir(cfg: DictConfig, run_dir: Path) -> Path:
-    """The folder an evaluation of `run_dir` writes: evaluate.out_dir, or default_out_dir beside the run."""
-    return Path(cfg.evaluate.out_dir) if cfg.evaluate.out_dir else default_out_dir(cfg, run_dir)
+    """The folder an evaluation writes: evaluate.out_dir, or default_out_dir beside the run (or the model's)."""
+    if cfg.evaluate.out_dir:
+        return Path(cfg.evaluate.out_dir)
+    if cfg.evaluate.get("model_uri"):
+        return Path(cfg.artifacts_dir) / "eval" / str(cfg.experiment_name) / "models" / model_slug(cfg.evaluate.model_uri)
+    return default_out_dir(cfg, run_dir)
+
+
+@dataclass
+class Target:
+    """What an evaluation runs and where its figures go in MLflow."""
+
+    policy: Callable[[torch.Tensor], torch.Tensor]
+    """obs [N, num_obs] -> actions [N, 2], deterministic."""
+    source: str
+    """The train run dir, or the model URI (masked)."""
+    run_id: str | None
+    """The train run that gets eval/<mode>/* (run_dir), or the run that logged the model (model_uri)."""
+    is_model: bool
 
 
 def _starts(cfg: DictConfig) -> dict[str, dict[str, Any]]:
@@ -153,10 +185,17 @@ def _starts(cfg: DictConfig) -> dict[str, dict[str, Any]]:
     return out
 
 
-def validate(cfg: DictConfig) -> tuple[Path, Path, dict[str, dict[str, Any]]]:
-    """Every check a user can fail, before anything is run or written: (run dir, out dir, start modes)."""
+def _target(cfg: DictConfig, run_dir: Path) -> Target:
+    """The policy: evaluate.model_uri's MLflow model, or run_dir's policy.pt (both loaded here, to check them)."""
     e = cfg.evaluate
-    run_dir = Path(e.run_dir or cfg.train.run_dir)
+    if e.get("model_uri"):
+        check_uri(cfg.tracking.uri)
+        uri = str(cfg.tracking.uri)
+        # MLflow would create an empty store there to look the model up in
+        require(not uri.startswith("sqlite:///") or Path(uri.removeprefix("sqlite:///")).is_file(),
+                "evaluate.model_uri", e.model_uri, f"tracking.uri = {uri!r} holds no MLflow store yet, so no model")
+        model = load_policy_model(cfg.tracking.uri, e.model_uri, envs.observation_size(cfg.env))
+        return Target(model, mask_uri(e.model_uri), model.run_id, True)
     require(
         (run_dir / "policy.pt").is_file(),
         "evaluate.run_dir",
@@ -164,6 +203,15 @@ def validate(cfg: DictConfig) -> tuple[Path, Path, dict[str, dict[str, Any]]]:
         "it holds no trained policy (policy.pt); train it first with python -m pipeline.train "
         f"algo={cfg.algo.name} shaping={cfg.shaping.name} seed={cfg.seed}, or name a finished train run dir",
     )
+    run_info = json.loads((run_dir / "run.json").read_text()) if (run_dir / "run.json").exists() else {}
+    return Target(load_policy(run_dir / "policy.pt"), str(run_dir), run_info.get("run_id"), False)
+
+
+def validate(cfg: DictConfig) -> tuple[Target, Path, dict[str, dict[str, Any]]]:
+    """Every check a user can fail, before anything is run or written: (policy, out dir, start modes)."""
+    e = cfg.evaluate
+    run_dir = Path(e.run_dir or cfg.train.run_dir)
+    target = _target(cfg, run_dir)
     require(
         isinstance(e.episodes, int) and not isinstance(e.episodes, bool) and e.episodes > 0,
         "evaluate.episodes",
@@ -182,7 +230,7 @@ def validate(cfg: DictConfig) -> tuple[Path, Path, dict[str, dict[str, Any]]]:
     out = confine(cfg, "evaluate.out_dir", eval_dir(cfg, run_dir))
     check_writable(out, "evaluate.out_dir")
     check_uri(cfg.tracking.uri)
-    return run_dir, out, starts
+    return target, out, starts
 
 
 def draw_trajectories(
@@ -253,17 +301,15 @@ def evaluate_start(
 
 def run(cfg: DictConfig) -> dict[str, Any]:
     """Evaluate the run in evaluate.run_dir (default: this config's train.run_dir) from every start mode."""
-    run_dir, out, starts = validate(cfg)
-    policy = load_policy(run_dir / "policy.pt")
-    run_info = json.loads((run_dir / "run.json").read_text()) if (run_dir / "run.json").exists() else {}
+    target, out, starts = validate(cfg)
     torch.set_num_threads(int(cfg.train.torch_threads))
     files = ["eval.json"] + [f"trajectories_{name}.png" for name in starts]
     # stage outputs into a temporary folder, then move: nothing half-written on failure
     with tempfile.TemporaryDirectory() as tmp:
         t = Path(tmp)
-        results = {name: evaluate_start(policy, cfg, name, s, t / f"trajectories_{name}.png")
+        results = {name: evaluate_start(target.policy, cfg, name, s, t / f"trajectories_{name}.png")
                    for name, s in starts.items()}
-        doc = {"run_dir": str(run_dir), "algo": cfg.algo.name, "shaping": cfg.shaping.name,
+        doc = {"model_uri" if target.is_model else "run_dir": target.source, "algo": cfg.algo.name, "shaping": cfg.shaping.name,
                "seed": int(cfg.seed), "backend": cfg.evaluate.backend, "starts": results}
         (t / "eval.json").write_text(json.dumps(doc, indent=2) + "\n")
         out.mkdir(parents=True, exist_ok=True)
@@ -272,13 +318,36 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     # MLflow: eval/<start>/<measure> (null values are not metrics)
     flat = {f"eval/{name}/{k}": v for name, res in results.items() for k, v in res.items()
             if isinstance(v, (int, float)) and not isinstance(v, bool) and k != "episode_seed"}
-    if run_info.get("run_id"):
+    if target.is_model:
+        _log_model_evaluation(cfg, target, flat, [out / f for f in files])
+    elif target.run_id:
         tracker = Tracker(cfg.tracking.uri, cfg.tracking.experiment)
-        tracker.run_id = run_info["run_id"]
+        tracker.run_id = target.run_id
         tracker.metrics(flat, step=0)
         tracker.flush()
         tracker.artifacts([out / f for f in files])
     return {"out_dir": str(out), **flat}
+
+
+def _log_model_evaluation(cfg: DictConfig, target: Target, flat: dict[str, float], files: list[Path]) -> None:
+    """A model's evaluation as its own MLflow run, a child of the run that logged the model.
+
+    Not into that run: its eval/<mode>/* are the pipeline's own evaluation, which this one must not replace.
+    """
+    e = cfg.evaluate
+    tracker = Tracker(cfg.tracking.uri, cfg.tracking.experiment)
+    tags = {"stage": "evaluate", "lyapnav.model_uri": target.source, "experiment": str(cfg.experiment_name),
+            **({"mlflow.parentRunId": target.run_id} if target.run_id else {})}
+    params = {"evaluate.model_uri": target.source, "evaluate.episodes": e.episodes,
+              "evaluate.backend": e.backend, "seed": cfg.seed, "env.name": cfg.env.name}
+    tracker.start(f"eval-{model_slug(target.source)}", tags, params, entry_point="python -m pipeline.evaluate")
+    try:
+        tracker.metrics(flat, step=0)
+        tracker.artifacts(files)
+    except BaseException:
+        tracker.finish("FAILED")
+        raise
+    tracker.finish("FINISHED")
 
 
 @hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name="config")

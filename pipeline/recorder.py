@@ -25,6 +25,21 @@ class EpisodeLog:
         return len(self.rows)
 
 
+def moving_average(rows: list[tuple], i: int, column: str = "return", window: int = 20) -> float:
+    """Mean of `column` over episodes i - window + 1 .. i (fewer at the start)."""
+    c = COLUMNS.index(column)
+    tail = rows[max(0, i - window + 1) : i + 1]
+    return sum(r[c] for r in tail) / len(tail)
+
+
+def final_figures(rows: list[tuple], window: int = 100) -> dict[str, float]:
+    """The last `window` episodes' mean return, goals per episode and collision rate (what runs sort by)."""
+    tail = rows[-window:]
+    mean = lambda column: sum(r[COLUMNS.index(column)] for r in tail) / max(len(tail), 1)  # noqa: E731
+    return {f"final_return_mean{window}": mean("return"), f"final_goals_mean{window}": mean("goals"),
+            f"final_collision_rate{window}": mean("collision")}
+
+
 class EpisodeRecorder(VecEnv):
     """Passes everything through to `env`; appends one row per finished episode to `log`.
 

@@ -153,6 +153,19 @@ SHAPINGS: dict[str, tuple[RewardFn, ValueFn, tuple[str, ...]]] = {
 }
 """Shapings by name: the reward term, the value term and the parameter keys each one takes."""
 
+STRENGTHS = {"eta": 0.0, "scale": 0.0}
+"""Each strength parameter and its value that shapes nothing: ``none`` is ``lyapunov`` at eta = 0 and
+``potential`` at scale = 0."""
+
+
+def tracked_params(cfg: dict) -> dict:
+    """A shaping config with every strength parameter present (0 where the shaping has none).
+
+    What MLflow logs: every run then has shaping.eta and shaping.scale, so a sort, a diff or a
+    parallel-coordinates axis over eta covers the ``none`` runs too (at 0) instead of leaving them out.
+    """
+    return {**STRENGTHS, **cfg}
+
 
 class Shaping:
     """A shaping chosen by name from a config dict, bound to the algorithm's discount factor.

@@ -7,6 +7,7 @@
 from __future__ import annotations
 
 import fcntl
+import getpass
 import os
 import random
 import re
@@ -27,6 +28,9 @@ from envs.config import ConfigError, require
 
 T = TypeVar("T")
 BATCH = 1000  # MLflow's limit of metrics per log_batch call
+# MLflow 3's UI opens an experiment without this tag in its GenAI view ("Send your first trace", no runs):
+# every experiment the project creates says it holds model-training runs, so the runs table opens
+EXPERIMENT_KIND = {"mlflow.experimentKind": "custom_model_development"}
 
 
 def metric_name(tag: str) -> str:
@@ -55,6 +59,24 @@ def masked(obj: Any) -> Any:
     if isinstance(obj, list | tuple):
         return type(obj)(masked(v) for v in obj)
     return mask_uri(obj) if isinstance(obj, str) else obj
+
+
+UI_QUERY = "workflowType=machine_learning"
+"""MLflow 3.18's UI takes its workflow (GenAI or model training) from this URL parameter or the browser's
+storage, default GenAI, whatever the experiment's tag says: links carry it, so they open on the runs table."""
+
+
+def experiment_url(base: str, experiment_id: str) -> str:
+    """The runs table of an experiment in the MLflow UI served at `base`."""
+    return f"{base.rstrip('/')}/#/experiments/{experiment_id}/runs?{UI_QUERY}"
+
+
+def ui_hint(uri: str, experiment_id: str) -> str:
+    """Where to see an experiment's runs: its URL on an MLflow server, or the command to serve a store and the URL."""
+    if uri.startswith(("http://", "https://")):
+        return mask_uri(experiment_url(uri, experiment_id))
+    return (f"mlflow ui --backend-store-uri {mask_uri(uri)}, then open "
+            f"{experiment_url('http://127.0.0.1:5000', experiment_id)}")
 
 
 def _sqlite_path(uri: str) -> Path:
@@ -142,6 +164,22 @@ def _create_sqlite_store(uri: str) -> None:
     os.replace(staged, db)
 
 
+def _user() -> str:
+    try:
+        return getpass.getuser()
+    except (KeyError, OSError):  # no passwd entry (some containers)
+        return "unknown"
+
+
+def source_tags(entry_point: str) -> dict[str, str]:
+    """MLflow's own provenance tags, shown as "Source" and "Created by": entry point, git commit, user.
+
+    The git remote is left out: its URL can hold a token.
+    """
+    return {"mlflow.source.name": entry_point, "mlflow.source.type": "LOCAL",
+            "mlflow.source.git.commit": git_commit(), "mlflow.user": _user()}
+
+
 def git_commit() -> str:
     """The project's git commit (a tag on every run), or "unknown" outside a checkout."""
     try:
@@ -160,7 +198,7 @@ def flatten(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
     return out
 
 
-def _retry(call: Callable[[], T], attempts: int = 8) -> T:
+def retry(call: Callable[[], T], attempts: int = 8) -> T:
     """SQLite allows one writer at a time; a parallel run's write can raise "database is locked": retry it."""
     for i in range(attempts):
         try:
@@ -181,51 +219,60 @@ class Tracker:
             _create_sqlite_store(uri)
             self.client = MlflowClient(tracking_uri=uri)
             found = self.client.get_experiment_by_name(experiment)
-            self.experiment_id = found.experiment_id if found else self.client.create_experiment(experiment)
+            if found is None:
+                self.experiment_id = self.client.create_experiment(experiment, tags=EXPERIMENT_KIND)
+            else:  # made by an older version, or by hand: tag it too (a user's own kind is left alone)
+                self.experiment_id = found.experiment_id
+                for k, v in EXPERIMENT_KIND.items():
+                    if k not in found.tags:
+                        self.client.set_experiment_tag(self.experiment_id, k, v)
         self.run_id: str | None = None
         self._pending: list[Metric] = []
 
-    def start(self, run_name: str, tags: dict[str, str], params: dict[str, Any]) -> str:
-        """Create the run with its tags and params (MLflow caps a param value at 6000 characters)."""
-        tags = {k: mask_uri(v) for k, v in tags.items()}
-        run = _retry(lambda: self.client.create_run(self.experiment_id, run_name=run_name, tags=tags))
+    def start(self, run_name: str, tags: dict[str, str], params: dict[str, Any], entry_point: str) -> str:
+        """Create the run with its tags, MLflow's source tags for `entry_point` and params.
+
+        MLflow caps a param value at 6000 characters.
+        """
+        tags = {k: mask_uri(v) for k, v in {**source_tags(entry_point), **tags}.items()}
+        run = retry(lambda: self.client.create_run(self.experiment_id, run_name=run_name, tags=tags))
         self.run_id = run.info.run_id
         items = [Param(k, mask_uri(v)[:6000]) for k, v in sorted(params.items())]
         for i in range(0, len(items), 100):
-            _retry(lambda i=i: self.client.log_batch(self.run_id, params=items[i : i + 100]))
+            retry(lambda i=i: self.client.log_batch(self.run_id, params=items[i : i + 100]))
         return self.run_id
 
     def resume(self, run_id: str) -> None:
         """Continue an existing run (after a kill): mark it RUNNING again."""
         self.run_id = run_id
-        _retry(lambda: self.client.update_run(run_id, status="RUNNING"))
+        retry(lambda: self.client.update_run(run_id, status="RUNNING"))
 
     def exists(self, run_id: str | None) -> bool:
         """Whether this store holds the run `run_id` (in any state)."""
         if not run_id:
             return False
         try:
-            _retry(lambda: self.client.get_run(run_id))
+            retry(lambda: self.client.get_run(run_id))
         except MlflowException:
             return False
         return True
 
     def status(self, run_id: str) -> str:
         """RUNNING, FINISHED, FAILED or KILLED."""
-        return _retry(lambda: self.client.get_run(run_id)).info.status
+        return retry(lambda: self.client.get_run(run_id)).info.status
 
     def running_runs(self, tag: str, value: str) -> list[str]:
         """Ids of this experiment's RUNNING runs tagged `tag` = `value`, newest first."""
         if "'" in value:
             return []
-        found = _retry(lambda: self.client.search_runs(
+        found = retry(lambda: self.client.search_runs(
             [self.experiment_id], filter_string=f"tags.`{tag}` = '{value}' and attributes.status = 'RUNNING'",
             order_by=["attributes.start_time DESC"]))
         return [r.info.run_id for r in found]
 
     def last_steps(self, keys: Iterable[str]) -> dict[str, int]:
         """The highest step each metric of `keys` has in the run (-1: none), from the store's history."""
-        return {k: max((m.step for m in _retry(lambda k=k: self.client.get_metric_history(self.run_id, k))),
+        return {k: max((m.step for m in retry(lambda k=k: self.client.get_metric_history(self.run_id, k))),
                        default=-1) for k in keys}
 
     def attach(self, run_id: str) -> None:
@@ -243,19 +290,19 @@ class Tracker:
         """Write the buffered metrics (called right after each checkpoint, so the store matches it)."""
         pending, self._pending = self._pending, []
         for i in range(0, len(pending), BATCH):
-            _retry(lambda i=i: self.client.log_batch(self.run_id, metrics=pending[i : i + BATCH]))
+            retry(lambda i=i: self.client.log_batch(self.run_id, metrics=pending[i : i + BATCH]))
 
     def tag(self, tags: dict[str, str]) -> None:
-        _retry(lambda: self.client.log_batch(self.run_id, tags=[RunTag(k, v) for k, v in tags.items()]))
+        retry(lambda: self.client.log_batch(self.run_id, tags=[RunTag(k, v) for k, v in tags.items()]))
 
     def artifacts(self, paths: Iterable[Path]) -> None:
         for p in paths:
-            _retry(lambda p=p: self.client.log_artifact(self.run_id, str(p)))
+            retry(lambda p=p: self.client.log_artifact(self.run_id, str(p)))
 
     def finish(self, status: str = "FINISHED") -> None:
         """Flush and close the run with `status` (FINISHED, FAILED or KILLED)."""
         self.flush()
-        _retry(lambda: self.client.set_terminated(self.run_id, status=status))
+        retry(lambda: self.client.set_terminated(self.run_id, status=status))
 
 
 class MlflowLogWriter(LogWriter):
@@ -265,10 +312,10 @@ class MlflowLogWriter(LogWriter):
         self.client, self.run_id = MlflowClient(tracking_uri=tracking_uri), run_id
 
     def add_scalar(self, tag: str, scalar_value: float, global_step: int) -> None:
-        _retry(lambda: self.client.log_metric(self.run_id, metric_name(tag), float(scalar_value), step=int(global_step)))
+        retry(lambda: self.client.log_metric(self.run_id, metric_name(tag), float(scalar_value), step=int(global_step)))
 
     def save_file(self, path: str) -> None:
-        _retry(lambda: self.client.log_artifact(self.run_id, path))
+        retry(lambda: self.client.log_artifact(self.run_id, path))
 
     def save_model(self, model_path: str, it: int) -> None:
         self.save_file(model_path)

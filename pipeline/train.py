@@ -42,14 +42,22 @@ from pipeline.cli import hydra_main, run_stage
 from pipeline.errors import NaNError
 from pipeline.paths import check_writable, confine
 from pipeline.policy_io import export_policy
-from pipeline.recorder import COLUMNS, EpisodeLog, EpisodeRecorder
+from pipeline.models import MODES, log_policy_model, registered_name
+from pipeline.recorder import COLUMNS, EpisodeLog, EpisodeRecorder, final_figures, moving_average
 from pipeline.runners import OffPolicyRunner
+from pipeline.shaping import tracked_params
 from pipeline.tracking import Tracker, check_uri, flatten, git_commit, mask_uri, masked
 
 CHECKPOINT_KEYS = ("trainer", "rows", "env_steps", "wall_time", "torch_rng", "env_rng", "run_id")
 EPISODE_METRICS = {"train/episode_return": "return", "train/episode_length": "length", "train/goals": "goals",
                    "train/collision": "collision", "train/env_steps": "env_steps"}
 """MLflow metric (step = episode) -> episodes.csv column."""
+MOVING_AVERAGE = "train/return_ma20"
+"""MLflow metric (step = episode): the 20-episode moving average of the return, the curve runs compare by."""
+RUN_PARAMS = ("env", "algo", "shaping", "train", "seed")
+"""The config sections that define a run, logged as its MLflow params (config.yaml keeps the whole config)."""
+NOT_PARAMS = ("train.run_dir", "train.progress", "train.overwrite")
+"""Where a run is written and how it shows progress, not what it is (the run dir is the lyapnav.run_dir tag)."""
 RUN_DIR_TAG = "lyapnav.run_dir"  # every train run is tagged with its folder: resume finds a run started there
 
 
@@ -234,6 +242,7 @@ def validate(cfg: DictConfig) -> None:
         raise ConfigError(str(err)) from None
     require(isinstance(t.run_dir, str) and t.run_dir != "", "train.run_dir", t.run_dir, "must be a folder path")
     confine(cfg, "train.run_dir", t.run_dir)
+    choose(MODES, "tracking.model", cfg.tracking.model)
     check_uri(cfg.tracking.uri)
 
 
@@ -321,6 +330,23 @@ def _finite(trainer, losses: dict[str, float]) -> bool:
     return all(bool(torch.isfinite(p).all()) for m in trainer.modules() for p in m.parameters())
 
 
+def run_params(cfg: DictConfig) -> dict[str, Any]:
+    """The MLflow params of a train run: env (with its reward), algo, shaping, train and seed, flattened.
+
+    Every shaping strength is present (shaping.eta = 0 for none): a diff or an axis over it covers every run.
+    """
+    plain = masked(to_dict(cfg))
+    plain["shaping"] = tracked_params(plain["shaping"])
+    flat = flatten({k: plain[k] for k in RUN_PARAMS})
+    return {k: v for k, v in flat.items() if k not in NOT_PARAMS}
+
+
+def episode_metrics(rows: list[tuple], i: int) -> dict[str, float]:
+    """Episode i's MLflow metrics: its episodes.csv values and the moving average of return up to it."""
+    rec = dict(zip(COLUMNS, rows[i]))
+    return {**{k: rec[col] for k, col in EPISODE_METRICS.items()}, MOVING_AVERAGE: moving_average(rows, i)}
+
+
 Callback = Callable[[int, Callable[[], torch.nn.Module], Tracker], None]
 """on_checkpoint(episodes, policy, tracker): called after each checkpoint; may raise to stop the run
 (e.g. optuna.TrialPruned, which ends the MLflow run as KILLED and is re-raised)."""
@@ -341,6 +367,7 @@ class Session:
         if plan.state is not None:
             self._restore(plan.state)
         self.logged = 0  # rows of self.log already in MLflow
+        self.run_name = f"{cfg.algo.name}-{cfg.shaping.name}-s{cfg.seed}"
 
     def _restore(self, state: dict[str, Any]) -> None:
         try:
@@ -374,18 +401,17 @@ class Session:
         _write_marker(out, None, cfg.tracking.uri)
         tags = {"algo": cfg.algo.name, "shaping": cfg.shaping.name, "seed": str(cfg.seed),
                 "experiment": cfg.experiment_name, "git_commit": git_commit(), "env": cfg.env.name,
-                RUN_DIR_TAG: str(out)}
-        tracker.start(f"{cfg.algo.name}-{cfg.shaping.name}-s{cfg.seed}", tags, flatten(masked(to_dict(cfg))))
+                "backend": cfg.backend, "device": str(cfg.device), RUN_DIR_TAG: str(out)}
+        tracker.start(self.run_name, tags, run_params(cfg), entry_point="python -m pipeline.train")
         _write_marker(out, tracker.run_id, cfg.tracking.uri)
         self._sync(tracker)
 
     def _sync(self, tracker: Tracker) -> None:
         """Send the episodes the checkpoint holds and the MLflow run lacks (a kill after the checkpoint)."""
-        last = tracker.last_steps(EPISODE_METRICS) if self.log.rows else {}
-        for row in self.log.rows:
-            rec = dict(zip(COLUMNS, row))
-            tracker.metrics({k: rec[col] for k, col in EPISODE_METRICS.items() if rec["episode"] > last[k]},
-                            step=rec["episode"])
+        rows = self.log.rows
+        last = tracker.last_steps([*EPISODE_METRICS, MOVING_AVERAGE]) if rows else {}
+        for i, row in enumerate(rows):
+            tracker.metrics({k: v for k, v in episode_metrics(rows, i).items() if row[0] > last[k]}, step=row[0])
         tracker.flush()
         self.logged = len(self.log.rows)
 
@@ -397,9 +423,8 @@ class Session:
                  "env_rng": self.env.gen.get_state(), "run_id": tracker.run_id, "algo": self.cfg.algo.name,
                  "learning_rate": self.lr}
         _atomic_save(state, self.ckpt_path)
-        for row in log.rows[self.logged:]:
-            rec = dict(zip(COLUMNS, row))
-            tracker.metrics({k: rec[col] for k, col in EPISODE_METRICS.items()}, step=rec["episode"])
+        for i in range(self.logged, len(log.rows)):
+            tracker.metrics(episode_metrics(log.rows, i), step=log.rows[i][0])
         self.logged = len(log.rows)
         tracker.flush()
 
@@ -457,6 +482,9 @@ class Session:
             _write_outputs(cfg, out, log, trainer, int(self.env.get_observations()["policy"].shape[-1]))
             tracker.artifacts(out / f for f in ("config.yaml", "episodes.csv", "checkpoint.pt", "policy.pt",
                                                 "policy.onnx"))
+            final = {f"train/{k}": v for k, v in final_figures(log.rows).items()}
+            tracker.metrics(final, step=log.episodes)
+            version = self._log_model(tracker)
         except NaNError:
             tracker.finish("FAILED")
             raise
@@ -467,10 +495,20 @@ class Session:
             tracker.finish("KILLED" if stopped else "FAILED")
             raise
         tracker.finish("FINISHED")
-        tail = [r[2] for r in log.rows][-100:]
         return {"run_dir": str(out), "run_id": tracker.run_id, "episodes": log.episodes,
-                "env_steps": log.env_steps, "final_return_mean100": sum(tail) / max(len(tail), 1),
-                "wall_time_s": round(log.wall_time + time.perf_counter() - t0, 1)}
+                "env_steps": log.env_steps, "final_return_mean100": final["train/final_return_mean100"],
+                "model_version": version, "wall_time_s": round(log.wall_time + time.perf_counter() - t0, 1)}
+
+    def _log_model(self, tracker: Tracker) -> str | None:
+        """policy.onnx as the run's MLflow model (tracking.model: register | log | none); the version or None."""
+        cfg = self.cfg
+        if cfg.tracking.model == "none":
+            return None
+        name = registered_name(cfg.algo.name, cfg.shaping.name) if cfg.tracking.model == "register" else None
+        example = self.env.get_observations()["policy"][:4].cpu().numpy()  # real observations, as a user feeds
+        tags = {"run": self.run_name, "seed": str(cfg.seed), "experiment": str(cfg.experiment_name)}
+        return log_policy_model(cfg.tracking.uri, tracker.run_id, self.plan.out / "policy.onnx", example,
+                                int(self.env.num_actions), name, tags)
 
 
 def run(cfg: DictConfig, on_checkpoint: Callback | None = None) -> dict[str, Any]:

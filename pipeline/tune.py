@@ -239,7 +239,9 @@ def trial_cfg(cfg: DictConfig, params: dict[str, Any], number: int) -> DictConfi
     updates = {"train.episodes": t.budget.episodes, "train.env_steps": None,
                "train.checkpoint_every": t.budget.report_every,
                "train.run_dir": f"{t.run_dir}/trial-{number:04d}", "resume": False, "train.overwrite": True,
-               "tracking.experiment": t.mlflow_experiment}
+               "tracking.experiment": t.mlflow_experiment,
+               # a trial's policy stays in its run dir: trials must not add versions to lyapnav-<algo>-<shaping>
+               "tracking.model": "none"}
     updates |= {_spec(cfg, name)[0]: value for name, value in params.items()}
     for key, value in updates.items():
         OmegaConf.update(out, key, value, merge=False)
@@ -394,7 +396,7 @@ def parent_run(cfg: DictConfig, study: optuna.Study, created: bool) -> Tracker:
             "shaping": cfg.shaping.name, "experiment": cfg.experiment_name, "git_commit": git_commit()}
     params = flatten({"tune": {**to_dict(t), "storage": mask_uri(t.storage)}, "algo": cfg.algo.name,
                           "shaping": cfg.shaping.name, "seed": cfg.seed})
-    tracker.start(t.study_name, tags, params)
+    tracker.start(t.study_name, tags, params, entry_point="python -m pipeline.tune")
     study.set_user_attr(PARENT_ATTR, tracker.run_id)
     return tracker
 

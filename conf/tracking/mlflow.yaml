@@ -3,3 +3,6 @@
 # (tracking.uri=http://host:5000) or a database URL (postgresql://...).
 uri: sqlite:///mlflow.db
 experiment: lyapnav-${experiment_name}
+# Each trained policy as an MLflow model (ONNX, loaded through mlflow.pyfunc by onnxruntime: no pickle):
+# register (logged and registered as lyapnav-<algo>-<shaping>) | log (logged only) | none
+model: register

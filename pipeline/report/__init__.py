@@ -143,5 +143,4 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         shutil.move(str(staged / "results"), out / "results")
         for f in ("metrics.json", "report.md"):
             os.replace(staged / f, out / f)
-    run_id = log_report(cfg, out, metrics)
-    return {"report": str(out / "report.md"), "variants": sorted(summary.variants), "mlflow_run_id": run_id}
+    return {"report": str(out / "report.md"), "variants": sorted(summary.variants), **log_report(cfg, out, metrics)}

@@ -8,7 +8,7 @@ from typing import Any
 from omegaconf import DictConfig
 
 from envs.config import to_dict
-from pipeline.tracking import Tracker, flatten, git_commit
+from pipeline.tracking import Tracker, flatten, git_commit, ui_hint
 
 
 def numeric_leaves(data: dict[str, Any], prefix: str = "report") -> dict[str, float]:
@@ -23,13 +23,14 @@ def numeric_leaves(data: dict[str, Any], prefix: str = "report") -> dict[str, fl
     return out
 
 
-def log_report(cfg: DictConfig, out: Path, metrics: dict[str, Any]) -> str:
-    """Start the run, log report.md, metrics.json and results/, and return its id."""
+def log_report(cfg: DictConfig, out: Path, metrics: dict[str, Any]) -> dict[str, str]:
+    """Start the run, log report.md, metrics.json and results/; its id and where the UI shows the experiment."""
     tracker = Tracker(cfg.tracking.uri, cfg.tracking.experiment)
     tracker.start(
         "report",
         {"stage": "report", "experiment": str(cfg.experiment_name), "git_commit": git_commit()},
         {f"report.{k}": v for k, v in sorted(flatten(to_dict(cfg.report)).items())},
+        entry_point="python -m pipeline.report",
     )
     try:
         tracker.metrics(numeric_leaves(metrics), step=0)
@@ -39,4 +40,4 @@ def log_report(cfg: DictConfig, out: Path, metrics: dict[str, Any]) -> str:
         tracker.finish("FAILED")
         raise
     tracker.finish("FINISHED")
-    return tracker.run_id
+    return {"mlflow_run_id": tracker.run_id, "mlflow_ui": ui_hint(cfg.tracking.uri, tracker.experiment_id)}

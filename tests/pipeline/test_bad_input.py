@@ -144,6 +144,7 @@ TRAIN = [
     ("tracking-file-store", none, ["tracking.uri=./mlruns"], "tracking.uri = './mlruns'"),
     ("tracking-not-a-database", text_file_as_store, [], "tracking.uri"),
     ("tracking-password", none, [f"tracking.uri={PG}"], "tracking.uri = 'postgresql://alice:***@"),
+    ("tracking-model-mode", none, ["tracking.model=pickle"], "tracking.model = 'pickle'"),
     ("foreign-folder", foreign_folder, [], "train.run_dir"),
     ("our-run-without-resume", finished_run, [], "train.run_dir"),
     ("truncated-checkpoint", truncated_checkpoint, ["resume=true"], "resume = True"),
@@ -215,6 +216,14 @@ def truncated_policy(tmp: Path):
     return [f"evaluate.run_dir={out}"]
 
 
+def finished_store(tmp: Path):
+    """An MLflow store with a registered model (lyapnav-ppo-none), as a finished smoke train leaves it."""
+    from pipeline import train
+
+    train.run(composed(tmp, "algo=ppo", "shaping=none"))
+    return []
+
+
 def _variant_run(cfg):
     from pipeline import variant
 
@@ -248,6 +257,11 @@ OTHERS = [
     ("evaluate-out-dir-leaves-artifacts", evaluate_inputs, None, ["evaluate.out_dir=/etc/lyapnav"],
      "evaluate.out_dir = '/etc/lyapnav'"),
     ("evaluate-no-run", _evaluate_run, None, [], "evaluate.run_dir"),
+    # no store there yet: refused before MLflow would create one
+    ("evaluate-model-no-store", _evaluate_run, None, ["evaluate.model_uri=models:/lyapnav-ppo-none/latest"],
+     "evaluate.model_uri = 'models:/lyapnav-ppo-none/latest'"),
+    ("evaluate-model-unknown", _evaluate_run, finished_store, ["evaluate.model_uri=models:/lyapnav-nope/3"],
+     "evaluate.model_uri = 'models:/lyapnav-nope/3'"),
     ("report-no-runs", _report_run, None, [], "report.matrix"),
     ("report-matrix-unknown-shaping", _report_run, None, ["report.matrix.shaping=[lyapunovv]"],
      "report.matrix.shaping = 'lyapunovv'"),

@@ -125,8 +125,8 @@ def test_a_kill_between_run_json_and_the_run_id_is_adopted_by_its_tag(tmp_path, 
 
     real_start = Tracker.start
 
-    def start_then_die(self, *args):
-        real_start(self, *args)
+    def start_then_die(self, *args, **kwargs):
+        real_start(self, *args, **kwargs)
         raise Killed  # the MLflow run exists, run.json still says run_id null
 
     monkeypatch.setattr(Tracker, "start", start_then_die)
@@ -211,8 +211,11 @@ def test_no_password_in_any_output_file_stdout_stderr_or_mlflow(planted):
                 if not art.is_dir:
                     local = client.download_artifacts(run.info.run_id, art.path, str(tmp / "dl"))
                     assert SECRET.encode() not in Path(local).read_bytes()
+    # a train run's params are what defines it; the whole config, masked, is its config.yaml artifact
     ppo = next(r for r in all_runs(tmp) if r.data.tags["algo"] == "ppo")
-    assert ppo.data.params["tune.storage"] == "postgresql://alice:***@127.0.0.1:1/db"
+    assert "tune.storage" not in ppo.data.params
+    config = Path(client.download_artifacts(ppo.info.run_id, "config.yaml", str(tmp / "dl-config")))
+    assert "postgresql://alice:***@127.0.0.1:1/db" in config.read_text()
 
 
 @pytest.mark.parametrize("algo", ["ppo", "ddpg"])

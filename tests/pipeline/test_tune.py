@@ -114,7 +114,7 @@ def test_three_trial_study_writes_reports_and_nested_mlflow_runs(study3):
         steps = sorted(m.step for m in client.get_metric_history(child.info.run_id, "tune/objective"))
         assert len(steps) == 2 and 4 <= steps[0] < 8 and steps[1] == 8
         assert list(t.intermediate_values) == [4, 8]
-        assert child.data.params["train.run_dir"] == t.user_attrs["run_dir"]
+        assert Path(child.data.tags["lyapnav.run_dir"]) == Path(t.user_attrs["run_dir"]).resolve()
 
 
 def test_rerun_continues_the_study(study3, monkeypatch):
