@@ -51,6 +51,7 @@ stages:
       - pipeline/recorder.py
       - pipeline/tracking.py
       - pipeline/policy_io.py
+      - pipeline/models.py
     params:
       - env
       - train
@@ -78,6 +79,7 @@ stages:
       - pipeline/evaluate.py
       - pipeline/variant.py
       - pipeline/policy_io.py
+      - pipeline/models.py
     params:
       - env
       - evaluate

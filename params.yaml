@@ -74,6 +74,8 @@ env:
         params: {}
 algo:
   name: ppo
+  runner:
+    class_name: pipeline.runners.on_policy:OnPolicyRunner
   num_steps_per_env: 257
   mini_batch_size: null
   save_interval: 50
@@ -213,7 +215,7 @@ train:
   env_steps: null
   num_envs: 16
   checkpoint_every: 50
-  ddpg_chunk_steps: 64
+  off_policy_chunk_steps: 64
   torch_threads: 1
   progress: true
   overwrite: false

@@ -2,7 +2,7 @@
 
     python benchmarks/train_profile.py [--env-steps 40000] [--num-envs 16] [--threads 1]
 
-Runs each algorithm's trainer (the train stage's own PPOTrainer / DDPGTrainer on the paper config,
+Runs each algorithm's trainer (the runner its conf/algo/<algo>.yaml names, on the paper config,
 batched engine) for about --env-steps env steps after a warm-up, timing env.step and the learning
 update with wrappers. "act" is the rest: policy forward passes, storage, shaping, bookkeeping.
 """
@@ -18,7 +18,7 @@ from hydra import compose, initialize_config_dir
 
 import envs
 from pipeline.recorder import EpisodeLog, EpisodeRecorder
-from pipeline.train import TRAINERS
+from pipeline.train import runner_class
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -44,14 +44,14 @@ def profile(algo: str, env_steps: int, num_envs: int, overrides: list[str]) -> d
     torch.manual_seed(0)
     env = envs.make(cfg.env, num_envs, backend=cfg.backend, seed=0)
     log = EpisodeLog()
-    trainer = TRAINERS[algo](EpisodeRecorder(env, log), cfg, "cpu")
+    trainer = runner_class(cfg).for_stage(EpisodeRecorder(env, log), cfg, "cpu")
     # warm-up: past DDPG's random-action phase, and one PPO iteration
     while log.env_steps < int(cfg.algo.get("num_warmup_steps", 0)) + 2000:
         trainer.advance()
     env_clock = Clock(env.step)
     env.step = env_clock
-    update_clock = Clock(trainer.runner.alg.update)
-    trainer.runner.alg.update = update_clock
+    update_clock = Clock(trainer.alg.update)
+    trainer.alg.update = update_clock
     start_steps, t0 = log.env_steps, time.perf_counter()
     while log.env_steps - start_steps < env_steps:
         trainer.advance()

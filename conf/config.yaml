@@ -25,7 +25,7 @@ train:
   env_steps: null          # ... or in env steps: set exactly one
   num_envs: 16             # parallel envs on the training engine
   checkpoint_every: 50     # episodes between atomic checkpoints
-  ddpg_chunk_steps: 64     # DDPG: vector steps between progress / NaN checks
+  off_policy_chunk_steps: 64  # off-policy runners: vector steps between progress / NaN checks
   torch_threads: 1
   progress: true           # tqdm bar on stderr
   overwrite: false         # true: replace run_dir's previous run (a folder with our run.json; no other is ever deleted)

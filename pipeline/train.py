@@ -1,4 +1,4 @@
-"""Stage train: PPO (rsl-rl-lib) or DDPG on the world, with a reward shaping, tracked in MLflow.
+"""Stage train: an algorithm (conf/algo/: ppo, ddpg, td3, sac) on the world, with a reward shaping, tracked in MLflow.
 
     python -m pipeline.train algo=ppo shaping=lyapunov seed=0 [experiment=smoke] [resume=true]
     python -m pipeline.train -m algo=ppo,ddpg shaping=none,lyapunov seed=0,1,2 [hydra/launcher=joblib]
@@ -30,21 +30,18 @@ from typing import Any
 import hydra
 import torch
 from omegaconf import DictConfig, OmegaConf
-from rsl_rl.runners import OnPolicyRunner
 from rsl_rl.utils import resolve_callable
 from tqdm import tqdm
 
 import envs
 from envs.config import CONF_DIR, ConfigError, _load_group_file, choose, require, to_dict
-from pipeline.algorithms.ddpg import build_ddpg_train_cfg
-from pipeline.algorithms.ppo import build_ppo_train_cfg
 from pipeline.cli import hydra_main, run_stage
 from pipeline.errors import NaNError
 from pipeline.paths import check_writable, confine
 from pipeline.policy_io import export_policy
 from pipeline.models import MODES, log_policy_model, registered_name
 from pipeline.recorder import COLUMNS, EpisodeLog, EpisodeRecorder, final_figures, moving_average
-from pipeline.runners import OffPolicyRunner
+from pipeline.runners import StageRunner
 from pipeline.shaping import tracked_params
 from pipeline.tracking import Tracker, check_uri, flatten, git_commit, mask_uri, masked
 
@@ -61,103 +58,23 @@ NOT_PARAMS = ("train.run_dir", "train.progress", "train.overwrite")
 RUN_DIR_TAG = "lyapnav.run_dir"  # every train run is tagged with its folder: resume finds a run started there
 
 
-class PPOTrainer:
-    """rsl-rl-lib's OnPolicyRunner, advanced one rollout + update (one iteration) at a time."""
-
-    def __init__(self, env, cfg: DictConfig, device: str):
-        train_cfg = build_ppo_train_cfg(self._mini_batched(cfg), cfg.shaping)
-        self.runner = OnPolicyRunner(env, train_cfg, log_dir=None, device=device)
-        update = self.runner.alg.update
-        self.losses: dict[str, float] = {}
-
-        # keep the loss dict of each update for logging (the runner hands it only to its own logger)
-        def update_and_keep() -> dict[str, float]:
-            self.losses = update()
-            return self.losses
-
-        self.runner.alg.update = update_and_keep
-
-    @staticmethod
-    def _mini_batched(cfg: DictConfig) -> dict[str, Any]:
-        # the paper's batch of 32: num_mini_batches = transitions per rollout / mini_batch_size
-        algo = to_dict(cfg.algo)
-        size = algo.pop("mini_batch_size", None)
-        if size:
-            per_rollout = cfg.train.num_envs * (algo["num_steps_per_env"] - 1)
-            algo["algorithm"]["num_mini_batches"] = max(1, per_rollout // int(size))
-        return algo
-
-    def advance(self) -> None:
-        self.runner.learn(num_learning_iterations=1)
-        self.runner.current_learning_iteration += 1
-
-    def modules(self) -> list[torch.nn.Module]:
-        return [self.runner.alg.actor, self.runner.alg.critic]
-
-    def state(self) -> dict[str, Any]:
-        return {"alg": self.runner.alg.save(), "iter": self.runner.current_learning_iteration}
-
-    def load(self, state: dict[str, Any]) -> None:
-        self.runner.alg.load(state["alg"], None, True)
-        self.runner.current_learning_iteration = state["iter"]
-
-    def optimizers(self) -> list[torch.optim.Optimizer]:
-        return [self.runner.alg.optimizer]
-
-    def policy(self) -> torch.nn.Module:
-        """A deterministic copy of the current policy: obs tensor [N, 26] -> actions [N, 2]."""
-        return self.runner.alg.get_policy().as_jit().eval()
+def runner_class(cfg: DictConfig) -> type[StageRunner]:
+    """The runner conf/algo/<name>.yaml names (runner.class_name): what differs between on- and off-policy."""
+    name = OmegaConf.select(cfg, "algo.runner.class_name")
+    try:
+        return resolve_callable(name)
+    except Exception:  # absent, not module:Name, or not importable
+        raise ConfigError(f"algo.runner.class_name = {name!r} is invalid: conf/algo/{cfg.algo.name}.yaml must name "
+                          "the runner as module:Class, e.g. pipeline.runners.off_policy_runner:OffPolicyRunner "
+                          "or pipeline.runners.on_policy:OnPolicyRunner.") from None
 
 
-class DDPGTrainer:
-    """Our OffPolicyRunner, advanced `train.ddpg_chunk_steps` vector steps at a time."""
-
-    def __init__(self, env, cfg: DictConfig, device: str):
-        self.runner = OffPolicyRunner(env, build_ddpg_train_cfg(cfg.algo, cfg.shaping), log_dir=None, device=device)
-        self.chunk = int(cfg.train.ddpg_chunk_steps) * env.num_envs
-        self.losses: dict[str, float] = {}
-        self.runner.add_episode_callback(self._keep_losses)
-
-    def _keep_losses(self, record: dict) -> None:
-        if record.get("losses"):
-            self.losses = {k: float(v) for k, v in record["losses"].items()}
-
-    def advance(self) -> None:
-        self.runner.learn(num_env_steps=self.chunk)
-
-    def modules(self) -> list[torch.nn.Module]:
-        return [self.runner.alg.actor, self.runner.alg.critic]
-
-    _COUNTERS = ("env_steps", "num_episodes", "num_updates")
-
-    def state(self) -> dict[str, Any]:
-        return {"alg": self.runner.alg.save(), **{k: getattr(self.runner, k) for k in self._COUNTERS}}
-
-    def load(self, state: dict[str, Any]) -> None:
-        self.runner.alg.load(state["alg"], None, True)
-        for k in self._COUNTERS:
-            setattr(self.runner, k, state[k])
-
-    def optimizers(self) -> list[torch.optim.Optimizer]:
-        return [self.runner.alg.actor_optimizer, self.runner.alg.critic_optimizer]
-
-    def policy(self) -> torch.nn.Module:
-        """A deterministic copy of the current policy: obs tensor [N, 26] -> actions [N, 2]."""
-        return self.runner._cpu_policy()
-
-
-TRAINERS = {"ppo": PPOTrainer, "ddpg": DDPGTrainer}
-
-
-def set_learning_rate(trainer: PPOTrainer | DDPGTrainer, lr: float) -> None:
+def set_learning_rate(trainer: StageRunner, lr: float) -> None:
     """Use `lr` from now on: the algorithm's own value and every param group of its optimizers."""
-    trainer.runner.alg.learning_rate = lr
+    trainer.alg.learning_rate = lr
     for opt in trainer.optimizers():
         for group in opt.param_groups:
             group["lr"] = lr
-
-
-BUILDERS = {"ppo": build_ppo_train_cfg, "ddpg": build_ddpg_train_cfg}
 
 
 def _is_int(v: Any) -> bool:
@@ -210,7 +127,7 @@ def _class_names(node: Mapping[str, Any], prefix: str):
 
 def validate(cfg: DictConfig) -> None:
     """Every check of the config alone (files are not read): the first failure is one ConfigError sentence."""
-    choose(TRAINERS, "algo", cfg.algo.name)
+    runner = runner_class(cfg)
     root = OmegaConf.to_container(OmegaConf.load(CONF_DIR / "config.yaml"), resolve=False)
     plain = to_dict(cfg)
     _check_types(plain, {k: v for k, v in root.items() if k not in ("hydra", "tune", "report")}, "")
@@ -222,7 +139,7 @@ def validate(cfg: DictConfig) -> None:
     require(len(budgets) == 1, "train.episodes", t.episodes, "set exactly one of train.episodes, train.env_steps")
     key, value = next(iter(budgets.items()))
     require(_is_int(value) and value > 0, f"train.{key}", value, "must be an integer > 0")
-    for k in ("num_envs", "checkpoint_every", "ddpg_chunk_steps", "torch_threads"):
+    for k in ("num_envs", "checkpoint_every", "off_policy_chunk_steps", "torch_threads"):
         require(_is_int(t[k]) and t[k] > 0, f"train.{k}", t[k], "must be an integer > 0")
     require(_is_int(cfg.seed), "seed", cfg.seed, "must be an integer")
     choose(envs.BACKENDS, "backend", cfg.backend)
@@ -235,7 +152,7 @@ def validate(cfg: DictConfig) -> None:
             raise ConfigError(f"{key} = {name!r} is invalid: it must name an importable class as module:Name, "
                               f"as conf/algo/{cfg.algo.name}.yaml does.") from None
     try:
-        BUILDERS[cfg.algo.name](cfg.algo, cfg.shaping)
+        runner.train_cfg(cfg.algo, cfg.shaping, int(t.num_envs))
     except ConfigError:
         raise
     except (TypeError, ValueError) as err:  # the algorithm's own checks (e.g. eta outside [0, 1])
@@ -362,7 +279,7 @@ class Session:
         torch.set_num_threads(int(cfg.train.torch_threads))
         self.env = envs.make(cfg.env, cfg.train.num_envs, backend=cfg.backend, seed=cfg.seed, device=cfg.device)
         self.log = EpisodeLog()
-        self.trainer = TRAINERS[cfg.algo.name](EpisodeRecorder(self.env, self.log), cfg, cfg.device)
+        self.trainer = runner_class(cfg).for_stage(EpisodeRecorder(self.env, self.log), cfg, cfg.device)
         self.lr = float(cfg.algo.algorithm.learning_rate)
         if plan.state is not None:
             self._restore(plan.state)
@@ -371,7 +288,7 @@ class Session:
 
     def _restore(self, state: dict[str, Any]) -> None:
         try:
-            self.trainer.load(state["trainer"])
+            self.trainer.restore(state["trainer"])
         except (KeyError, RuntimeError, ValueError, TypeError) as err:
             first = " ".join(str(err).split())[:200]
             raise ConfigError(f"resume = True is invalid: {self.ckpt_path} does not fit this config ({first}); "
@@ -458,7 +375,7 @@ class Session:
                 try:
                     trainer.advance()
                 except envs.NaNActionError:
-                    trainer.losses = {"nan": math.nan}  # DDPG diverged between two checks: its actions are NaN
+                    trainer.losses = {"nan": math.nan}  # diverged between two checks: its actions are NaN
                 if not _finite(trainer, trainer.losses):
                     raise NaNError(
                         f"training stopped at episode {log.episodes}: a loss or parameter became NaN; the last "

@@ -7,7 +7,7 @@ train:
   episodes: 12
   num_envs: 4
   checkpoint_every: 4
-  ddpg_chunk_steps: 16
+  off_policy_chunk_steps: 16
 algo:
   num_steps_per_env: 33
   num_warmup_steps: 64   # DDPG: start updating within the smoke budget

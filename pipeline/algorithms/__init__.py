@@ -1,4 +1,4 @@
-"""Learning algorithms: PPO (rsl-rl-lib, shaped) and DDPG (ours, in rsl_rl's style)."""
+"""Learning algorithms, one module each: PPO (rsl-rl-lib, shaped), DDPG, TD3 and SAC (ours, in rsl_rl's style)."""
 
 from __future__ import annotations
 
@@ -9,13 +9,13 @@ from envs.config import to_dict
 from pipeline.shaping import Shaping
 
 
-def build_train_cfg(algo_cfg: Any, shaping_cfg: Any | None, algo: str) -> dict:
+def build_train_cfg(algo_cfg: Any, shaping_cfg: Any | None, algo: str | None = None) -> dict:
     """The runner's train cfg: ``conf/algo/<algo>.yaml`` with ``conf/shaping/*.yaml`` as ``algorithm.shaping``.
 
     Args:
         algo_cfg: The algo group (plain dict or OmegaConf); its ``name`` key is dropped.
         shaping_cfg: The shaping group (``None``: no shaping), passed to the algorithm.
-        algo: The algo this cfg must be (``"ppo"`` or ``"ddpg"``).
+        algo: The algo this cfg must be (e.g. ``"ddpg"``); None: any.
 
     Returns:
         A fresh nested dict for ``OnPolicyRunner`` / ``OffPolicyRunner(env, train_cfg, ...)``.
@@ -24,9 +24,10 @@ def build_train_cfg(algo_cfg: Any, shaping_cfg: Any | None, algo: str) -> dict:
         ValueError: If the algo config is not ``algo``'s or the shaping config is invalid.
     """
     cfg = copy.deepcopy(to_dict(algo_cfg))
+    cfg.pop("runner", None)  # the stage's choice of runner, not the runner's own config
     name = cfg.pop("name", algo)
-    if name != algo or "algorithm" not in cfg:
-        raise ValueError(f"algo is {name!r}; allowed: {algo!r} with an 'algorithm' section.")
+    if (algo is not None and name != algo) or "algorithm" not in cfg:
+        raise ValueError(f"algo is {name!r}; allowed: {algo or 'an algo'!r} with an 'algorithm' section.")
     shaping = to_dict(shaping_cfg) if shaping_cfg is not None else {"name": "none"}
     # Fail on a bad shaping now rather than inside the runner
     Shaping(shaping, cfg["algorithm"].get("gamma", 0.99))

@@ -443,6 +443,14 @@ class DDPG:
         """The deterministic policy network (tensor in, actions out)."""
         return self.actor
 
+    def modules(self) -> list[nn.Module]:
+        """The learned networks (the train stage checks their parameters for NaN)."""
+        return [self.actor, self.critic]
+
+    def optimizers(self) -> list[torch.optim.Optimizer]:
+        """Every optimizer (a changed learning rate is set in each of their param groups)."""
+        return [self.actor_optimizer, self.critic_optimizer]
+
     def save(self) -> dict:
         """Return a dict of all models, optimizers and the noise state (not the replay buffer)."""
         return {

@@ -7,6 +7,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
+import zlib
 
 import numpy as np
 
@@ -65,8 +66,7 @@ MEASURES: tuple[Measure, ...] = (
 
 # the shaping every other shaping is compared with
 BASELINE = "none"
-# display names; any other value is shown as itself
-ALGO_LABELS = {"ppo": "PPO", "ddpg": "DDPG"}
+# display names; any other value is shown as itself (an algorithm's name in capitals: ppo -> PPO, td3 -> TD3)
 SHAPING_LABELS = {
     "none": "w/o RS",
     "lyapunov": "with RS",
@@ -78,7 +78,9 @@ GROUP_LABELS = {
     "random": "from random free start poses",
     "train": "during training",
 }
+# the colours of the paper's two algorithms in our figures so far; any other algorithm gets one from its name
 ALGO_COLOURS = {"ppo": "tab:blue", "ddpg": "tab:orange"}
+PALETTE = ("tab:green", "tab:red", "tab:purple", "tab:brown", "tab:pink", "tab:olive", "tab:cyan")
 SHAPING_STYLES = {"none": "--", "lyapunov": "-", "lyapunov_value": ":", "potential": "-."}
 
 # the paper's Table 2 (min / max / avg reward), keyed by (algo, shaping)
@@ -98,7 +100,7 @@ PAPER_FIGURES = (
 
 
 def algo_label(algo: str) -> str:
-    return ALGO_LABELS.get(algo, algo)
+    return algo.upper()
 
 
 def label(algo: str, shaping: str) -> str:
@@ -111,4 +113,5 @@ def group_label(group: str) -> str:
 
 
 def colour(algo: str) -> str:
-    return ALGO_COLOURS.get(algo, "tab:gray")
+    """A colour per algorithm, the same in every figure and every run (a hash of its name, not of its order)."""
+    return ALGO_COLOURS.get(algo) or PALETTE[zlib.crc32(algo.encode()) % len(PALETTE)]

@@ -1,7 +1,47 @@
-"""Runners: rsl_rl's OnPolicyRunner drives PPO; OffPolicyRunner drives DDPG."""
+"""Runners the train stage drives, named by conf/algo/<name>.yaml's runner.class_name.
+
+- `pipeline.runners.on_policy:OnPolicyRunner`: rsl-rl-lib's OnPolicyRunner (PPO);
+- `pipeline.runners.off_policy_runner:OffPolicyRunner`: ours, in its style (DDPG, TD3, SAC).
+
+Both implement `StageRunner`, what the train stage needs to train, checkpoint, resume and export any algorithm.
+"""
 
 from __future__ import annotations
 
-from pipeline.runners.off_policy_runner import OffPolicyRunner
+from typing import Any, Protocol
 
-__all__ = ["OffPolicyRunner"]
+import torch
+from omegaconf import DictConfig
+
+from pipeline.runners.off_policy_runner import OffPolicyAlgorithm, OffPolicyRunner
+
+
+class StageRunner(Protocol):
+    losses: dict[str, float]
+    """The last update's losses (empty before the first)."""
+
+    @classmethod
+    def for_stage(cls, env, cfg: DictConfig, device: str) -> StageRunner:
+        """Build from the composed config (cfg.algo, cfg.shaping, cfg.train)."""
+
+    @staticmethod
+    def train_cfg(algo_cfg: Any, shaping_cfg: Any, num_envs: int) -> dict[str, Any]:
+        """The runner's train cfg (raises ValueError/TypeError for a bad algo or shaping config)."""
+
+    def advance(self) -> None:
+        """Train a little: one rollout + update, or a chunk of off-policy steps."""
+
+    def modules(self) -> list[torch.nn.Module]: ...
+
+    def optimizers(self) -> list[torch.optim.Optimizer]: ...
+
+    def state(self) -> dict[str, Any]:
+        """Everything to resume from: tensors, numbers, strings and plain containers only."""
+
+    def restore(self, state: dict[str, Any]) -> None: ...
+
+    def policy(self) -> torch.nn.Module:
+        """A deterministic CPU copy of the current policy (obs [N, num_obs] -> actions [N, num_actions])."""
+
+
+__all__ = ["OffPolicyAlgorithm", "OffPolicyRunner", "StageRunner"]

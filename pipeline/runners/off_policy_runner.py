@@ -1,4 +1,5 @@
-"""Off-policy runner for DDPG over rsl_rl's VecEnv, parallel to rsl_rl's OnPolicyRunner.
+"""Off-policy runner over rsl_rl's VecEnv, parallel to rsl_rl's OnPolicyRunner: DDPG, TD3, SAC or any algorithm
+with the `OffPolicyAlgorithm` interface, named by ``algorithm.class_name``.
 
 Building and running it for our env::
 
@@ -25,12 +26,56 @@ from __future__ import annotations
 import copy
 import os
 from collections.abc import Callable
+from typing import Any, Protocol
 
 import torch
+from omegaconf import DictConfig
 from rsl_rl.env import VecEnv
 from rsl_rl.utils import check_nan, resolve_callable
+from tensordict import TensorDict
 
-from pipeline.algorithms.ddpg import DDPG
+from pipeline.algorithms import build_train_cfg
+
+
+class OffPolicyAlgorithm(Protocol):
+    """What the runner needs of an off-policy algorithm (pipeline.algorithms.ddpg:DDPG is one)."""
+
+    learning_rate: float
+
+    @staticmethod
+    def construct_algorithm(obs: TensorDict, env: VecEnv, cfg: dict, device: str) -> OffPolicyAlgorithm: ...
+
+    def act(self, obs: TensorDict) -> torch.Tensor:
+        """Exploration actions; records s_t, a_t for process_env_step."""
+
+    def act_random(self, obs: TensorDict) -> torch.Tensor:
+        """Uniform random actions (warm-up); records s_t, a_t."""
+
+    def act_inference(self, obs: TensorDict) -> torch.Tensor: ...
+
+    def process_env_step(self, obs: TensorDict, rewards: torch.Tensor, dones: torch.Tensor, extras: dict) -> None: ...
+
+    @property
+    def can_update(self) -> bool: ...
+
+    def update(self) -> dict[str, torch.Tensor]:
+        """One update on a sampled batch; losses as 0-d tensors."""
+
+    def train_mode(self) -> None: ...
+
+    def eval_mode(self) -> None: ...
+
+    def get_policy(self) -> torch.nn.Module:
+        """The deterministic policy: obs tensor [N, num_obs] -> actions [N, num_actions] (scriptable)."""
+
+    def modules(self) -> list[torch.nn.Module]: ...
+
+    def optimizers(self) -> list[torch.optim.Optimizer]: ...
+
+    def save(self) -> dict: ...
+
+    def load(self, loaded_dict: dict, load_cfg: dict | None = None, strict: bool = True) -> bool: ...
+
 
 EpisodeCallback = Callable[[dict], "bool | None"]
 """Called once per finished episode with its record; returning False stops learning after this step."""
@@ -39,8 +84,52 @@ EpisodeCallback = Callable[[dict], "bool | None"]
 class OffPolicyRunner:
     """Off-policy runner: warm-up, acting with exploration noise, replay updates, episode records."""
 
-    alg: DDPG
+    alg: OffPolicyAlgorithm
     """The off-policy algorithm."""
+
+    @classmethod
+    def for_stage(cls, env: VecEnv, cfg: DictConfig, device: str) -> OffPolicyRunner:
+        """The runner for the composed config `cfg` (algo + shaping), advanced train.off_policy_chunk_steps vector
+        steps at a time by the train stage."""
+        runner = cls(env, build_train_cfg(cfg.algo, cfg.shaping), log_dir=None, device=device)
+        runner.chunk = int(cfg.train.off_policy_chunk_steps) * env.num_envs
+        runner.losses = {}
+
+        def keep_losses(record: dict) -> None:
+            if record.get("losses"):
+                runner.losses = {k: float(v) for k, v in record["losses"].items()}
+
+        runner.add_episode_callback(keep_losses)
+        return runner
+
+    @staticmethod
+    def train_cfg(algo_cfg: Any, shaping_cfg: Any, num_envs: int) -> dict[str, Any]:
+        """The train cfg this runner is built from (the train stage checks it before anything runs)."""
+        return build_train_cfg(algo_cfg, shaping_cfg)
+
+    def advance(self) -> None:
+        """train.off_policy_chunk_steps vector steps of acting and updating."""
+        self.learn(num_env_steps=self.chunk)
+
+    def modules(self) -> list[torch.nn.Module]:
+        return self.alg.modules()
+
+    def optimizers(self) -> list[torch.optim.Optimizer]:
+        return self.alg.optimizers()
+
+    _COUNTERS = ("env_steps", "num_episodes", "num_updates")
+
+    def state(self) -> dict[str, Any]:
+        return {"alg": self.alg.save(), **{k: getattr(self, k) for k in self._COUNTERS}}
+
+    def restore(self, state: dict[str, Any]) -> None:
+        self.alg.load(state["alg"], None, True)
+        for k in self._COUNTERS:
+            setattr(self, k, state[k])
+
+    def policy(self) -> torch.nn.Module:
+        """A deterministic CPU copy of the current policy: obs tensor [N, num_obs] -> actions [N, num_actions]."""
+        return copy.deepcopy(self.alg.get_policy()).cpu().eval()
 
     def __init__(self, env: VecEnv, train_cfg: dict, log_dir: str | None = None, device: str = "cpu") -> None:
         """Construct the runner and the algorithm named by ``train_cfg["algorithm"]["class_name"]``."""
@@ -216,18 +305,10 @@ class OffPolicyRunner:
         self.alg.eval_mode()
         return self.alg.get_policy().to(device)
 
-    def export_policy_to_jit(self, path: str, filename: str = "policy.pt") -> None:
-        """Export the deterministic policy as TorchScript."""
-        os.makedirs(path, exist_ok=True)
-        torch.jit.script(self._cpu_policy()).save(os.path.join(path, filename))
+    def export_policy(self, path: str) -> None:
+        """Export the deterministic policy as path/policy.pt (TorchScript) and path/policy.onnx."""
+        from pipeline.policy_io import export_policy
 
-    def export_policy_to_onnx(self, path: str, filename: str = "policy.onnx", verbose: bool = False) -> None:
-        """Export the deterministic policy as ONNX: one file, input "obs" [batch, num_obs], output "actions"."""
-        from pipeline.policy_io import export_onnx
-
-        policy = self._cpu_policy()
-        export_onnx(policy, policy.mlp[0].in_features, os.path.join(path, filename))
-
-    def _cpu_policy(self) -> torch.nn.Module:
-        """A CPU copy of the policy in eval mode, for export."""
-        return copy.deepcopy(self.alg.get_policy()).cpu().eval()
+        obs = self.env.get_observations()
+        num_obs = sum(obs[group].shape[-1] for group in self.cfg["obs_groups"]["actor"])
+        export_policy(self.policy(), num_obs, path)

@@ -96,20 +96,17 @@ def test_train_vs_sb3_tiny(tmp_path):
         [
             "--override",
             "experiment=smoke",
+            "--algos",
+            "all",
             "--num-envs",
             "2",
             "--repeats",
             "1",
             "--solve-repeats",
             "1",
-            "1",
-            "--ppo-steps",
+            "--steps",
             "128",
-            "--ddpg-steps",
-            "128",
-            "--ppo-cap",
-            "2",
-            "--ddpg-cap",
+            "--cap",
             "2",
             "--eval-every",
             "64",
@@ -125,15 +122,16 @@ def test_train_vs_sb3_tiny(tmp_path):
     text = section(report, "train")
     for heading in ("### Throughput", "### Time to 80%", "Where the time goes"):
         assert heading in text
+    algos = [s.label for s in train_vs_sb3.ALGOS.values()]  # every row of the table: PPO, DDPG, TD3, SAC
     hp = table_rows(text, "algo")
-    assert {r[0] for r in hp} == {"PPO", "DDPG", "both"}
+    assert {r[0] for r in hp} == {*algos, "both"}
     throughput = table_rows(text[text.index("### Throughput") :], "algo")
-    assert [r[0] for r in throughput] == ["PPO", "DDPG"]
+    assert [r[0] for r in throughput] == algos
     assert all(r[6] in ("met", "missed") for r in throughput), throughput
     profile = table_rows(text, "run")
-    assert [r[0] for r in profile] == ["PPO ours", "PPO SB3", "DDPG ours", "DDPG SB3"]
+    assert [r[0] for r in profile] == [f"{x} {side}" for x in algos for side in ("ours", "SB3")]
     solve = table_rows(text[text.index("### Time to") :], "algo")
-    assert len(solve) == 2 and all(
+    assert len(solve) == len(algos) and all(
         ("s (" in c) or c.startswith("not reached in") for r in solve for c in r[2:4]
     )
 

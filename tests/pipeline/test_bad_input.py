@@ -116,7 +116,7 @@ def none(finished, tmp):
 
 TRAIN = [
     # (id, setup, overrides, the key the sentence names)
-    ("unknown-algo", none, ["algo=sac"], "algo = 'sac'"),
+    ("unknown-algo", none, ["algo=nope"], "algo = 'nope'"),
     ("unknown-shaping", none, ["shaping=foo"], "shaping = 'foo'"),
     ("unknown-env", none, ["env=mars"], "env = 'mars'"),
     ("unknown-key", none, ["nokey=3"], "nokey"),
@@ -126,6 +126,7 @@ TRAIN = [
     ("seed-float", none, ["seed=1.5"], "seed = 1.5"),
     ("backend", none, ["backend=cuda_magic"], "backend = 'cuda_magic'"),
     ("class-name", none, ["algo.algorithm.class_name=foo:Bar"], "algo.algorithm.class_name = 'foo:Bar'"),
+    ("runner-class-name", none, ["algo.runner.class_name=foo:Bar"], "algo.runner.class_name = 'foo:Bar'"),
     ("eta-abc", none, ["shaping.eta=abc"], "shaping.eta = 'abc'"),
     ("eta-above-1", none, ["shaping.eta=1.5"], "shaping.eta"),
     ("eta-below-0", none, ["shaping.eta=-0.1"], "shaping.eta"),
@@ -246,7 +247,7 @@ OTHERS = [
     # (id, stage run, setup(tmp) -> overrides, overrides, key)
     ("params-value-override", "params", None, ["train.episodes=5"], "overrides = 'train.episodes=5'"),
     ("params-unknown-experiment", "params", None, ["experiment=nope"], "experiment = 'nope'"),
-    ("params-unknown-group", "params", None, ["algo=sac"], "algo = 'sac'"),
+    ("params-unknown-group", "params", None, ["algo=nope"], "algo = 'nope'"),
     ("params-check-stale", "params-check", stale_params, [], "params.yaml key train.episodes = 5"),
     ("params-check-missing", "params-check", None, [], "params.yaml"),
     ("build-world-beams-0", build_world.run, None, ["env.lidar.beams=0"], "env.lidar.beams"),
@@ -319,9 +320,9 @@ def test_hydra_errors_are_one_sentence_from_the_command_line(tmp_path):
     """The real CLI (one subprocess): an unknown group is one line and exit 2, not Hydra's report."""
     from tests.conftest import stage_cli
 
-    proc = stage_cli("pipeline.train", tmp_path, "algo=sac", timeout=120)
+    proc = stage_cli("pipeline.train", tmp_path, "algo=nope", timeout=120)
     assert proc.returncode == 2, proc.stderr[-2000:]
     lines = [line for line in proc.stderr.splitlines() if not line.startswith("pybullet build time")]
-    assert lines == ["error: algo = 'sac' is invalid: must be one of ddpg, ppo."]
+    assert lines == ["error: algo = 'nope' is invalid: must be one of ddpg, ppo, sac, td3."]
     assert sorted(tmp_path.iterdir()) == []
 

@@ -215,7 +215,7 @@ def test_paper_networks_and_export(tmp_path: pathlib.Path) -> None:
     critic = [(m.in_features, m.out_features) for m in runner.alg.critic.mlp if isinstance(m, linear)]
     assert actor == [(26, 512), (512, 256), (256, 2)] and critic == [(28, 512), (512, 256), (256, 1)]
     assert runner.alg.batch_size == 32 and runner.alg.actor_optimizer.param_groups[0]["betas"] == (0.9, 0.999)
-    runner.export_policy_to_jit(str(tmp_path))
+    runner.export_policy(str(tmp_path))
     policy = torch.jit.load(str(tmp_path / "policy.pt"))
     obs = runner.env.get_observations()
     torch.testing.assert_close(policy(obs["policy"]), runner.alg.act_inference(obs))

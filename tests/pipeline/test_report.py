@@ -26,6 +26,11 @@ SUCCESS = {
     ("ppo", "lyapunov"): [1.0, 1.0, 1.0],
     ("ddpg", "none"): [0.5, 0.6, 0.7],
     ("ddpg", "lyapunov"): [0.6, 0.5, 0.7],
+    # experiment=four_algos adds these: TD3 shaped worse on every seed, SAC the same
+    ("td3", "none"): [0.8, 0.9, 1.0],
+    ("td3", "lyapunov"): [0.2, 0.3, 0.4],
+    ("sac", "none"): [0.5, 0.6, 0.7],
+    ("sac", "lyapunov"): [0.7, 0.6, 0.5],
 }
 
 
@@ -147,6 +152,10 @@ def test_table2_curves_and_evaluation_from_the_runs(runs):
     client = MlflowClient(tracking_uri=runs.tracking.uri)
     run = client.get_run(result["mlflow_run_id"])
     assert run.data.tags["stage"] == "report" and run.info.status == "FINISHED"
+    # where to look: the command serving this store and the runs table's link (the UI's model-training view)
+    exp_id = run.info.experiment_id
+    assert result["mlflow_ui"] == (f"mlflow ui --backend-store-uri {runs.tracking.uri}, then open "
+                                   f"http://127.0.0.1:5000/#/experiments/{exp_id}/runs?workflowType=machine_learning")
     assert {"report.md", "metrics.json", "results"} <= {
         a.path for a in client.list_artifacts(run.info.run_id)
     }
@@ -155,6 +164,29 @@ def test_table2_curves_and_evaluation_from_the_runs(runs):
     shutil.rmtree(out)
     report.run(runs)
     assert first == {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()}
+
+
+def test_four_algorithms_from_the_matrix_get_every_table_figure_and_verdict(tmp_path):
+    cfg = make_cfg(tmp_path, "report.matrix.algo=[ppo,ddpg,td3,sac]")
+    fake_runs(cfg)
+    out = Path(cfg.report.out_dir)
+    result = report.run(cfg)
+    assert len(result["variants"]) == 8
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert sorted(metrics) == ["ddpg", "ppo", "sac", "td3"]
+    assert metrics["td3"]["origin"]["success_rate"]["improvement"]["lyapunov"]["verdict"] == "shaping worse"
+    assert metrics["sac"]["origin"]["success_rate"]["improvement"]["lyapunov"]["verdict"] == "no difference shown"
+    md = (out / "report.md").read_text()
+    # 4 algorithms x 7 measures: each family-wise interval at 1 - 0.05 / 28
+    assert "28" in md and "| TD3 | lyapunov vs none | success rate from the ROBOTIS origin |" in md
+    with open(out / "results/verdicts.csv") as fh:
+        assert len(list(csv.DictReader(fh))) == 4 * (3 * 2 + 1)
+    with open(out / "results/table2.csv") as fh:
+        assert {row["variant"] for row in csv.DictReader(fh)} == {f"{a}-{s}" for a in ("ppo", "ddpg", "td3", "sac")
+                                                                  for s in ("none", "lyapunov")}
+    for variant in ("td3-none", "sac-lyapunov"):
+        assert (out / f"results/curves/{variant}.csv").is_file()
+        assert (out / f"results/trajectories_{variant}_random.png").is_file()
 
 
 def test_a_missing_evaluation_names_the_matrix_and_writes_nothing(runs, tmp_path):

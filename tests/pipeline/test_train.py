@@ -55,7 +55,7 @@ def runs(tmp_path: Path):
     return client, ([] if exp is None else client.search_runs([exp.experiment_id]))
 
 
-@pytest.mark.parametrize("algo", ["ppo", "ddpg"])
+@pytest.mark.parametrize("algo", ["ppo", "ddpg", "td3", "sac"])
 def test_train_writes_outputs_and_one_mlflow_run(tmp_path, algo):
     result = train.run(smoke_cfg(tmp_path, f"algo={algo}"))
     out = run_dir(tmp_path, algo)
@@ -77,6 +77,18 @@ def test_train_writes_outputs_and_one_mlflow_run(tmp_path, algo):
     assert any(k.startswith("losses/") for k in run.data.metrics)
     names = {a.path for a in client.list_artifacts(run.info.run_id)}
     assert {"episodes.csv", "policy.onnx", "policy.pt", "config.yaml", "checkpoint.pt"} <= names
+
+
+@pytest.mark.parametrize("algo", ["td3", "sac"])
+def test_a_longer_budget_resumes_the_checkpoint_into_the_same_run(tmp_path, algo):
+    first = train.run(smoke_cfg(tmp_path, f"algo={algo}", "train.episodes=8"))
+    resumed = train.run(smoke_cfg(tmp_path, f"algo={algo}", "train.episodes=16", "resume=true"))
+    assert resumed["run_id"] == first["run_id"] and resumed["episodes"] == 16
+    assert len(read_returns(run_dir(tmp_path, algo))) == 16
+    client, found = runs(tmp_path)
+    assert len(found) == 1 and found[0].info.status == "FINISHED"
+    steps = [m.step for m in client.get_metric_history(found[0].info.run_id, "train/episode_return")]
+    assert sorted(steps) == list(range(16))
 
 
 def test_same_seed_same_returns(tmp_path):
@@ -148,7 +160,7 @@ def test_bad_input_fails_before_any_run_or_file(tmp_path, override, message):
     assert not (tmp_path / "mlflow.db").exists()
 
 
-@pytest.mark.parametrize("override, key", [("algo=sac", "algo"), ("shaping.eta=2", "eta")])
+@pytest.mark.parametrize("override, key", [("algo=nope", "algo"), ("shaping.eta=2", "eta")])
 def test_bad_input_on_the_command_line_exits_non_zero(tmp_path, override, key):
     proc = train_cli(tmp_path, override)
     assert proc.returncode != 0 and key in proc.stderr
