@@ -9,7 +9,6 @@ python_model flavor would be cloudpickled code). Its signature is obs [-1, num_o
 
 from __future__ import annotations
 
-import logging
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -69,7 +68,7 @@ def log_policy_model(uri: str, run_id: str, onnx_path: Path, example: np.ndarray
 
     example = np.asarray(example, dtype=np.float32)
     # onnxruntime's CUDA provider is absent from its CPU wheel: name the CPU one so loading does not warn
-    with on_store(uri), _quiet():
+    with on_store(uri):
         info = mlflow.onnx.log_model(
             onnx.load(str(onnx_path)), name=ARTIFACT, run_id=run_id, signature=signature(example.shape[1], num_actions),
             input_example=example, save_as_external_data=False, onnx_execution_providers=["CPUExecutionProvider"],
@@ -79,18 +78,6 @@ def log_policy_model(uri: str, run_id: str, onnx_path: Path, example: np.ndarray
         # seeds of one variant register in parallel on one SQLite file: retry a "database is locked"
         version = retry(lambda: mlflow.register_model(info.model_uri, name, tags=tags))
     return str(version.version)
-
-
-@contextmanager
-def _quiet() -> Iterator[None]:
-    # MLflow logs "Successfully registered model ..." and "Created version ..." at INFO on every run
-    log = logging.getLogger("mlflow")
-    level = log.level
-    log.setLevel(logging.WARNING)
-    try:
-        yield
-    finally:
-        log.setLevel(level)
 
 
 class PyfuncPolicy:
@@ -118,7 +105,7 @@ def load_policy_model(uri: str, model_uri: str, num_obs: int, key: str = "evalua
     if not isinstance(model_uri, str) or not model_uri:
         raise ConfigError(f"{key} = {model_uri!r} is invalid: {hint}.")
     try:
-        with on_store(uri), _quiet():
+        with on_store(uri):
             model = mlflow.pyfunc.load_model(model_uri)
     except Exception as err:  # MlflowException (unknown name, version, run), OSError, onnxruntime errors
         first = mask_uri(" ".join(str(err).split()))[:240].rstrip(".")

@@ -237,6 +237,11 @@ class DDPG:
     critic: Critic
     """The action value Q(s, a)."""
 
+    actor_class: type[nn.Module] = Actor
+    critic_class: type[nn.Module] = Critic
+    """The networks ``construct_algorithm`` builds unless the cfg's actor/critic ``class_name`` says otherwise
+    (subclasses name their own: TD3 a twin critic, SAC a squashed Gaussian actor)."""
+
     def __init__(
         self,
         actor: Actor,
@@ -490,7 +495,8 @@ class DDPG:
 
     @staticmethod
     def construct_algorithm(obs: TensorDict, env, cfg: dict, device: str) -> DDPG:
-        """Build DDPG, its networks and replay buffer from a train cfg (see ``build_ddpg_train_cfg``)."""
+        """Build the algorithm ``algorithm.class_name`` names (DDPG or a subclass), its networks (``actor_class``,
+        ``critic_class`` by default) and replay buffer from a train cfg (see ``build_ddpg_train_cfg``)."""
         alg_class, alg_cfg = resolve_class(cfg["algorithm"])
         cfg["obs_groups"] = resolve_obs_groups(obs, cfg["obs_groups"], ["actor", "critic"])
         groups = cfg["obs_groups"]["actor"]
@@ -501,8 +507,8 @@ class DDPG:
             )
         num_obs = sum(obs[group].shape[-1] for group in groups)
         actor_cfg, critic_cfg = dict(cfg.get("actor", {})), dict(cfg.get("critic", {}))
-        actor_class = resolve_callable(actor_cfg.pop("class_name", Actor))
-        critic_class = resolve_callable(critic_cfg.pop("class_name", Critic))
+        actor_class = resolve_callable(actor_cfg.pop("class_name", alg_class.actor_class))
+        critic_class = resolve_callable(critic_cfg.pop("class_name", alg_class.critic_class))
         actor = actor_class(num_obs, env.num_actions, **actor_cfg)
         critic = critic_class(num_obs, env.num_actions, **critic_cfg)
         shaping = Shaping(alg_cfg.get("shaping"), alg_cfg.get("gamma", 0.99))

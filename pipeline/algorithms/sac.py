@@ -36,7 +36,6 @@ from pipeline.algorithms.ddpg import DDPG, ReplayBuffer
 from pipeline.algorithms.td3 import (
     TwinCritic,
     clipped_double_q,
-    construct_off_policy,
     lookahead_obs,
     td_target,
     twin_critic_step,
@@ -190,6 +189,9 @@ class SAC(DDPG):
 
     actor: SquashedGaussianActor
     """The policy pi(a|s); its forward is the deterministic action."""
+
+    actor_class = SquashedGaussianActor
+    critic_class = TwinCritic
 
     critic: TwinCritic
     """The twin soft action values (Q1, Q2)."""
@@ -371,11 +373,6 @@ class SAC(DDPG):
             self.critic_optimizer.load_state_dict(loaded_dict["critic_optimizer_state_dict"])
             self.temperature_optimizer.load_state_dict(loaded_dict["temperature_optimizer_state_dict"])
         return bool(load_cfg.get("iteration", False))
-
-    @staticmethod
-    def construct_algorithm(obs: TensorDict, env, cfg: dict, device: str) -> SAC:
-        """Build SAC (SquashedGaussianActor, TwinCritic, replay buffer) from a train cfg."""
-        return construct_off_policy(obs, env, cfg, device, SquashedGaussianActor, TwinCritic)
 
 
 def build_sac_train_cfg(algo_cfg: dict, shaping_cfg: dict | None) -> dict:

@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import torch
 import torch.nn as nn
-from tensordict import TensorDict
 
 from pipeline.algorithms import build_train_cfg
 from pipeline.algorithms.ddpg import DDPG, Actor, Critic, ReplayBuffer
@@ -152,24 +151,6 @@ def twin_critic_step(alg: DDPG, b: dict[str, torch.Tensor], values: torch.Tensor
     return loss
 
 
-def construct_off_policy(
-    obs: TensorDict, env, cfg: dict, device: str, actor_class: type, critic_class: type
-) -> DDPG:
-    """``DDPG.construct_algorithm`` with other default network classes (a cfg's ``class_name`` still wins).
-
-    Builds networks, the replay buffer (look-ahead when the shaping shapes values) and the algorithm
-    named by ``cfg["algorithm"]["class_name"]``, and writes the resolved ``obs_groups`` back into ``cfg``.
-    """
-    local = {
-        **cfg,
-        "actor": {"class_name": actor_class, **dict(cfg.get("actor") or {})},
-        "critic": {"class_name": critic_class, **dict(cfg.get("critic") or {})},
-    }
-    alg = DDPG.construct_algorithm(obs, env, local, device)
-    cfg["obs_groups"] = local["obs_groups"]
-    return alg
-
-
 class TD3(DDPG):
     """Twin Delayed DDPG: clipped double-Q targets, target policy smoothing, delayed actor and targets.
 
@@ -183,6 +164,8 @@ class TD3(DDPG):
 
     critic: TwinCritic
     """The twin action values (Q1, Q2)."""
+
+    critic_class = TwinCritic
 
     def __init__(
         self,
@@ -281,11 +264,6 @@ class TD3(DDPG):
     # modules() and optimizers() are DDPG's: [actor, critic] and their two optimizers; the twin critic
     # (both Q networks) is ``self.critic``.
 
-    @staticmethod
-    def construct_algorithm(obs: TensorDict, env, cfg: dict, device: str) -> TD3:
-        """Build TD3 (Actor, TwinCritic, replay buffer) from a train cfg (see ``build_td3_train_cfg``)."""
-        return construct_off_policy(obs, env, cfg, device, Actor, TwinCritic)
-
 
 def build_td3_train_cfg(algo_cfg: dict, shaping_cfg: dict | None) -> dict:
     """OffPolicyRunner train cfg from ``conf/algo/td3.yaml`` and ``conf/shaping/*.yaml`` (build_train_cfg)."""
@@ -298,7 +276,6 @@ __all__ = [
     "build_td3_train_cfg",
     "clipped_double_q",
     "clipped_double_q_target",
-    "construct_off_policy",
     "smoothed_target_actions",
     "td_target",
     "twin_critic_loss",
