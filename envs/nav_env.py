@@ -73,8 +73,6 @@ class NavVecEnv(VecEnv):
         self.ep_return = torch.zeros(n, **kw)
         self.ep_goals = torch.zeros(n, **kw)
         self.obs = torch.zeros(n, self.num_obs, **kw)
-        # returned as extras["episode"] on steps where no episode ends (read-only)
-        self._no_episode = {k: torch.zeros(n, **kw) for k in ("return", "length", "goals", "collision")}
         self._initialised = False
 
     # ---- engine hooks -------------------------------------------------------------------------
@@ -146,28 +144,31 @@ class NavVecEnv(VecEnv):
         dones = terminated | time_outs
         self.d_prev = d
         self.obs = self._observe(self.pose, self.goal, self.ranges, d, heading)
-        terminal_obs, terminal_pose, episode = self.obs, self.pose, self._no_episode
+        terminal_obs, terminal_pose, episode = self.obs, self.pose, None
         respawn = reached & ~dones
         if bool((dones | respawn).any()):
             terminal_obs, terminal_pose = self.obs.clone(), self.pose.clone()
-            # the totals of the episodes that end here (0 for envs that go on)
+            ended = dones.nonzero().squeeze(1)
+            # the one count of episode totals: the episodes that end here, in the order of dones.nonzero()
             episode = {
-                "return": torch.where(dones, self.ep_return, 0.0),
-                "length": torch.where(dones, self.episode_length_buf.float(), 0.0),
-                "goals": torch.where(dones, self.ep_goals, 0.0),
-                "collision": (dones & collision).float(),
+                "return": self.ep_return[ended].clone(),
+                "length": self.episode_length_buf[ended].float(),
+                "goals": self.ep_goals[ended].clone(),
+                "collision": collision[ended].float(),
             }
             self._respawn_goals(respawn.nonzero().squeeze(1))
-            self._reset_envs(dones.nonzero().squeeze(1))
+            self._reset_envs(ended)
         extras = {
             "time_outs": time_outs,
             "goal_reached": reached,
             "collision": collision,
             "terminal_obs": terminal_obs,
             "terminal_pose": terminal_pose,
-            "episode": episode,
-            "log": {f"/reward/{k}": v.mean() for k, v in parts.items()},
+            # each reward term's mean over the envs this step (rsl_rl's Logger averages them per iteration)
+            "log": {f"reward/{k}": v.mean() for k, v in parts.items()},
         }
+        if episode is not None and len(episode["return"]):
+            extras["episode"] = episode  # only on steps where episodes end: nothing zero-filled to average in
         obs = TensorDict({"policy": self.obs}, batch_size=[self.num_envs], device=self.device)
         return obs, rewards, dones, extras
 

@@ -70,9 +70,10 @@ class EpisodeRecorder(VecEnv):
         if bool(dones.any()):
             ep = extras["episode"]
             wall = self.log.wall_time + time.perf_counter() - self._t0
-            for i in dones.nonzero().squeeze(1).tolist():
+            # the env's totals of the episodes that ended, in the order of dones.nonzero()
+            for j in range(len(ep["return"])):
                 self.log.rows.append((
-                    self.log.episodes, self.log.env_steps, float(ep["return"][i]), int(ep["length"][i]),
-                    int(ep["goals"][i]), int(ep["collision"][i]), round(wall, 3),
+                    self.log.episodes, self.log.env_steps, float(ep["return"][j]), int(ep["length"][j]),
+                    int(ep["goals"][j]), int(ep["collision"][j]), round(wall, 3),
                 ))
         return obs, rewards, dones, extras

@@ -1,7 +1,8 @@
 """MLflow tracking: one run per training, metrics in batches, safe with several processes on one SQLite file.
 
-`MlflowLogWriter` is rsl_rl's LogWriter for the same store, so an OnPolicyRunner can log into a run by
-`cfg["logger"] = {"class_name": "pipeline.tracking:MlflowLogWriter", "tracking_uri": ..., "run_id": ...}`.
+`MlflowLogWriter` is rsl_rl's LogWriter for the same store: both runners' StageLogger writes a train run's
+iteration metrics (losses, throughput, reward terms) through it, named by
+`{"class_name": "pipeline.tracking:MlflowLogWriter", "tracking_uri": ..., "run_id": ...}` (rsl_rl's cfg["logger"]).
 """
 
 from __future__ import annotations
@@ -210,6 +211,13 @@ def retry(call: Callable[[], T], attempts: int = 8) -> T:
     raise AssertionError("unreachable")
 
 
+def log_metrics(client: MlflowClient, run_id: str, metrics: list[Metric]) -> list[Metric]:
+    """Write `metrics` to the run in batches of MLflow's limit; returns the empty buffer to keep."""
+    for i in range(0, len(metrics), BATCH):
+        retry(lambda i=i: client.log_batch(run_id, metrics=metrics[i : i + BATCH]))
+    return []
+
+
 class Tracker:
     """One MLflow run, created or resumed; metrics are buffered and written in batches by `flush()`."""
 
@@ -288,9 +296,7 @@ class Tracker:
 
     def flush(self) -> None:
         """Write the buffered metrics (called right after each checkpoint, so the store matches it)."""
-        pending, self._pending = self._pending, []
-        for i in range(0, len(pending), BATCH):
-            retry(lambda i=i: self.client.log_batch(self.run_id, metrics=pending[i : i + BATCH]))
+        self._pending = log_metrics(self.client, self.run_id, self._pending)
 
     def tag(self, tags: dict[str, str]) -> None:
         retry(lambda: self.client.log_batch(self.run_id, tags=[RunTag(k, v) for k, v in tags.items()]))
@@ -306,13 +312,27 @@ class Tracker:
 
 
 class MlflowLogWriter(LogWriter):
-    """rsl_rl LogWriter into an existing MLflow run (`tracking_uri`, `run_id` come from cfg["logger"])."""
+    """rsl_rl LogWriter into an existing MLflow run (`tracking_uri`, `run_id` come from cfg["logger"]).
+
+    Scalars are buffered and written in batches: at `flush()` (the train stage's checkpoints), at `stop()`, and
+    whenever a batch is full. One SQLite write per scalar would cost more than a PPO iteration's logging is worth.
+    """
 
     def __init__(self, log_dir: str | None = None, tracking_uri: str = "sqlite:///mlflow.db", run_id: str = ""):
         self.client, self.run_id = MlflowClient(tracking_uri=tracking_uri), run_id
+        self._pending: list[Metric] = []
 
     def add_scalar(self, tag: str, scalar_value: float, global_step: int) -> None:
-        retry(lambda: self.client.log_metric(self.run_id, metric_name(tag), float(scalar_value), step=int(global_step)))
+        self._pending.append(Metric(metric_name(tag), float(scalar_value), int(time.time() * 1000), int(global_step)))
+        if len(self._pending) >= BATCH:
+            self.flush()
+
+    def flush(self) -> None:
+        """Write the buffered scalars."""
+        self._pending = log_metrics(self.client, self.run_id, self._pending)
+
+    def stop(self) -> None:
+        self.flush()
 
     def save_file(self, path: str) -> None:
         retry(lambda: self.client.log_artifact(self.run_id, path))

@@ -323,6 +323,12 @@ class Session:
         _write_marker(out, tracker.run_id, cfg.tracking.uri)
         self._sync(tracker)
 
+    def _log_iterations(self, tracker: Tracker) -> None:
+        """The runner's per-iteration metrics (losses, throughput, reward terms) go through rsl_rl's LogWriter seam
+        into the same MLflow run; the episode metrics are the recorder's (one count of each episode)."""
+        self.trainer.logger.log_into({"class_name": "pipeline.tracking:MlflowLogWriter",
+                                      "tracking_uri": self.cfg.tracking.uri, "run_id": tracker.run_id})
+
     def _sync(self, tracker: Tracker) -> None:
         """Send the episodes the checkpoint holds and the MLflow run lacks (a kill after the checkpoint)."""
         rows = self.log.rows
@@ -344,6 +350,7 @@ class Session:
             tracker.metrics(episode_metrics(log.rows, i), step=log.rows[i][0])
         self.logged = len(log.rows)
         tracker.flush()
+        self.trainer.logger.flush()
 
     def train(self, on_checkpoint: Callback | None = None) -> dict[str, Any]:
         """Create the run dir and the MLflow run (or continue them), train to the budget, write the outputs."""
@@ -357,6 +364,7 @@ class Session:
             shutil.rmtree(out)
         out.mkdir(parents=True, exist_ok=True)
         self._open_run(tracker)
+        self._log_iterations(tracker)
 
         budget_key = "episodes" if cfg.train.episodes is not None else "env_steps"
         budget = int(cfg.train[budget_key])
@@ -374,15 +382,14 @@ class Session:
                 before = done_so_far()
                 try:
                     trainer.advance()
+                    losses = trainer.losses
                 except envs.NaNActionError:
-                    trainer.losses = {"nan": math.nan}  # diverged between two checks: its actions are NaN
-                if not _finite(trainer, trainer.losses):
+                    losses = {"nan": math.nan}  # diverged between two checks: its actions are NaN
+                if not _finite(trainer, losses):
                     raise NaNError(
                         f"training stopped at episode {log.episodes}: a loss or parameter became NaN; the last "
                         f"good checkpoint is {self.ckpt_path} and the MLflow run {tracker.run_id} is marked FAILED."
                     )
-                if trainer.losses:
-                    tracker.metrics({f"losses/{k}": v for k, v in trainer.losses.items()}, step=log.episodes)
                 bar.update(min(done_so_far(), budget) - min(before, budget))
                 recent = [r[2] for r in log.rows[-20:]]
                 rate = (log.env_steps - steps_at_start) / max(time.perf_counter() - t0, 1e-9)
@@ -403,14 +410,17 @@ class Session:
             tracker.metrics(final, step=log.episodes)
             version = self._log_model(tracker)
         except NaNError:
+            trainer.logger.close()
             tracker.finish("FAILED")
             raise
         except BaseException as err:
             # the tracker always closes: Ctrl-C or a caller's stop (a pruned trial) marks the run KILLED,
             # any other error FAILED
             stopped = isinstance(err, KeyboardInterrupt) or type(err).__name__ == "TrialPruned"
+            trainer.logger.close()
             tracker.finish("KILLED" if stopped else "FAILED")
             raise
+        trainer.logger.close()
         tracker.finish("FINISHED")
         return {"run_dir": str(out), "run_id": tracker.run_id, "episodes": log.episodes,
                 "env_steps": log.env_steps, "final_return_mean100": final["train/final_return_mean100"],

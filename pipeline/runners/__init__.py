@@ -14,11 +14,16 @@ import torch
 from omegaconf import DictConfig
 
 from pipeline.runners.off_policy_runner import OffPolicyAlgorithm, OffPolicyRunner
+from pipeline.runners.stage_logger import StageLogger
 
 
 class StageRunner(Protocol):
-    losses: dict[str, float]
-    """The last update's losses (empty before the first)."""
+    logger: StageLogger
+    """The one logging path (rsl_rl's Logger seam); `logger.log_into(...)` names its writer."""
+
+    @property
+    def losses(self) -> dict[str, float]:
+        """The last update's losses (empty before the first)."""
 
     @classmethod
     def for_stage(cls, env, cfg: DictConfig, device: str) -> StageRunner:
@@ -44,4 +49,4 @@ class StageRunner(Protocol):
         """A deterministic CPU copy of the current policy (obs [N, num_obs] -> actions [N, num_actions])."""
 
 
-__all__ = ["OffPolicyAlgorithm", "OffPolicyRunner", "StageRunner"]
+__all__ = ["OffPolicyAlgorithm", "OffPolicyRunner", "StageLogger", "StageRunner"]

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import copy
 import os
+import time
 from collections.abc import Callable
 from typing import Any, Protocol
 
@@ -35,6 +36,7 @@ from rsl_rl.utils import check_nan, resolve_callable
 from tensordict import TensorDict
 
 from pipeline.algorithms import build_train_cfg
+from pipeline.runners.stage_logger import StageLogger
 
 
 class OffPolicyAlgorithm(Protocol):
@@ -93,14 +95,13 @@ class OffPolicyRunner:
         steps at a time by the train stage."""
         runner = cls(env, build_train_cfg(cfg.algo, cfg.shaping), log_dir=None, device=device)
         runner.chunk = int(cfg.train.off_policy_chunk_steps) * env.num_envs
-        runner.losses = {}
-
-        def keep_losses(record: dict) -> None:
-            if record.get("losses"):
-                runner.losses = {k: float(v) for k, v in record["losses"].items()}
-
-        runner.add_episode_callback(keep_losses)
+        runner.logger = StageLogger(runner.cfg, env.num_envs, device, log_dir=str(cfg.train.run_dir))
         return runner
+
+    @property
+    def losses(self) -> dict[str, float]:
+        """The last learn() call's mean losses per update (empty before updates start)."""
+        return self.logger.losses
 
     @staticmethod
     def train_cfg(algo_cfg: Any, shaping_cfg: Any, num_envs: int) -> dict[str, Any]:
@@ -117,7 +118,7 @@ class OffPolicyRunner:
     def optimizers(self) -> list[torch.optim.Optimizer]:
         return self.alg.optimizers()
 
-    _COUNTERS = ("env_steps", "num_episodes", "num_updates")
+    _COUNTERS = ("env_steps", "num_episodes", "num_updates", "iteration")
 
     def state(self) -> dict[str, Any]:
         return {"alg": self.alg.save(), **{k: getattr(self, k) for k in self._COUNTERS}}
@@ -125,7 +126,7 @@ class OffPolicyRunner:
     def restore(self, state: dict[str, Any]) -> None:
         self.alg.load(state["alg"], None, True)
         for k in self._COUNTERS:
-            setattr(self, k, state[k])
+            setattr(self, k, state.get(k, 0))  # "iteration" (the log step) is absent from older checkpoints
 
     def policy(self) -> torch.nn.Module:
         """A deterministic CPU copy of the current policy: obs tensor [N, num_obs] -> actions [N, num_actions]."""
@@ -151,22 +152,18 @@ class OffPolicyRunner:
         """Episodes finished so far."""
         self.num_updates = 0
         """Gradient updates so far."""
+        self.iteration = 0
+        """learn() calls so far: the step of the logger's metrics, as rsl_rl's iteration is."""
 
-        # Running episode totals per env and loss sums since the last episode record
         self.episode_callbacks: list[EpisodeCallback] = []
-        n = self.env.num_envs
-        self._ep_return = torch.zeros(n, device=device)
-        self._ep_length = torch.zeros(n, device=device)
-        self._ep_goals = torch.zeros(n, device=device)
-        self._loss_sums: dict[str, torch.Tensor] = {}
-        self._loss_count = 0
+        # the same logging path as rsl_rl's OnPolicyRunner; it writes once a writer is named (log_into)
+        self.logger = StageLogger(self.cfg, self.env.num_envs, device, log_dir=log_dir)
 
     def add_episode_callback(self, callback: EpisodeCallback) -> None:
         """Register ``callback(record)``, called per finished episode.
 
-        The record holds ``episode`` (0-based index), ``env_steps`` (total at the episode's end),
-        ``return``, ``length``, ``goals``, ``collision`` and ``losses`` (mean per update since the
-        previous record, ``{}`` before updates start).
+        The record holds ``episode`` (0-based index), ``env_steps`` (total at the episode's end) and the env's
+        totals of the episode (``extras["episode"]``): ``return``, ``length``, ``goals``, ``collision``.
         """
         self.episode_callbacks.append(callback)
 
@@ -185,6 +182,8 @@ class OffPolicyRunner:
 
         obs = self.env.get_observations().to(self.device)
         self.alg.train_mode()
+        loss_sums: dict[str, torch.Tensor] = {}
+        num_losses, steps_before, learn_time, start = 0, self.env_steps, 0.0, time.perf_counter()
         while True:
             # Act: uniform random during warm-up, then the policy with exploration noise
             with torch.no_grad():
@@ -195,53 +194,54 @@ class OffPolicyRunner:
                     check_nan(obs, rewards, dones)
                 obs, rewards, dones = obs.to(self.device), rewards.to(self.device), dones.to(self.device)
                 self.alg.process_env_step(obs, rewards, dones, extras)
+                self.logger.process_env_step(rewards, dones, extras)
             self.env_steps += self.env.num_envs
 
             # Learn: updates_per_step updates once warm-up is over and the buffer holds a batch
             if self.env_steps >= self.num_warmup_steps and self.alg.can_update:
+                t_update = time.perf_counter()
                 for _ in range(self.updates_per_step):
                     for key, value in self.alg.update().items():
-                        self._loss_sums[key] = self._loss_sums.get(key, 0.0) + value
-                    self._loss_count += 1
+                        loss_sums[key] = loss_sums[key] + value if key in loss_sums else value
+                    num_losses += 1
                     self.num_updates += 1
+                learn_time += time.perf_counter() - t_update
 
-            keep_going = self._record_episodes(rewards, dones, extras, stop_episodes)
+            keep_going = self._record_episodes(dones, extras, stop_episodes)
             if not keep_going:
                 break
             if stop_steps is not None and self.env_steps >= stop_steps:
                 break
             if stop_episodes is not None and self.num_episodes >= stop_episodes:
                 break
+        # one log per learn() call, as rsl_rl's runner logs one per iteration (losses: mean per update)
+        elapsed = time.perf_counter() - start
+        self.logger.log(it=self.iteration, loss_dict={k: v / num_losses for k, v in loss_sums.items()},
+                        learning_rate=self.alg.learning_rate, collect_time=elapsed - learn_time,
+                        learn_time=learn_time, steps=self.env_steps - steps_before)
+        self.iteration += 1
         if self.log_dir is not None:
             self.save(os.path.join(self.log_dir, f"model_{self.num_episodes}.pt"))
 
-    def _record_episodes(
-        self, rewards: torch.Tensor, dones: torch.Tensor, extras: dict, stop_episodes: int | None
-    ) -> bool:
-        """Update per-env episode totals, emit a record per finished episode; False if a callback stops."""
-        goal_reached = extras.get("goal_reached", torch.zeros_like(dones, dtype=torch.bool)).to(self.device)
-        time_outs = extras.get("time_outs", torch.zeros_like(dones, dtype=torch.bool)).to(self.device).bool()
-        collision = extras.get("collision", dones.bool() & ~time_outs).to(self.device)
-        self._ep_return += rewards
-        self._ep_length += 1
-        self._ep_goals += goal_reached.float()
-        finished = dones.nonzero(as_tuple=True)[0].tolist()
-        if not finished:
+    def _record_episodes(self, dones: torch.Tensor, extras: dict, stop_episodes: int | None) -> bool:
+        """Emit a record per finished episode from the env's totals (extras["episode"]); False if a callback stops.
+
+        The env counts episode totals once; the runner only numbers the episodes and hands them on.
+        """
+        if not bool(dones.any()):
             return True
-        losses = {k: (v / self._loss_count).item() for k, v in self._loss_sums.items()}
-        self._loss_sums, self._loss_count = {}, 0
+        ep = {k: v.tolist() for k, v in extras["episode"].items()}  # in the order of dones.nonzero()
         keep_going = True
-        for i in finished:
+        for j in range(len(ep["return"])):
             if stop_episodes is not None and self.num_episodes >= stop_episodes:
                 break
             record = {
                 "episode": self.num_episodes,
                 "env_steps": self.env_steps,
-                "return": self._ep_return[i].item(),
-                "length": int(self._ep_length[i].item()),
-                "goals": int(self._ep_goals[i].item()),
-                "collision": bool(collision[i].item()),
-                "losses": losses,
+                "return": ep["return"][j],
+                "length": int(ep["length"][j]),
+                "goals": int(ep["goals"][j]),
+                "collision": bool(ep["collision"][j]),
             }
             self.num_episodes += 1
             for callback in self.episode_callbacks:
@@ -252,9 +252,6 @@ class OffPolicyRunner:
                 and self.num_episodes % self.save_interval == 0
             ):
                 self.save(os.path.join(self.log_dir, f"model_{self.num_episodes}.pt"))
-        self._ep_return[finished] = 0.0
-        self._ep_length[finished] = 0.0
-        self._ep_goals[finished] = 0.0
         return keep_going
 
     def save(self, path: str, infos: dict | None = None) -> None:
@@ -267,6 +264,7 @@ class OffPolicyRunner:
         saved_dict["env_steps"] = self.env_steps
         saved_dict["num_episodes"] = self.num_episodes
         saved_dict["num_updates"] = self.num_updates
+        saved_dict["iteration"] = self.iteration
         saved_dict["rng_state"] = {
             "torch": torch.get_rng_state(),
             "cuda": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else [],
@@ -295,6 +293,7 @@ class OffPolicyRunner:
             self.env_steps = loaded_dict["env_steps"]
             self.num_episodes = loaded_dict["num_episodes"]
             self.num_updates = loaded_dict["num_updates"]
+            self.iteration = loaded_dict.get("iteration", 0)
             torch.set_rng_state(loaded_dict["rng_state"]["torch"])
             if loaded_dict["rng_state"]["cuda"] and torch.cuda.is_available():
                 torch.cuda.set_rng_state_all(loaded_dict["rng_state"]["cuda"])

@@ -14,6 +14,7 @@ from rsl_rl.runners import OnPolicyRunner as RslOnPolicyRunner
 
 from envs.config import to_dict
 from pipeline.algorithms import build_train_cfg
+from pipeline.runners.stage_logger import StageLogger
 
 
 class OnPolicyRunner(RslOnPolicyRunner):
@@ -21,18 +22,19 @@ class OnPolicyRunner(RslOnPolicyRunner):
 
     @classmethod
     def for_stage(cls, env, cfg: DictConfig, device: str) -> OnPolicyRunner:
-        """The runner for the composed config `cfg` (algo + shaping), without a log dir."""
+        """The runner for the composed config `cfg` (algo + shaping), logging through a StageLogger.
+
+        rsl_rl's runner makes its Logger in __init__; the stage's replaces it before the first ``learn()``:
+        rsl_rl's loop calls it as it would its own, and it writes through the writer `log_into` names.
+        """
         runner = cls(env, cls.train_cfg(cfg.algo, cfg.shaping, int(cfg.train.num_envs)), log_dir=None, device=device)
-        runner.losses = {}
-        update = runner.alg.update
-
-        # keep the loss dict of each update for logging (rsl_rl hands it only to its own logger)
-        def update_and_keep() -> dict[str, float]:
-            runner.losses = update()
-            return runner.losses
-
-        runner.alg.update = update_and_keep
+        runner.logger = StageLogger(runner.cfg, env.num_envs, device, log_dir=str(cfg.train.run_dir))
         return runner
+
+    @property
+    def losses(self) -> dict[str, float]:
+        """The last update's losses (empty before the first)."""
+        return self.logger.losses
 
     @staticmethod
     def train_cfg(algo_cfg: Any, shaping_cfg: Any, num_envs: int) -> dict[str, Any]:

@@ -31,6 +31,20 @@ def test_collision_ends_episode_and_resets(env_cfg, backend):
     assert float(obs["policy"][0, 0]) == pytest.approx(1.85, abs=2e-3)
 
 
+def test_episode_totals_only_for_the_episodes_that_end(env_cfg):
+    env = make_env(env_cfg, 2)
+    # env 0 collides this step (as above); env 1 stands free at the origin
+    env.reset_to(torch.tensor([[0.6 - 0.15 - 0.16, 0.6, 0.0], [0.0, 0.0, 0.0]]), torch.tensor([[-1.0, -1.0]] * 2))
+    _, rew, done, extras = env.step(FORWARD.repeat(2, 1))
+    assert done.tolist() == [True, False]
+    ep = extras["episode"]
+    assert {k: len(v) for k, v in ep.items()} == {"return": 1, "length": 1, "goals": 1, "collision": 1}
+    assert float(ep["return"][0]) == pytest.approx(float(rew[0])) and float(ep["collision"][0]) == 1.0
+    _, _, done, extras = env.step(STOP.repeat(2, 1))
+    assert not bool(done.any()) and "episode" not in extras  # nothing zero-filled on steps where none ends
+    assert set(extras["log"]) == {"reward/progress", "reward/goal", "reward/collision"}
+
+
 def test_goal_reached_respawns_and_episode_goes_on(env_cfg):
     env = make_env(env_cfg, 1)
     env.reset_to(torch.tensor([[0.0, 0.0, 0.0]]), torch.tensor([[0.22, 0.0]]))

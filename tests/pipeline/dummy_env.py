@@ -76,12 +76,13 @@ class DummyVecEnv(VecEnv):
         terminal_obs = self._obs()
         self._goals += goal.float()
         self._return += rewards
-        done_f = dones.float()
+        ended = dones.nonzero().squeeze(1)
+        # as envs.NavVecEnv: the totals of the episodes that end here only, in the order of dones.nonzero()
         episode = {
-            "return": self._return * done_f,
-            "length": t.float() * done_f,
-            "goals": self._goals * done_f,
-            "collision": collision.float(),
+            "return": self._return[ended].clone(),
+            "length": t[ended].float(),
+            "goals": self._goals[ended].clone(),
+            "collision": collision[ended].float(),
         }
         # Auto-reset finished envs
         self.episode_length_buf[dones] = 0
@@ -89,10 +90,11 @@ class DummyVecEnv(VecEnv):
         self._return[dones] = 0.0
         extras = {
             "time_outs": time_outs,
-            "log": {"/dummy/mean_step": t.float().mean()},
+            "log": {"dummy/mean_step": t.float().mean()},
             "goal_reached": goal,
             "collision": collision,
-            "episode": episode,
             "terminal_obs": terminal_obs,
         }
+        if len(ended):
+            extras["episode"] = episode
         return self.get_observations(), rewards, dones, extras

@@ -152,8 +152,8 @@ def test_episode_records_budget_and_stop() -> None:
     first = {r["length"]: r for r in records}
     assert first[3]["collision"] and not first[6]["collision"]
     assert {r["goals"] for r in records if r["length"] == 6} == {0, 1}
-    assert set(records[-1]) == {"episode", "env_steps", "return", "length", "goals", "collision", "losses"}
-    assert set(records[-1]["losses"]) == {"critic", "actor"} and runner.num_updates > 0
+    assert set(records[-1]) == {"episode", "env_steps", "return", "length", "goals", "collision"}
+    assert set(runner.losses) == {"critic", "actor"} and runner.num_updates > 0
     # A callback returning False stops learning after that step
     runner.add_episode_callback(lambda record: False)
     runner.learn(num_env_steps=10_000)
@@ -192,15 +192,15 @@ def test_save_load_round_trip(tmp_path: pathlib.Path) -> None:
 
 
 def test_same_seed_same_numbers() -> None:
-    def run() -> tuple[list[dict], list[torch.Tensor]]:
+    def run() -> tuple[list[dict], dict[str, float], list[torch.Tensor]]:
         runner = make_runner({"name": "lyapunov", "eta": ETA})
         records = []
         runner.add_episode_callback(records.append)
         runner.learn(num_episodes=8)
-        return records, [p.detach().clone() for p in runner.alg.critic.parameters()]
+        return records, runner.losses, [p.detach().clone() for p in runner.alg.critic.parameters()]
 
-    (records, params), (records_again, params_again) = run(), run()
-    assert records == records_again and records[-1]["losses"]
+    (records, losses, params), (records_again, losses_again, params_again) = run(), run()
+    assert records == records_again and losses and losses == losses_again
     for a, b in zip(params, params_again, strict=True):
         assert torch.equal(a, b)
 

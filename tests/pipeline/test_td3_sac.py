@@ -459,11 +459,13 @@ def test_training_save_load_and_export(algo: str, shaping: str, tmp_path: pathli
     assert ("next_next_obs" in runner.alg.buffer.data) == (shaping == "lyapunov_value")
     records = []
     runner.add_episode_callback(records.append)
-    runner.learn(num_env_steps=600)
-    assert runner.env_steps == 600 and runner.num_updates == (600 - 64) // NUM_ENVS + 1
-    with_losses = [r["losses"] for r in records if r["losses"]]
+    with_losses = []
+    for _ in range(6):  # as the train stage advances: one logged iteration per learn() call
+        runner.learn(num_env_steps=100)
+        with_losses += [runner.losses] if runner.losses else []
+    assert runner.env_steps == 600 and runner.num_updates == (600 - 64) // NUM_ENVS + 1 and records
     keys = {"critic", "actor"} | ({"temperature", "alpha"} if algo == "sac" else set())
-    assert with_losses and all(set(losses) == keys for losses in with_losses)
+    assert len(with_losses) == 6 and all(set(losses) == keys for losses in with_losses)
     assert all(math.isfinite(v) for losses in with_losses for v in losses.values())
     assert all(bool(torch.isfinite(p).all()) for m in runner.alg.modules() for p in m.parameters())
 
@@ -513,13 +515,13 @@ def test_training_save_load_and_export(algo: str, shaping: str, tmp_path: pathli
 
 @pytest.mark.parametrize("algo", ["td3", "sac"])
 def test_same_seed_same_losses(algo: str) -> None:
-    def run() -> tuple[list[dict], list[torch.Tensor]]:
+    def run() -> tuple[list[dict], dict[str, float], list[torch.Tensor]]:
         runner = real_runner(algo, SHAPINGS["lyapunov_value"])
         records = []
         runner.add_episode_callback(records.append)
         runner.learn(num_env_steps=400)
-        return records, parameters(*runner.alg.modules())
+        return records, runner.losses, parameters(*runner.alg.modules())
 
-    (records, params), (records_again, params_again) = run(), run()
-    assert records == records_again and any(r["losses"] for r in records)
+    (records, losses, params), (records_again, losses_again, params_again) = run(), run()
+    assert records == records_again and losses and losses == losses_again
     assert same(params, params_again)

@@ -74,7 +74,13 @@ def test_train_writes_outputs_and_one_mlflow_run(tmp_path, algo):
     history = client.get_metric_history(run.info.run_id, "train/episode_return")
     assert sorted(m.step for m in history) == list(range(12))
     assert {"train/episode_length", "train/goals", "train/collision"} <= set(run.data.metrics)
-    assert any(k.startswith("losses/") for k in run.data.metrics)
+    # per-iteration metrics through rsl_rl's LogWriter seam: losses, throughput and every reward term
+    keys = set(run.data.metrics)
+    assert any(k.startswith("Loss/") and k != "Loss/learning_rate" for k in keys), keys
+    assert {"Loss/learning_rate", "Perf/total_fps", "reward/progress", "reward/goal", "reward/collision"} <= keys
+    collision_term = client.get_metric_history(run.info.run_id, "reward/collision")
+    assert collision_term and all(-150.0 <= m.value <= 0.0 for m in collision_term)
+    assert not any(k.startswith(("Episode/", "Train/mean_reward", "losses/")) for k in keys)  # counted once
     names = {a.path for a in client.list_artifacts(run.info.run_id)}
     assert {"episodes.csv", "policy.onnx", "policy.pt", "config.yaml", "checkpoint.pt"} <= names
 
