@@ -18,4 +18,5 @@ class BatchedNavEnv(NavVecEnv):
 
     def _cast(self, ids: torch.Tensor | None) -> torch.Tensor:
         pose = self.pose if ids is None else self.pose[ids]
-        return self.caster.cast(self.lidar_origins(pose), self.beam_world_angles(pose))
+        t = self.sim_time(ids) if self.caster.moving else None
+        return self.caster.cast(self.lidar_origins(pose), self.beam_world_angles(pose), t)

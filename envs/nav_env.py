@@ -16,6 +16,7 @@ from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
 from envs.config import require
+from envs.geometry import free
 from envs.rewards import Reward, StepData, wrap_angle
 from envs.world import World
 
@@ -70,6 +71,8 @@ class NavVecEnv(VecEnv):
         self.d0 = torch.zeros(n, **kw)  # distance when the current goal was spawned
         self.d_prev = torch.zeros(n, **kw)  # distance at the previous step
         self.episode_length_buf = torch.zeros(n, dtype=torch.long, device=self.device)
+        # control steps since each env's last reset: its simulated time (moving obstacles) is sim_steps * dt
+        self.sim_steps = torch.zeros(n, dtype=torch.long, device=self.device)
         self.ep_return = torch.zeros(n, **kw)
         self.ep_goals = torch.zeros(n, **kw)
         self.obs = torch.zeros(n, self.num_obs, **kw)
@@ -94,8 +97,14 @@ class NavVecEnv(VecEnv):
         poses = self._spawn_poses(self.num_envs) if self.random_spawn else self.spawn.repeat(self.num_envs, 1)
         return self.reset_to(poses, self.first_goal.repeat(self.num_envs, 1))
 
-    def reset_to(self, poses: torch.Tensor, goals: torch.Tensor) -> TensorDict:
-        """Put env i at pose poses[i] = (x, y, yaw) with goal goals[i]; returns the observations there."""
+    def sim_time(self, ids: torch.Tensor | None = None) -> torch.Tensor:
+        """Simulated seconds since each env's last reset (where its moving obstacles are). [N] or [len(ids)]"""
+        steps = self.sim_steps if ids is None else self.sim_steps[ids]
+        return steps.to(torch.float32) * self.dt
+
+    def reset_to(self, poses: torch.Tensor, goals: torch.Tensor, steps: torch.Tensor | None = None) -> TensorDict:
+        """Put env i at pose poses[i] = (x, y, yaw) with goal goals[i], at simulated step steps[i] (default 0:
+        the moving obstacles where a reset puts them); returns the observations there."""
         poses = torch.as_tensor(poses, dtype=torch.float32, device=self.device)
         goals = torch.as_tensor(goals, dtype=torch.float32, device=self.device)
         n = self.num_envs
@@ -104,6 +113,7 @@ class NavVecEnv(VecEnv):
         self.pose.copy_(poses)
         self.goal.copy_(goals)
         self.episode_length_buf.zero_()
+        self.sim_steps.copy_(torch.zeros(n, dtype=torch.long) if steps is None else torch.as_tensor(steps))
         self.ep_return.zero_()
         self.ep_goals.zero_()
         self._place(None)
@@ -127,6 +137,7 @@ class NavVecEnv(VecEnv):
         v = self.v_min + (a[:, 0] + 1.0) * (0.5 * (self.v_max - self.v_min))
         w = a[:, 1] * self.w_max
         self._integrate(v, w)
+        self.sim_steps += 1
         self._place(None)
         self.ranges = self._read_lidar(None)
 
@@ -242,6 +253,7 @@ class NavVecEnv(VecEnv):
         self.goal[ids] = self.sample_goals(self.goal[ids])
         self.pose[ids] = self._spawn_poses(len(ids)) if self.random_spawn else self.spawn
         self.episode_length_buf[ids] = 0
+        self.sim_steps[ids] = 0
         self.ep_return[ids] = 0.0
         self.ep_goals[ids] = 0.0
         self._place(ids)
@@ -251,15 +263,13 @@ class NavVecEnv(VecEnv):
         self.d_prev[ids] = d
         self.obs[ids] = self._observe(self.pose[ids], self.goal[ids], self.ranges[ids], d, heading)
 
-    def _free_positions(self, clearance: float) -> torch.Tensor:
-        """Grid points (5 cm) at least `clearance` from every cylinder surface and wall face. [K, 2]"""
+    def _free_positions(self, margin: float) -> torch.Tensor:
+        """Grid points (5 cm) at least `margin` from every wall face and obstacle surface at reset time. [K, 2]"""
         half = self.world.half
-        axis = torch.arange(-half + clearance, half - clearance + 1e-9, 0.05, device=self.device)
+        axis = torch.arange(-half + margin, half - margin + 1e-9, 0.05, device=self.device)
         pts = torch.cartesian_prod(axis, axis).float()
-        ok = torch.ones(len(pts), dtype=torch.bool, device=self.device)
-        for c in self.world.cylinders:
-            ok &= torch.hypot(pts[:, 0] - c.x, pts[:, 1] - c.y) >= c.r + clearance
-        require(bool(ok.any()), "env.robot.spawn_clearance", clearance, "leaves no free spawn position")
+        ok = free(self.world.shapes, half, pts.cpu(), margin).to(self.device)
+        require(bool(ok.any()), "env.robot.spawn_clearance", margin, "leaves no free spawn position")
         return pts[ok]
 
     def _spawn_poses(self, k: int) -> torch.Tensor:

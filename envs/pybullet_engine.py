@@ -16,6 +16,7 @@ import pybullet
 import torch
 from pybullet_utils.bullet_client import BulletClient
 
+from envs.geometry import positions_at
 from envs.nav_env import NavVecEnv
 from envs.urdf import write_urdfs
 from envs.world import World
@@ -44,6 +45,9 @@ class PybulletNavEnv(NavVecEnv):
             ]
             self.robots = [load(str(urdf["robot.urdf"]), [*o, 0], useFixedBase=True) for o in self.offsets]
             self.goals = [load(str(urdf["goal.urdf"]), [*o, 0], useFixedBase=True) for o in self.offsets]
+            # moving obstacles: a body per env and obstacle, moved to its pose at the env's time every step
+            self.movers = [[load(str(urdf[f"moving_{k}.urdf"]), [*o, 0], useFixedBase=True)
+                            for k in range(len(world.moving))] for o in self.offsets]
         for body in self.robots:
             self.client.setCollisionFilterGroupMask(body, -1, 0, 0)
         self._placed_goals = np.full((num_envs, 2), np.nan)
@@ -56,10 +60,16 @@ class PybulletNavEnv(NavVecEnv):
         idx = range(self.num_envs) if ids is None else ids.tolist()
         pose, goal = self.pose.cpu().numpy(), self.goal.cpu().numpy()
         reset = self.client.resetBasePositionAndOrientation
-        for i in idx:
+        if self.world.moving:
+            ids_t = None if ids is None else ids
+            mx, my, myaw = (v.numpy() for v in positions_at(self.world.moving, self.sim_time(ids_t).double()))
+        for j, i in enumerate(idx):
             x, y, yaw = pose[i]
             ox, oy = self.offsets[i]
             reset(self.robots[i], [ox + x, oy + y, 0.0], [0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2)])
+            for k, body in enumerate(self.movers[i]):
+                a = float(myaw[j, k])
+                reset(body, [ox + mx[j, k], oy + my[j, k], 0.0], [0.0, 0.0, math.sin(a / 2), math.cos(a / 2)])
             # the goal marker only moves when the goal does
             if not np.array_equal(self._placed_goals[i], goal[i]):
                 reset(self.goals[i], [ox + goal[i, 0], oy + goal[i, 1], 0.0], [0.0, 0.0, 0.0, 1.0])

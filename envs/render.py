@@ -20,9 +20,11 @@ _BLUE = [0.1, 0.35, 1.0, 1.0]
 
 
 def render_world(
-    world: World, pose: np.ndarray, goal: np.ndarray, ranges: np.ndarray, width: int = 960, height: int = 720
+    world: World, pose: np.ndarray, goal: np.ndarray, ranges: np.ndarray, width: int = 960, height: int = 720,
+    t: float = 0.0,
 ) -> np.ndarray:
-    """RGB image [height, width, 3] of the arena with the robot at pose (x, y, yaw), goal and rays."""
+    """RGB image [height, width, 3] of the arena with the robot at pose (x, y, yaw), goal and rays; moving
+    obstacles (light grey) where they are at simulated time t."""
     c = BulletClient(connection_mode=pybullet.DIRECT)
     try:
         half = world.half + world.cfg["arena"]["wall_thickness"]
@@ -33,6 +35,10 @@ def render_world(
             urdf = write_urdfs(world, tmp)
             c.loadURDF(str(urdf["walls.urdf"]), useFixedBase=True)
             c.loadURDF(str(urdf["obstacles.urdf"]), useFixedBase=True)
+            for k, shape in enumerate(world.moving):
+                p = shape.at(t)
+                c.loadURDF(str(urdf[f"moving_{k}.urdf"]), [p.x, p.y, 0], c.getQuaternionFromEuler([0, 0, p.yaw]),
+                           useFixedBase=True)
             c.loadURDF(str(urdf["goal.urdf"]), [goal[0], goal[1], 0.001], useFixedBase=True)
             x, y, yaw = (float(v) for v in pose)
             c.loadURDF(str(urdf["robot.urdf"]), [x, y, 0], c.getQuaternionFromEuler([0, 0, yaw]), useFixedBase=True)
@@ -43,7 +49,9 @@ def render_world(
             shape = c.createVisualShape(pybullet.GEOM_BOX, halfExtents=[r / 2, 0.006, 0.003], rgbaColor=_BLUE)
             mid = [ox + r / 2 * math.cos(a), oy + r / 2 * math.sin(a), lid["height"]]
             c.createMultiBody(0, -1, shape, mid, c.getQuaternionFromEuler([0, 0, a]))
-        view = c.computeViewMatrixFromYawPitchRoll([0, 0, 0], 5.6, yaw=0, pitch=-62, roll=0, upAxisIndex=2)
+        # the camera backs off with the arena's size (5.6 m frames ROBOTIS's 3.7 m square)
+        distance = 5.6 * (world.half + world.cfg["arena"]["wall_thickness"]) / 2.0
+        view = c.computeViewMatrixFromYawPitchRoll([0, 0, 0], distance, yaw=0, pitch=-62, roll=0, upAxisIndex=2)
         proj = c.computeProjectionMatrixFOV(fov=50, aspect=width / height, nearVal=0.1, farVal=20)
         img = c.getCameraImage(width, height, view, proj, renderer=pybullet.ER_TINY_RENDERER,
                                lightDirection=[1, 1, 3], shadow=0)

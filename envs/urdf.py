@@ -1,4 +1,9 @@
-"""URDF files for the world's bodies: walls (+ their collision mesh), obstacles, the goal marker and the robot."""
+"""URDF files for the world's bodies: walls (+ their collision mesh), obstacles, the goal marker and the robot.
+
+Static primitives are one fixed body (obstacles.urdf); each moving primitive is its own body (moving_<k>.urdf,
+its origin at the primitive's centre), which the pybullet engine moves every control step. A primitive's URDF
+geometry comes from `GEOMETRY`, by kind.
+"""
 
 from __future__ import annotations
 
@@ -17,8 +22,8 @@ def _geom_cyl(r: float, h: float) -> str:
     return f'<geometry><cylinder radius="{r:.6g}" length="{h:.6g}"/></geometry>'
 
 
-def _shape(xyz: tuple[float, float, float], geom: str, rgba: str, collide: bool = True) -> str:
-    origin = f'<origin xyz="{xyz[0]:.6g} {xyz[1]:.6g} {xyz[2]:.6g}"/>'
+def _shape(xyz: tuple[float, float, float], geom: str, rgba: str, collide: bool = True, yaw: float = 0.0) -> str:
+    origin = f'<origin xyz="{xyz[0]:.6g} {xyz[1]:.6g} {xyz[2]:.6g}" rpy="0 0 {yaw:.9g}"/>'
     vis = f'<visual>{origin}{geom}<material name="m{rgba.replace(" ", "_")}"><color rgba="{rgba}"/></material></visual>'
     return vis + (f"<collision>{origin}{geom}</collision>" if collide else "")
 
@@ -58,10 +63,23 @@ def walls_urdf(world: World) -> str:
     return _robot("walls", body, concave=True)
 
 
+GEOMETRY = {
+    "circle": lambda s: _geom_cyl(s.radius, s.height),
+    "box": lambda s: _geom_box(s.length, s.width, s.height),
+}
+"""A primitive's URDF geometry, by kind (its origin and yaw come from the shape)."""
+
+
 def obstacles_urdf(world: World) -> str:
-    """The obstacles: white cylinders, one fixed body."""
-    body = "".join(_shape((c.x, c.y, c.h / 2), _geom_cyl(c.r, c.h), _WHITE) for c in world.cylinders)
+    """The static obstacles (cylinders, boxes): white, one fixed body."""
+    body = "".join(_shape((s.x, s.y, s.height / 2), GEOMETRY[s.kind](s), _WHITE, yaw=s.yaw) for s in world.static)
     return _robot("obstacles", body)
+
+
+def moving_urdf(world: World, k: int) -> str:
+    """Moving obstacle k: one body with its origin at the primitive's centre (placed by position and yaw)."""
+    s = world.moving[k]
+    return _robot(f"moving_{k}", _shape((0.0, 0.0, s.height / 2), GEOMETRY[s.kind](s), "0.85 0.85 0.85 1"))
 
 
 def goal_urdf(world: World) -> str:
@@ -87,11 +105,12 @@ URDFS = {
 
 
 def write_urdfs(world: World, out_dir: str | Path) -> dict[str, Path]:
-    """Write every URDF into out_dir; returns {file name: path}."""
+    """Write every URDF into out_dir (moving_<k>.urdf per moving obstacle); returns {file name: path}."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = {}
-    for name, make in URDFS.items():
+    makers = {**URDFS, **{f"moving_{k}.urdf": (lambda w, k=k: moving_urdf(w, k)) for k in range(len(world.moving))}}
+    for name, make in makers.items():
         paths[name] = out / name
         paths[name].write_text(make(world))
     return paths

@@ -1,4 +1,8 @@
-"""The world description both engines build from: arena walls, cylinders, goal grid, robot and LiDAR."""
+"""The world description both engines build from: arena walls, obstacle primitives, goal grid, robot and LiDAR.
+
+The obstacles are `envs.geometry.Shape`s: env.obstacles.positions (cylinders of env.obstacles.radius, ROBOTIS
+stage 2's form) and env.obstacles.shapes (any primitives, static or moving), in one tuple `World.shapes`.
+"""
 
 from __future__ import annotations
 
@@ -11,6 +15,7 @@ from typing import Any
 from omegaconf import DictConfig
 
 from envs.config import require, to_dict
+from envs.geometry import Shape, check_shapes, shape_from_cfg
 
 
 @dataclass(frozen=True)
@@ -41,9 +46,22 @@ class World:
     name: str
     half: float  # half of the arena interior side
     walls: tuple[Box, ...]
-    cylinders: tuple[Cylinder, ...]
+    shapes: tuple[Shape, ...]  # every obstacle primitive, static and moving
     goal_grid: tuple[tuple[float, float], ...]  # goals allowed by the static rules (obstacles, origin)
     cfg: dict[str, Any]  # the full env config as a plain dict
+
+    @property
+    def static(self) -> tuple[Shape, ...]:
+        return tuple(s for s in self.shapes if not s.moving)
+
+    @property
+    def moving(self) -> tuple[Shape, ...]:
+        return tuple(s for s in self.shapes if s.moving)
+
+    @property
+    def cylinders(self) -> tuple[Cylinder, ...]:
+        """The static circles (ROBOTIS stage 2's cylinders)."""
+        return tuple(Cylinder(s.x, s.y, s.radius, s.height) for s in self.static if s.kind == "circle")
 
     @classmethod
     def from_cfg(cls, cfg: DictConfig | dict[str, Any]) -> World:
@@ -76,6 +94,15 @@ class World:
                 max(abs(x), abs(y)) + o["radius"] <= half, f"env.obstacles.positions[{i}]", [x, y],
                 f"the cylinder (radius {o['radius']}) must lie inside the arena |x|, |y| <= {half}",
             )
+        shapes = [Shape("circle", float(x), float(y), radius=float(o["radius"]), height=float(o["height"]))
+                  for x, y in o["positions"]]
+        keys = [f"env.obstacles.positions[{i}]" for i in range(len(shapes))]
+        listed = o.get("shapes") or []
+        require(isinstance(listed, list), "env.obstacles.shapes", listed, "must be a list of primitives")
+        for i, d in enumerate(listed):
+            shapes.append(shape_from_cfg(d, f"env.obstacles.shapes[{i}]", float(o["height"])))
+            keys.append(f"env.obstacles.shapes[{i}]")
+        check_shapes(tuple(shapes), keys, half, half + a["wall_thickness"])
         for key, (x, y) in (("env.goal.first", g["first"]), ("env.robot.spawn", r["spawn"][:2])):
             require(max(abs(x), abs(y)) < half, key, [x, y], f"must lie inside the arena |x|, |y| < {half}")
 
@@ -86,10 +113,18 @@ class World:
             Box(c_off, 0.0, t / 2, long_half, h), Box(-c_off, 0.0, t / 2, long_half, h),
             Box(0.0, c_off, long_half, t / 2, h), Box(0.0, -c_off, long_half, t / 2, h),
         )
-        cylinders = tuple(Cylinder(float(x), float(y), o["radius"], o["height"]) for x, y in o["positions"])
-        grid = _static_goal_grid(g, o["positions"])
+        centres = g.get("exclude_centres")
+        if centres is None:  # ROBOTIS respawnGoal rejects goals near the obstacles' centres (at t = 0)
+            centres = [[s.x, s.y] for s in shapes]
+        if g.get("points") is not None:  # a fixed list (ROBOTIS stage 4) instead of the grid
+            grid = tuple((float(x), float(y)) for x, y in g["points"])
+            for i, p in enumerate(grid):
+                require(max(abs(p[0]), abs(p[1])) < half, f"env.goal.points[{i}]", list(p),
+                        f"must lie inside the arena |x|, |y| < {half}")
+        else:
+            grid = _static_goal_grid(g, centres)
         require(len(grid) > 0, "env.goal.grid", g["grid"], "leaves no goal clear of the obstacles and origin")
-        return cls(c["name"], half, walls, cylinders, grid, c)
+        return cls(c["name"], half, walls, tuple(shapes), grid, c)
 
     def to_json(self, path: str | Path) -> None:
         """Write the geometry (and the config it came from) as JSON."""
@@ -98,6 +133,9 @@ class World:
             "half": self.half,
             "walls": [asdict(w) for w in self.walls],
             "cylinders": [asdict(cy) for cy in self.cylinders],
+            "shapes": [{**asdict(s), "motion": None if s.motion is None else {"type": type(s.motion).__name__.lower(),
+                                                                            **asdict(s.motion)}}
+                       for s in self.shapes],
             "goal_grid": [list(p) for p in self.goal_grid],
             "cfg": self.cfg,
         }
@@ -113,7 +151,9 @@ def _static_goal_grid(g: dict[str, Any], obstacles: list[list[float]]) -> tuple[
     n = int(math.floor((high - low) / step + 1e-9)) + 1
     values = [round(low + k * step, 10) for k in range(n)]
     eps = 1e-9  # ROBOTIS rejects |dx| <= 0.4 and |dy| <= 0.4: keep the boundary rejected under float error
-    centres = [(c, g["obstacle_clearance"]) for c in obstacles] + [((0.0, 0.0), g["origin_clearance"])]
+    # a null clearance rejects nothing (ROBOTIS's ROS 2 stages draw goals from the whole grid)
+    centres = [(c, g["obstacle_clearance"]) for c in obstacles if g["obstacle_clearance"] is not None]
+    centres += [((0.0, 0.0), g["origin_clearance"])] if g["origin_clearance"] is not None else []
     return tuple(
         (x, y)
         for x in values

@@ -39,6 +39,7 @@ from omegaconf import DictConfig, OmegaConf  # noqa: E402
 
 import envs  # noqa: E402
 from envs.config import CONF_DIR, choose, require  # noqa: E402
+from envs.geometry import draw as draw_shapes  # noqa: E402
 from pipeline.cli import hydra_main, run_stage  # noqa: E402
 from pipeline.paths import check_writable, confine  # noqa: E402
 from pipeline.models import load_policy_model  # noqa: E402
@@ -236,12 +237,11 @@ def validate(cfg: DictConfig) -> tuple[Target, Path, dict[str, dict[str, Any]]]:
 def draw_trajectories(
     world: envs.World, r: dict[str, torch.Tensor], paths: torch.Tensor, count: int, path: Path, title: str
 ) -> None:
-    """Paths of the first `count` episodes over the arena map (walls, cylinders, goal squares)."""
+    """Paths of the first `count` episodes over the arena map (walls, obstacles, goal squares)."""
     fig, ax = plt.subplots(figsize=(9.0, 6.2), dpi=110)
     h = world.half
     ax.add_patch(mpatches.Rectangle((-h, -h), 2 * h, 2 * h, fill=False, lw=3, color="0.4"))
-    for c in world.cylinders:
-        ax.add_patch(mpatches.Circle((c.x, c.y), c.r, facecolor="white", edgecolor="black"))
+    draw_shapes(ax, world.shapes)  # moving obstacles at their reset positions, their paths dashed
     size = world.cfg["goal"]["marker_size"]
     colours = plt.cm.tab10.colors
     for i in range(min(count, paths.shape[1])):

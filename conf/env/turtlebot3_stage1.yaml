@@ -6,3 +6,7 @@ defaults:
 name: turtlebot3_stage1
 obstacles:
   positions: []
+goal:
+  # turtlebot3_machine_learning (noetic) src/turtlebot3_dqn/respawnGoal.py rejects goals near the four stage-2
+  # obstacle centres in every stage but 4 (hard-coded), stage 1 included
+  exclude_centres: [[0.6, 0.6], [0.6, -0.6], [-0.6, 0.6], [-0.6, -0.6]]

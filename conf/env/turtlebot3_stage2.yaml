@@ -12,6 +12,11 @@ obstacles:
   radius: 0.15           # m, static cylinders
   height: 0.5            # m
   positions: [[0.6, 0.6], [0.6, -0.6], [-0.6, 0.6], [-0.6, -0.6]]
+  # more primitives (envs/geometry.py), each static or moving, e.g.
+  #   {kind: box, x: 1.0, y: -1.0, length: 1.0, width: 0.15, yaw: 1.5708}
+  #   {kind: circle, x: 1.0, y: 1.0, radius: 0.15, motion: {type: rotate, center: [0, 0], period_s: 40}}
+  #   {kind: circle, x: 2.0, y: 2.0, radius: 0.12, motion: {type: waypoints, points: [[2, 2], [1.5, 1]], speed: 0.1}}
+  shapes: []
 
 goal:
   reach_distance: 0.20   # m, goal reached when distance < this
@@ -22,6 +27,8 @@ goal:
   obstacle_clearance: 0.4  # rejected when |dx| <= 0.4 and |dy| <= 0.4 from an obstacle centre
   origin_clearance: 0.4    # ... or from the origin (the spawn point)
   min_separation: 1.0      # rejected when |dx| < 1 and |dy| < 1 from the previous goal
+  exclude_centres: null    # the centres obstacle_clearance applies to; null: the obstacles' centres
+  points: null             # a fixed list of goals instead of the grid (ROBOTIS stage 4)
 
 robot:
   radius: 0.105          # m, Burger footprint

@@ -42,14 +42,20 @@ def _build_world(tmp_path, *overrides):
     out = tmp_path / "world"
     fig = tmp_path / "fig" / "world.png"
     cmd = [sys.executable, "-m", "pipeline.build_world", f"build_world.out_dir={out}", f"build_world.figure={fig}"]
-    proc = subprocess.run(cmd + list(overrides), cwd=tmp_path, capture_output=True, text=True,
+    proc = subprocess.run(cmd + [w for o in overrides for w in o.split(" ")], cwd=tmp_path, capture_output=True, text=True,
                           env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"})
     return proc, out, fig
 
 
 @pytest.mark.parametrize("override, key", [("env.lidar.beams=0", "env.lidar.beams"),
                                            ("env.obstacles.positions=[[2.0,0.0]]", "env.obstacles.positions[0]"),
-                                           ("env=stage9", "env")])
+                                           ("env=stage9", "env"),
+                                           ("env.obstacles.shapes=[{kind:circle,x:0.7,y:0.6,radius:0.15}]",
+                                            "env.obstacles.shapes[0]"),
+                                           ("env.obstacles.shapes=[{kind:circle,x:1.0,y:0.0,radius:0.1,"
+                                            "motion:{type:teleport}}]", "env.obstacles.shapes[0].motion.type"),
+                                           ("env=turtlebot3_stage4 env.robot.randomize_spawn=true "
+                                            "env.robot.spawn_clearance=2.0", "env.robot.spawn_clearance")])
 def test_build_world_rejects_bad_config_and_writes_nothing(tmp_path, override, key):
     proc, out, fig = _build_world(tmp_path, override)
     assert proc.returncode != 0
