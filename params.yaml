@@ -16,6 +16,7 @@ env:
       - 0.6
     - - -0.6
       - -0.6
+    shapes: []
   goal:
     reach_distance: 0.2
     respawn_on_reach: true
@@ -30,6 +31,8 @@ env:
     obstacle_clearance: 0.4
     origin_clearance: 0.4
     min_separation: 1.0
+    exclude_centres: null
+    points: null
   robot:
     radius: 0.105
     wheel_separation: 0.16
@@ -57,6 +60,33 @@ env:
     obstacle_info: false
   pybullet:
     env_spacing: 5.0
+  layout:
+    randomize: false
+    stream: train
+    circles:
+      count:
+      - 2
+      - 5
+      radius:
+      - 0.1
+      - 0.2
+    boxes:
+      count:
+      - 0
+      - 2
+      length:
+      - 0.4
+      - 1.0
+      width:
+      - 0.1
+      - 0.2
+      yaw:
+      - -3.1416
+      - 3.1416
+    clearance: 0.35
+    keep_clear: 0.5
+    goal_clearance: 0.35
+    height: 0.5
   reward:
     name: progress
     terms:
@@ -234,6 +264,7 @@ evaluate:
       seed_offset: 300000
   backend: pybullet
   trajectories: 8
+  worlds: []
 variant:
   stage: train
   jobs: null

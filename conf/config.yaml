@@ -42,7 +42,9 @@ evaluate:
     random: {random_start: true, seed_offset: 300000}    # random free poses to grid goals >= 1 m away
   # episodes of a start mode use its seed_offset + seed: never a training seed, nor tune's 200000
   backend: pybullet        # the reference engine, whichever engine trained the policy
-  trajectories: 8          # episodes drawn in each trajectories_<start>.png
+  trajectories: 8          # episodes drawn in each trajectories_<start>.png (random layouts: 1)
+  worlds: []               # more worlds than the train world, each from every start mode: conf/env names
+                           # (turtlebot3_stage3, ...) or heldout (the train world's held-out random layouts)
 
 variant:                   # python -m pipeline.variant: one stage for every seed of report.matrix.seed
   stage: train             # train | evaluate

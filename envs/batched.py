@@ -19,4 +19,5 @@ class BatchedNavEnv(NavVecEnv):
     def _cast(self, ids: torch.Tensor | None) -> torch.Tensor:
         pose = self.pose if ids is None else self.pose[ids]
         t = self.sim_time(ids) if self.caster.moving else None
-        return self.caster.cast(self.lidar_origins(pose), self.beam_world_angles(pose), t)
+        layout = self.layout.tensors(ids) if self.layout is not None else None
+        return self.caster.cast(self.lidar_origins(pose), self.beam_world_angles(pose), t, layout)

@@ -17,6 +17,7 @@ from tensordict import TensorDict
 
 from envs.config import require
 from envs.geometry import free
+from envs.layout import LayoutSampler
 from envs.rewards import Reward, StepData, wrap_angle
 from envs.world import World
 
@@ -62,7 +63,17 @@ class NavVecEnv(VecEnv):
         self.goal_grid = torch.tensor(world.goal_grid, **kw)  # [M, 2]
         self.min_sep = float(g["min_separation"])
         self.random_spawn = bool(r["randomize_spawn"])
-        self.spawn_grid = self._free_positions(float(r["spawn_clearance"])) if self.random_spawn else None
+        self.spawn_clearance = float(r["spawn_clearance"])
+        self.spawn_grid = self._free_positions(self.spawn_clearance) if self.random_spawn else None
+        # env.layout.randomize: every env draws its own obstacles at each episode reset (envs/layout.py)
+        lay = c.get("layout") or {}
+        self.layout = None
+        if lay.get("randomize"):
+            keep = [list(map(float, r["spawn"][:2])), list(map(float, g["first"]))]
+            self.layout = LayoutSampler(lay, world.half, keep, world.shapes, num_envs, seed, self.device)
+            self.goal_clearance = float(lay.get("goal_clearance", 0.35))
+            self.goal_ok = torch.ones(num_envs, len(self.goal_grid), dtype=torch.bool, device=self.device)
+            self._update_goal_ok(torch.arange(num_envs))
 
         n = num_envs
         self.pose = self.spawn.repeat(n, 1)  # [N, 3] x, y, yaw
@@ -85,6 +96,14 @@ class NavVecEnv(VecEnv):
 
     def _place(self, ids: torch.Tensor | None) -> None:
         """Move the engine's bodies (robot, goal marker) to the current poses and goals."""
+
+    def _relayout(self, ids: torch.Tensor) -> None:
+        """Rebuild the engine's bodies of the envs `ids` after their layouts were drawn anew (env.layout)."""
+
+    def _update_goal_ok(self, ids: torch.Tensor) -> None:
+        """Which grid goals each env of `ids` may get: clear of its layout's obstacles by goal_clearance."""
+        grid = self.goal_grid.cpu()[None].expand(len(ids), -1, -1)
+        self.goal_ok[ids] = self.layout.free(ids.cpu(), grid, self.goal_clearance).to(self.device)
 
     # ---- rsl_rl VecEnv --------------------------------------------------------------------------
     def get_observations(self) -> TensorDict:
@@ -226,13 +245,19 @@ class NavVecEnv(VecEnv):
             parts += [m.unsqueeze(1), wrap_angle(self.beam_angles[k]).unsqueeze(1)]
         return torch.cat(parts, 1)
 
-    def sample_goals(self, previous: torch.Tensor) -> torch.Tensor:
-        """ROBOTIS respawnGoal: uniform over the static grid, rejecting |dx| < 1 and |dy| < 1 from the previous goal.
+    def sample_goals(self, previous: torch.Tensor, ids: torch.Tensor | None = None) -> torch.Tensor:
+        """ROBOTIS respawnGoal: uniform over the static grid, rejecting |dx| < 1 and |dy| < 1 from the previous goal
+        (and, with random layouts, goals near env `ids`' obstacles; default ids: every env).
 
         Sampling uniformly among the candidates that pass is rejection sampling without the loop.
         """
         near = ((self.goal_grid[None] - previous[:, None]).abs() < self.min_sep - 1e-9).all(-1)  # [K, M]
         weights = (~near).float()
+        if self.layout is not None:
+            ok = (self.goal_ok if ids is None else self.goal_ok[ids]).float()
+            weights *= ok
+            # nothing left: any goal clear of the layout (then the static grid, below)
+            weights = torch.where(weights.sum(1, keepdim=True) == 0, ok, weights)
         # a previous goal that rules out every candidate (tiny arenas) falls back to the static grid
         weights[weights.sum(1) == 0] = 1.0
         return self.goal_grid[torch.multinomial(weights, 1, generator=self.gen).squeeze(1)]
@@ -240,7 +265,7 @@ class NavVecEnv(VecEnv):
     def _respawn_goals(self, ids: torch.Tensor) -> None:
         if ids.numel() == 0:
             return
-        self.goal[ids] = self.sample_goals(self.goal[ids])
+        self.goal[ids] = self.sample_goals(self.goal[ids], ids)
         self._place(ids)
         d, heading = self._goal_geometry(self.pose[ids], self.goal[ids])
         self.d0[ids] = d
@@ -250,8 +275,12 @@ class NavVecEnv(VecEnv):
     def _reset_envs(self, ids: torch.Tensor) -> None:
         if ids.numel() == 0:
             return
-        self.goal[ids] = self.sample_goals(self.goal[ids])
-        self.pose[ids] = self._spawn_poses(len(ids)) if self.random_spawn else self.spawn
+        if self.layout is not None:  # a new episode, a new layout (its own generator: the task's draws stay put)
+            self.layout.draw(ids.cpu())
+            self._update_goal_ok(ids)
+            self._relayout(ids)
+        self.goal[ids] = self.sample_goals(self.goal[ids], ids)
+        self.pose[ids] = self._spawn_poses(len(ids), ids) if self.random_spawn else self.spawn
         self.episode_length_buf[ids] = 0
         self.sim_steps[ids] = 0
         self.ep_return[ids] = 0.0
@@ -272,7 +301,13 @@ class NavVecEnv(VecEnv):
         require(bool(ok.any()), "env.robot.spawn_clearance", margin, "leaves no free spawn position")
         return pts[ok]
 
-    def _spawn_poses(self, k: int) -> torch.Tensor:
-        idx = torch.randint(len(self.spawn_grid), (k,), generator=self.gen, device=self.device)
+    def _spawn_poses(self, k: int, ids: torch.Tensor | None = None) -> torch.Tensor:
+        if self.layout is None:
+            idx = torch.randint(len(self.spawn_grid), (k,), generator=self.gen, device=self.device)
+        else:  # candidates from the static free grid; the first clear of the env's layout (else the first)
+            ids = torch.arange(self.num_envs) if ids is None else ids
+            cand = torch.randint(len(self.spawn_grid), (k, 32), generator=self.gen, device=self.device)
+            ok = self.layout.free(ids.cpu(), self.spawn_grid.cpu()[cand.cpu()], self.spawn_clearance).to(self.device)
+            idx = cand.gather(1, ok.float().argmax(1, keepdim=True)).squeeze(1)
         yaw = (torch.rand(k, generator=self.gen, device=self.device) * 2 - 1) * math.pi
         return torch.cat([self.spawn_grid[idx], yaw.unsqueeze(1)], 1)

@@ -24,6 +24,13 @@ from envs.world import World
 # pybullet returns nothing for a batch of 16384 rays or more (MAX_RAY_INTERSECTION_BATCH_SIZE)
 RAY_BATCH_LIMIT = 16383
 
+BODY_SHAPES = {
+    "circle": lambda c, s: c.createCollisionShape(pybullet.GEOM_CYLINDER, radius=s.radius, height=s.height),
+    "box": lambda c, s: c.createCollisionShape(pybullet.GEOM_BOX, halfExtents=[s.length / 2, s.width / 2,
+                                                                               s.height / 2]),
+}
+"""A layout primitive's pybullet collision shape, by kind (the world's own come from envs/urdf.py's URDFs)."""
+
 
 class PybulletNavEnv(NavVecEnv):
     """N envs in one pybullet client; same task logic as the batched engine."""
@@ -51,6 +58,22 @@ class PybulletNavEnv(NavVecEnv):
         for body in self.robots:
             self.client.setCollisionFilterGroupMask(body, -1, 0, 0)
         self._placed_goals = np.full((num_envs, 2), np.nan)
+        # env.layout: each env's random obstacles, rebuilt at its episode resets
+        self.layout_bodies: list[list[int]] = [[] for _ in range(num_envs)]
+        if self.layout is not None:
+            self._relayout(torch.arange(num_envs))
+
+    def _relayout(self, ids: torch.Tensor) -> None:
+        c = self.client
+        for i in ids.tolist():
+            for body in self.layout_bodies[i]:
+                c.removeBody(body)
+            self.layout_bodies[i] = []
+            ox, oy = self.offsets[i]
+            for s in self.layout.shapes(i):
+                shape = BODY_SHAPES[s.kind](c, s)
+                orn = [0.0, 0.0, math.sin(s.yaw / 2), math.cos(s.yaw / 2)]
+                self.layout_bodies[i].append(c.createMultiBody(0, shape, -1, [ox + s.x, oy + s.y, s.height / 2], orn))
 
     def close(self) -> None:
         """Disconnect the pybullet client."""

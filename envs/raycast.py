@@ -20,14 +20,22 @@ def _circle_form(s: Shape, x: torch.Tensor, y: torch.Tensor, yaw: torch.Tensor):
     return "circles", (x.unsqueeze(-1), y.unsqueeze(-1), torch.full_like(x, s.radius**2).unsqueeze(-1))
 
 
-def _box_form(s: Shape, x: torch.Tensor, y: torch.Tensor, yaw: torch.Tensor):
-    """Segments: the box's four edges, start (ax, ay) and direction (ex, ey), each [..., 4]."""
+def box_segments(x, y, yaw, length, width) -> tuple[torch.Tensor, ...]:
+    """Boxes [...] (centre, yaw, length, width: tensors or numbers) -> their edges, start (ax, ay) and direction
+    (ex, ey), each [..., 4] (corners counter-clockwise)."""
     c, sn = torch.cos(yaw).unsqueeze(-1), torch.sin(yaw).unsqueeze(-1)
-    u = torch.tensor([1.0, -1.0, -1.0, 1.0], dtype=x.dtype) * (s.length / 2)  # corners, counter-clockwise
-    v = torch.tensor([-1.0, -1.0, 1.0, 1.0], dtype=x.dtype) * (s.width / 2)
+    half_l = torch.as_tensor(length, dtype=x.dtype).unsqueeze(-1) / 2
+    half_w = torch.as_tensor(width, dtype=x.dtype).unsqueeze(-1) / 2
+    u = torch.tensor([1.0, -1.0, -1.0, 1.0], dtype=x.dtype) * half_l
+    v = torch.tensor([-1.0, -1.0, 1.0, 1.0], dtype=x.dtype) * half_w
     px, py = x.unsqueeze(-1) + c * u - sn * v, y.unsqueeze(-1) + sn * u + c * v
     qx, qy = torch.roll(px, -1, -1), torch.roll(py, -1, -1)
-    return "segments", (px, py, qx - px, qy - py)
+    return px, py, qx - px, qy - py
+
+
+def _box_form(s: Shape, x: torch.Tensor, y: torch.Tensor, yaw: torch.Tensor):
+    """Segments: the box's four edges."""
+    return "segments", box_segments(x, y, yaw, s.length, s.width)
 
 
 FORMS = {"circle": _circle_form, "box": _box_form}
@@ -61,9 +69,11 @@ class AnalyticCaster:
         self.static = {k: [t.to(**self.kw) for t in v] for k, v in forms.items()}
         self.moving = list(world.moving)
 
-    def cast(self, origins: torch.Tensor, angles: torch.Tensor, t: torch.Tensor | None = None) -> torch.Tensor:
-        """origins [N, 2], angles [N, B] (world frame), t [N] simulated times (needed with moving obstacles)
-        -> distances [N, B], in [0, range_max]. A ray that starts inside a circle reads 0."""
+    def cast(self, origins: torch.Tensor, angles: torch.Tensor, t: torch.Tensor | None = None,
+             layout: dict[str, torch.Tensor] | None = None) -> torch.Tensor:
+        """origins [N, 2], angles [N, B] (world frame), t [N] simulated times (needed with moving obstacles),
+        layout: per-env random obstacles (envs.layout.LayoutSampler.tensors) -> distances [N, B], in
+        [0, range_max]. A ray that starts inside a circle reads 0."""
         ux, uy = torch.cos(angles).unsqueeze(-1), torch.sin(angles).unsqueeze(-1)  # [N, B, 1]
         px, py = origins[:, 0, None, None], origins[:, 1, None, None]  # [N, 1, 1]
         d = torch.minimum(torch.full_like(angles, self.range_max), self._arena(px, py, ux, uy))
@@ -75,6 +85,16 @@ class AnalyticCaster:
             per_env = _forms(self.moving, x, y, yaw)
             # [N, K] -> [N, 1, K]: one layout per env, broadcast over its beams
             groups.append({k: [v.to(**self.kw).unsqueeze(1) for v in vs] for k, vs in per_env.items()})
+        if layout is not None:
+            kw = self.kw
+            one = lambda v: v.to(**kw).unsqueeze(1)  # noqa: E731  [N, K] -> [N, 1, K]
+            g = {}
+            if layout["cx"].shape[1]:
+                g["circles"] = [one(layout["cx"]), one(layout["cy"]), one(layout["r"] ** 2)]
+            if layout["bx"].shape[1]:
+                seg = box_segments(layout["bx"], layout["by"], layout["byaw"], layout["blen"], layout["bwid"])
+                g["segments"] = [one(v.flatten(1)) for v in seg]
+            groups.append(g)
         for g in groups:
             if "circles" in g:
                 d = torch.minimum(d, _circles(px, py, ux, uy, *g["circles"]))

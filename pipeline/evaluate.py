@@ -10,6 +10,11 @@ trajectories_<mode>.png into evaluate.out_dir (default <artifacts_dir>/eval/<exp
 beside the train run, never inside it, because the run dir is the train stage's DVC output) and logs
 eval/<mode>/* and the files into the run's MLflow run.
 
+evaluate.worlds adds worlds the policy was not trained in: conf/env names (turtlebot3_stage3, ...) or `heldout`
+(the train world's random layouts, drawn from the held-out seed stream). Each is evaluated from every start mode,
+as the start mode `<start>.<world>` in eval.json, trajectories_<start>.<world>.png and eval/<start>.<world>/* in
+MLflow; the report reads them as more groups and writes its generalisation table from them.
+
 With evaluate.model_uri, the policy is that MLflow model (pipeline.models) instead, the default out dir is
 <artifacts_dir>/eval/<experiment>/models/<uri as a name>, and the figures go into a new MLflow run
 eval-<uri as a name>, a child of the run that logged the model.
@@ -35,10 +40,10 @@ import matplotlib.lines as mlines  # noqa: E402
 import matplotlib.patches as mpatches  # noqa: E402
 import matplotlib.pyplot as plt  # noqa: E402
 import torch  # noqa: E402
-from omegaconf import DictConfig, OmegaConf  # noqa: E402
+from omegaconf import DictConfig, ListConfig, OmegaConf  # noqa: E402
 
 import envs  # noqa: E402
-from envs.config import CONF_DIR, choose, require  # noqa: E402
+from envs.config import CONF_DIR, _load_group_file, choose, require  # noqa: E402
 from envs.geometry import draw as draw_shapes  # noqa: E402
 from pipeline.cli import hydra_main, run_stage  # noqa: E402
 from pipeline.paths import check_writable, confine  # noqa: E402
@@ -73,6 +78,8 @@ def rollout(
     goals = env.sample_goals(previous)
     obs = env.reset_to(env.pose.clone(), goals)["policy"]
     start = env.pose[:, :2].clone()
+    # random layouts (env.layout): each episode's own obstacles, for its trajectory plot
+    layouts = [env.layout.shapes(i) for i in range(episodes)] if env.layout is not None else None
     d_start = torch.hypot(*(goals - start).T)
     alive = torch.ones(episodes, dtype=torch.bool)
     result = {
@@ -99,6 +106,7 @@ def rollout(
         env.close()
     result["d_start"] = d_start
     result["goals"] = goals
+    result["layouts"] = layouts
     return result, torch.stack(paths)
 
 
@@ -186,6 +194,40 @@ def _starts(cfg: DictConfig) -> dict[str, dict[str, Any]]:
     return out
 
 
+HELDOUT = "heldout"
+"""The train world's random layouts from the held-out seed stream (env.layout.stream), never trained on."""
+
+
+def world_cfg(cfg: DictConfig, name: str) -> DictConfig:
+    """The env config of an evaluation world: conf/env/<name>.yaml with the train config's reward, or `heldout`."""
+    if name == HELDOUT:
+        require(bool(OmegaConf.select(cfg, "env.layout.randomize")), "evaluate.worlds", name,
+                "heldout needs a train world with random layouts (env.layout.randomize=true): its held-out stream "
+                "is what it evaluates")
+        return OmegaConf.merge(cfg.env, {"name": f"{cfg.env.name}-heldout", "layout": {"stream": HELDOUT}})
+    names = sorted(p.stem for p in (CONF_DIR / "env").glob("*.yaml"))
+    require(name in names, "evaluate.worlds", name, f"must be {HELDOUT} or one of " + ", ".join(names))
+    env = _load_group_file("env", name)
+    env.reward = cfg.env.reward
+    return env
+
+
+def _worlds(cfg: DictConfig) -> dict[str, DictConfig]:
+    """evaluate.worlds checked: {name: env config}; each gives the policy observations of the size it takes."""
+    listed = cfg.evaluate.get("worlds") or []
+    require(isinstance(listed, list | ListConfig) and all(isinstance(w, str) for w in listed), "evaluate.worlds",
+            OmegaConf.to_container(listed) if isinstance(listed, ListConfig) else listed,
+            f"must be a list of world names (conf/env/ names or {HELDOUT})")
+    out = {}
+    for name in listed:
+        env = world_cfg(cfg, str(name))
+        envs.World.from_cfg(env)  # its own checks, one sentence each
+        size, own = envs.observation_size(env), envs.observation_size(cfg.env)
+        require(size == own, "evaluate.worlds", name, f"its observations have {size} values, the policy takes {own}")
+        out[str(name)] = env
+    return out
+
+
 def _target(cfg: DictConfig, run_dir: Path) -> Target:
     """The policy: evaluate.model_uri's MLflow model, or run_dir's policy.pt (both loaded here, to check them)."""
     e = cfg.evaluate
@@ -228,6 +270,7 @@ def validate(cfg: DictConfig) -> tuple[Target, Path, dict[str, dict[str, Any]]]:
     )
     choose(dict.fromkeys(BACKENDS), "evaluate.backend", e.backend)
     starts = _starts(cfg)
+    _worlds(cfg)
     out = confine(cfg, "evaluate.out_dir", eval_dir(cfg, run_dir))
     check_writable(out, "evaluate.out_dir")
     check_uri(cfg.tracking.uri)
@@ -242,6 +285,9 @@ def draw_trajectories(
     h = world.half
     ax.add_patch(mpatches.Rectangle((-h, -h), 2 * h, 2 * h, fill=False, lw=3, color="0.4"))
     draw_shapes(ax, world.shapes)  # moving obstacles at their reset positions, their paths dashed
+    if r.get("layouts"):  # random layouts: one episode per picture, over its own obstacles
+        count = min(count, 1)
+        draw_shapes(ax, r["layouts"][0])
     size = world.cfg["goal"]["marker_size"]
     colours = plt.cm.tab10.colors
     for i in range(min(count, paths.shape[1])):
@@ -282,35 +328,41 @@ def draw_trajectories(
 
 
 def evaluate_start(
-    policy: torch.nn.Module, cfg: DictConfig, name: str, start: dict[str, Any], png: Path
+    policy: torch.nn.Module, cfg: DictConfig, name: str, start: dict[str, Any], png: Path,
+    env_cfg: DictConfig | None = None,
 ) -> dict[str, Any]:
-    """One start mode's episodes: its eval.json entry (strict JSON: NaN becomes null) and its trajectory plot."""
+    """One start mode's episodes in `env_cfg` (default: the train world, cfg.env): its eval.json entry (strict
+    JSON: NaN becomes null) and its trajectory plot."""
     e = cfg.evaluate
+    env_cfg = cfg.env if env_cfg is None else env_cfg
     seed = start["seed_offset"] + int(cfg.seed)
-    r, paths = rollout(policy, cfg.env, int(e.episodes), seed, backend=e.backend, random_start=start["random_start"])
+    r, paths = rollout(policy, env_cfg, int(e.episodes), seed, backend=e.backend, random_start=start["random_start"])
     m = metrics(r, float(cfg.env.control_dt), float(cfg.env.goal.reach_distance))
     title = (
-        f"{cfg.algo.name} / {cfg.shaping.name} / seed {cfg.seed}, {name} starts: success "
+        f"{cfg.algo.name} / {cfg.shaping.name} / seed {cfg.seed}, {env_cfg.name}, {name.partition('.')[0]} starts: success "
         f"{m['eval/success_rate']:.0%}, collision {m['eval/collision_rate']:.0%}, SPL {m['eval/spl']:.2f} "
         f"({e.episodes} episodes)"
     )
-    draw_trajectories(envs.World.from_cfg(cfg.env), r, paths, int(e.trajectories), png, title)
+    draw_trajectories(envs.World.from_cfg(env_cfg), r, paths, int(e.trajectories), png, title)
     values = {k.removeprefix("eval/"): (None if math.isnan(v) else v) for k, v in m.items()}
-    return {"episode_seed": seed, "random_start": start["random_start"], **values}
+    return {"episode_seed": seed, "random_start": start["random_start"], "world": str(env_cfg.name), **values}
 
 
 def run(cfg: DictConfig) -> dict[str, Any]:
     """Evaluate the run in evaluate.run_dir (default: this config's train.run_dir) from every start mode."""
     target, out, starts = validate(cfg)
     torch.set_num_threads(int(cfg.train.torch_threads))
-    files = ["eval.json"] + [f"trajectories_{name}.png" for name in starts]
+    # (group, start, env config): the train world's start modes, then each start mode in every other world
+    jobs = [(name, s, cfg.env) for name, s in starts.items()]
+    jobs += [(f"{name}.{world}", s, env) for world, env in _worlds(cfg).items() for name, s in starts.items()]
+    files = ["eval.json"] + [f"trajectories_{group}.png" for group, _, _ in jobs]
     # stage outputs into a temporary folder, then move: nothing half-written on failure
     with tempfile.TemporaryDirectory() as tmp:
         t = Path(tmp)
-        results = {name: evaluate_start(target.policy, cfg, name, s, t / f"trajectories_{name}.png")
-                   for name, s in starts.items()}
+        results = {group: evaluate_start(target.policy, cfg, group, s, t / f"trajectories_{group}.png", env)
+                   for group, s, env in jobs}
         doc = {"model_uri" if target.is_model else "run_dir": target.source, "algo": cfg.algo.name, "shaping": cfg.shaping.name,
-               "seed": int(cfg.seed), "backend": cfg.evaluate.backend, "starts": results}
+               "seed": int(cfg.seed), "backend": cfg.evaluate.backend, "world": str(cfg.env.name), "starts": results}
         (t / "eval.json").write_text(json.dumps(doc, indent=2) + "\n")
         out.mkdir(parents=True, exist_ok=True)
         for f in files:

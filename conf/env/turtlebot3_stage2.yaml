@@ -58,3 +58,13 @@ observation:
 
 pybullet:
   env_spacing: 5.0       # m between the arenas of envs sharing one client
+
+layout:                  # envs/layout.py: random obstacles per env, drawn anew at every episode reset
+  randomize: false       # true: on top of env.obstacles, each env draws circles and boxes from these ranges
+  stream: train          # train | heldout: separate seed streams (held-out layouts are never trained on)
+  circles: {count: [2, 5], radius: [0.10, 0.20]}
+  boxes: {count: [0, 2], length: [0.4, 1.0], width: [0.10, 0.20], yaw: [-3.1416, 3.1416]}
+  clearance: 0.35        # m between obstacles (bounding circles) and from the walls
+  keep_clear: 0.5        # m around the spawn and the first goal
+  goal_clearance: 0.35   # m from a goal to the layout's obstacles
+  height: 0.5            # m

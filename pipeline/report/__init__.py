@@ -81,7 +81,8 @@ def write_report(cfg: DictConfig, summary: Summary, runs, out: Path) -> dict[str
 
     groups = _groups(cfg, summary, runs)
     verdicts, table2 = tables.verdict_table(summary, conf), tables.table2(summary, conf)
-    for t in (verdicts, table2, *(g["table"] for g in groups)):
+    general = tables.generalisation(summary, str(runs[0].eval.get("world", cfg.env.name)))
+    for t in (verdicts, table2, *(g["table"] for g in groups), *([general] if general else [])):
         t.write_csv(res)
     for t in tables.curve_rows(summary).values():
         t.write_csv(res / "curves")
@@ -118,6 +119,7 @@ def write_report(cfg: DictConfig, summary: Summary, runs, out: Path) -> dict[str
         "reps": reps,
         "window": window,
         "verdicts": verdicts,
+        "generalisation": general,
         "groups": groups,
         "panels": panels,
         "table2": table2,

@@ -108,8 +108,16 @@ def label(algo: str, shaping: str) -> str:
     return f"{algo_label(algo)} {SHAPING_LABELS.get(shaping, shaping)}"
 
 
+def split_group(group: str) -> tuple[str, str | None]:
+    """An evaluation group's start mode and world: "origin" -> ("origin", None) (the train world),
+    "random.turtlebot3_stage3" -> ("random", "turtlebot3_stage3") (evaluate.worlds)."""
+    start, _, world = group.partition(".")
+    return start, world or None
+
+
 def group_label(group: str) -> str:
-    return GROUP_LABELS.get(group, group)
+    start, world = split_group(group)
+    return GROUP_LABELS.get(start, start) + (f" in {world}" if world else "")
 
 
 def colour(algo: str) -> str:

@@ -99,6 +99,19 @@ def improvement(
     return Improvement(float(point["xy"][0]), _ci(bounds["xy"], 0))
 
 
+def smallest_p(n_x: int, n_y: int) -> float:
+    """The smallest one-sided p-value any rank test of n_x against n_y seeds can give: full separation, one of
+    C(n_x + n_y, n_x) equally likely orderings under no effect (3 vs 3 seeds: 1/20)."""
+    return 1.0 / math.comb(n_x + n_y, n_x)
+
+
+def resolvable(n_x: int, n_y: int, level: float) -> bool:
+    """Whether n_x vs n_y seeds can support a verdict at `level` at all: a bootstrap interval of P(improvement)
+    collapses onto 0 or 1 when the seeds separate fully, however few they are, so it is trusted only where an exact
+    test could reach (1 - level) / 2 on one side."""
+    return smallest_p(n_x, n_y) <= (1.0 - level) / 2 + 1e-12  # 1/20 at 90%: equal, not below by float error
+
+
 def verdict(ci: tuple[float, float] | None) -> str:
     """"shaping better" only where the P(improvement) CI lies entirely above 0.5, "shaping worse"
     entirely below; otherwise (0.5 inside or on it, or no CI) "no difference shown"."""

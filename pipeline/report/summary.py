@@ -59,6 +59,9 @@ class Comparison:
     seeds: tuple[int, int]
     """Seeds of the shaped and of the baseline variant."""
     iqm_diff: float
+    resolvable: bool = True
+    """Whether these seed counts can support a verdict at the report's level (stats.resolvable); if not, the
+    verdict is "no difference shown" whatever the interval says."""
 
 
 @dataclass
@@ -132,8 +135,10 @@ def summarise(cfg: DictConfig, runs: list[SeedRun]) -> Summary:
                 v = variants[n]
                 imp = stats.improvement(values[n], values[base], m.higher_is_better, int(r.verdict.reps),
                                         level, seed, n, base, group, m.key)
+                seeds = (len(values[n]), len(values[base]))
+                enough = stats.resolvable(*seeds, level)
                 comparisons.append(Comparison(
-                    v.algo, v.shaping, group, m, imp, stats.verdict(imp.ci),
-                    (len(values[n]), len(values[base])), aggs[n].iqm - aggs[base].iqm,
+                    v.algo, v.shaping, group, m, imp, stats.verdict(imp.ci) if enough else stats.VERDICT_NONE,
+                    seeds, aggs[n].iqm - aggs[base].iqm, enough,
                 ))
     return Summary(variants, groups, scores, comparisons, runs[0].span, level)

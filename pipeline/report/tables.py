@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from pipeline.report.measures import PAPER_TABLE2, algo_label, group_label, label
+from pipeline.report.measures import GROUP_LABELS, PAPER_TABLE2, algo_label, group_label, label, split_group
 from pipeline.report.stats import Aggregate
 from pipeline.report.summary import Summary
 
@@ -43,6 +43,12 @@ def fmt_ci(ci: tuple[float, float] | None, fmt) -> str:
 
 def _seeds(n: tuple[int, int]) -> str:
     return f"{n[0]} vs {n[1]}"
+
+
+def _verdict(c) -> str:
+    """A comparison's verdict with its seed counts, and why there is none when they are too few for the level."""
+    few = "" if c.resolvable else ", too few for any verdict at this level"
+    return f"{c.verdict} ({_seeds(c.seeds)} seeds{few})"
 
 
 def _agg_csv(a: Aggregate) -> list[float | None]:
@@ -103,7 +109,7 @@ def verdict_table(summary: Summary, confidence: float) -> Table:
         imp, m = c.improvement, c.measure
         rows.append([algo_label(c.algo), f"{c.shaping} vs none", f"{m.label} {group_label(c.group)}",
                      f"{imp.p:.2f} {fmt_ci(imp.ci, '{:.2f}'.format)}", m.diff(c.iqm_diff),
-                     f"{c.verdict} ({_seeds(c.seeds)} seeds)"])
+                     _verdict(c)])
         csv_rows.append([c.algo, c.shaping, c.group, m.key, num(imp.p),
                          *(num(x) for x in imp.ci or (None, None)), num(c.iqm_diff), c.verdict, *c.seeds])
     return Table(
@@ -113,6 +119,45 @@ def verdict_table(summary: Summary, confidence: float) -> Table:
         rows,
         ["algo", "shaping", "group", "measure", "p_improvement", "p_ci_low", "p_ci_high", "iqm_diff",
          "verdict", "seeds_shaped", "seeds_unshaped"],
+        csv_rows,
+    )
+
+
+def generalisation(summary: Summary, train_world: str) -> Table | None:
+    """Train world x eval world (x start mode) -> success, collision and SPL per variant (IQM [CI] over seeds), with
+    each shaping's verdict on success: the main table's statistics, one row per world, start and variant.
+
+    None when the runs were evaluated in their train world only (no evaluate.worlds)."""
+    groups = [g for g, ms in summary.groups.items() if ms[0].group == "eval"]
+    if not any(split_group(g)[1] for g in groups):
+        return None
+    keys = ("success_rate", "collision_rate", "spl")
+    scores = {(s.group, s.measure.key): s for s in summary.scores}
+    verdicts = {(c.group, c.measure.key, c.algo, c.shaping): c for c in summary.comparisons}
+    rows, csv_rows = [], []
+    for g in groups:
+        start, world = split_group(g)
+        for name, v in summary.variants.items():
+            row = [train_world, world or f"{train_world} (trained in)", GROUP_LABELS.get(start, start),
+                   label(v.algo, v.shaping), str(len(v.runs))]
+            crow: list[Any] = [train_world, world or train_world, start, name, len(v.runs)]
+            for k in keys:
+                s = scores[(g, k)]
+                a, f = s.aggregates[name], s.measure.value
+                row.append(f"{f(a.iqm)} {fmt_ci(a.iqm_ci, f)}")
+                crow += [num(a.iqm), *(num(x) for x in a.iqm_ci or (None, None))]
+            c = verdicts.get((g, "success_rate", v.algo, v.shaping))
+            row.append("-" if c is None else f"P = {c.improvement.p:.2f}: {_verdict(c)}")
+            crow.append(None if c is None else c.verdict)
+            rows.append(row)
+            csv_rows.append(crow)
+    return Table(
+        "generalisation",
+        ["train world", "eval world", "start", "variant", "seeds", "success: IQM [CI]", "collision: IQM [CI]",
+         "SPL: IQM [CI]", "success vs w/o RS: verdict"],
+        rows,
+        ["train_world", "eval_world", "start", "variant", "seeds",
+         *(f"{k}_{x}" for k in keys for x in ("iqm", "iqm_ci_low", "iqm_ci_high")), "success_verdict"],
         csv_rows,
     )
 
@@ -148,6 +193,7 @@ def metrics(summary: Summary) -> dict[str, Any]:
             "p": num(c.improvement.p), "p_ci_low": num(ci[0]), "p_ci_high": num(ci[1]),
             "ci_level": num(summary.verdict_level),
             "verdict": c.verdict, "seeds_shaped": c.seeds[0], "seeds_unshaped": c.seeds[1],
+            "resolvable": c.resolvable,
         }
     return out
 

@@ -220,3 +220,57 @@ def test_bad_primitives_one_sentence(env_cfg, shapes, key, why):
         make_env(env_cfg, 1, **{"obstacles.shapes": shapes})
     msg = str(err.value)
     assert msg.startswith(key) and why in msg and "\n" not in msg
+
+
+# ---- randomised layouts ------------------------------------------------------------------------------------
+
+LAYOUT = {"layout.randomize": True}
+
+
+def test_engines_agree_on_random_layouts():
+    n, cfg = 520, stage(1)
+    env = {b: make_env(cfg, n, b, seed=5, **LAYOUT) for b in BACKENDS}
+    lay = env["batched"].layout
+    assert [lay.shapes(i) for i in range(n)] == [env["pybullet"].layout.shapes(i) for i in range(n)]
+    # one free pose per env, clear of the walls and of that env's own layout
+    gen = torch.Generator().manual_seed(9)
+    cand = (torch.rand(n, 64, 2, generator=gen) * 2 - 1) * (1.85 - 0.12)
+    ok = lay.free(torch.arange(n), cand, 0.12)
+    assert bool(ok.any(1).all())
+    xy = cand[torch.arange(n), ok.float().argmax(1)]
+    pose = torch.cat([xy, (torch.rand(n, 1, generator=gen) * 2 - 1) * math.pi], 1)
+    ranges = {b: e.reset_to(pose, torch.zeros(n, 2))["policy"][:, :24] for b, e in env.items()}
+    grazing = torch.zeros(n, 24, dtype=torch.bool)
+    reach = torch.maximum(ranges["batched"], ranges["pybullet"])
+    base = envs.World.from_cfg(cfg)
+    for i in range(n):  # each env against its own layout
+        world_i = type(base)(base.name, base.half, base.walls, lay.shapes(i), base.goal_grid, base.cfg)
+        grazing[i] = _grazing(world_i, pose[i : i + 1], torch.zeros(1), reach[i : i + 1])[0]
+    diff = (ranges["batched"] - ranges["pybullet"]).abs()[~grazing]
+    print(f"random layouts: {diff.numel()} beams compared, {int(grazing.sum())} grazing left out, "
+          f"max |batched - pybullet| = {diff.max() * 1000:.2f} mm")
+    assert diff.numel() >= 500 * 22 and diff.max() < 5e-3
+
+
+def test_layouts_are_seeded_per_stream_and_redrawn_per_episode():
+    cfg = stage(1)
+    a, b = make_env(cfg, 4, seed=2, **LAYOUT), make_env(cfg, 4, seed=2, **LAYOUT)
+    held = make_env(cfg, 4, seed=2, **LAYOUT, **{"layout.stream": "heldout"})
+    assert [a.layout.shapes(i) for i in range(4)] == [b.layout.shapes(i) for i in range(4)]
+    assert all(a.layout.shapes(i) != held.layout.shapes(i) for i in range(4))
+    first = a.layout.shapes(0)
+    a._reset_envs(torch.tensor([0]))
+    assert a.layout.shapes(0) != first and a.layout.shapes(1) == b.layout.shapes(1)
+    # counts in the configured ranges, every goal an env may get clear of its obstacles
+    for i in range(4):
+        kinds = [s.kind for s in a.layout.shapes(i)]
+        assert 2 <= kinds.count("circle") <= 5 and kinds.count("box") <= 2
+    goals = a.sample_goals(a.goal.clone())
+    assert bool(a.layout.free(torch.arange(4), goals[:, None], 0.35).all())
+
+
+def test_a_layout_range_without_room_is_refused(env_cfg):
+    with pytest.raises(envs.ConfigError) as err:
+        make_env(env_cfg, 1, **LAYOUT, **{"layout.circles.count": [12, 12], "layout.circles.radius": [0.4, 0.5]})
+    msg = str(err.value)
+    assert msg.startswith("env.layout.circles.count = [12, 12] is invalid: the layout ranges leave no free room")

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import pytest
 import torch
 from test_dvc import CELLS, smoke_pipeline  # noqa: F401  (the session fixture: a repo the pipeline ran in)
 
@@ -95,3 +96,56 @@ def test_run_dir_without_policy_is_one_sentence_and_writes_nothing(tmp_path):
         len(lines) == 1 and f"evaluate.run_dir = '{empty}' is invalid: it holds no trained policy" in lines[0]
     )
     assert not (tmp_path / "artifacts").exists() and not (tmp_path / "mlflow.db").exists()
+
+
+def _compose(tmp_path, *overrides):
+    from hydra import compose, initialize_config_dir
+
+    from envs.config import CONF_DIR
+
+    with initialize_config_dir(str(CONF_DIR), version_base=None):
+        return compose("config", [f"artifacts_dir={tmp_path / 'artifacts'}",
+                                  f"tracking.uri=sqlite:///{tmp_path / 'mlflow.db'}", *overrides])
+
+
+def test_evaluation_in_worlds_never_trained_in(smoke_pipeline, tmp_path):  # noqa: F811
+    """evaluate.worlds: every start mode in every listed world, as groups <start>.<world>, one file each."""
+    from pipeline import evaluate
+
+    import shutil
+
+    # the trained policy alone (no run.json): this evaluation logs into no MLflow run of the shared pipeline
+    run = tmp_path / "artifacts" / "runs" / "ddpg-none"
+    run.mkdir(parents=True)
+    shutil.copyfile(smoke_pipeline / "artifacts/runs/tiny" / CELLS[0] / "policy.pt", run / "policy.pt")
+    out = tmp_path / "artifacts" / "eval"
+    cfg = _compose(tmp_path, "experiment=smoke", f"evaluate.run_dir={run}", f"evaluate.out_dir={out}",
+                   "evaluate.episodes=4", "evaluate.trajectories=2", "evaluate.backend=batched",
+                   "evaluate.worlds=[turtlebot3_stage3,turtlebot3_stage4]")
+    result = evaluate.run(cfg)
+    doc = json.loads((out / "eval.json").read_text())
+    groups = {"origin", "random"} | {f"{s}.turtlebot3_stage{n}" for s in ("origin", "random") for n in (3, 4)}
+    assert set(doc["starts"]) == groups and doc["world"] == "turtlebot3_stage2"
+    assert doc["starts"]["random.turtlebot3_stage4"]["world"] == "turtlebot3_stage4"
+    for g in groups:
+        assert (out / f"trajectories_{g}.png").stat().st_size > 0
+        assert f"eval/{g}/success_rate" in result
+    # a stage-4 episode is a stage-4 episode: the same seed in the world alone gives the same numbers
+    policy = torch.jit.load(str(run / "policy.pt"))
+    alone = metrics(rollout(policy, evaluate.world_cfg(cfg, "turtlebot3_stage4"), 4, seed=100000,
+                            backend="batched")[0], 0.2, 0.2)
+    assert alone["eval/success_rate"] == doc["starts"]["origin.turtlebot3_stage4"]["success_rate"]
+    assert alone["eval/return_mean"] == pytest.approx(doc["starts"]["origin.turtlebot3_stage4"]["return_mean"])
+
+
+@pytest.mark.parametrize("worlds, message", [
+    ("[stage9]", "evaluate.worlds = 'stage9' is invalid: must be heldout or one of randomized, turtlebot3_stage1"),
+    ("[heldout]", "evaluate.worlds = 'heldout' is invalid: heldout needs a train world with random layouts"),
+])
+def test_bad_worlds_are_one_sentence(tmp_path, worlds, message):
+    from pipeline import evaluate
+
+    cfg = _compose(tmp_path, "experiment=smoke", f"evaluate.worlds={worlds}")
+    with pytest.raises(envs.ConfigError) as err:
+        evaluate._worlds(cfg)
+    assert str(err.value).startswith(message) and "\n" not in str(err.value)

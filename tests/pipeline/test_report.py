@@ -116,12 +116,14 @@ def test_table2_curves_and_evaluation_from_the_runs(runs):
     assert success["variants"]["lyapunov"]["iqm"] == 1.0 and success["variants"]["none"]["seeds"] == 3
     none = success["variants"]["none"]
     assert 0.5 <= none["mean_ci_low"] <= none["mean"] <= none["mean_ci_high"] <= 0.7
-    # PPO: every lyapunov seed beats every none seed; lower collision is better, so it is better there too
+    # PPO: every lyapunov seed beats every none seed; lower collision is better, so it is better there too. The
+    # bootstrap interval collapses onto 1, but 3 vs 3 seeds separate fully by chance 1 time in 20, far likelier than
+    # the 99.64% level allows: no verdict (tests/pipeline/test_report_stats.py has the rule by hand)
     for measure in ("success_rate", "collision_rate", "spl"):
         for start in ("origin", "random"):
             imp = metrics["ppo"][start][measure]["improvement"]["lyapunov"]
-            assert (imp["p"], imp["p_ci_low"], imp["verdict"]) == (1.0, 1.0, "shaping better")
-            assert (imp["seeds_shaped"], imp["seeds_unshaped"]) == (3, 3)
+            assert (imp["p"], imp["p_ci_low"], imp["verdict"]) == (1.0, 1.0, "no difference shown")
+            assert (imp["seeds_shaped"], imp["seeds_unshaped"], imp["resolvable"]) == (3, 3, False)
     # DDPG: the same three values in another seed order, so P = 0.5 and the CI holds 0.5
     imp = metrics["ddpg"]["origin"]["success_rate"]["improvement"]["lyapunov"]
     assert imp["p"] == 0.5 and imp["p_ci_low"] < 0.5 < imp["p_ci_high"]
@@ -131,7 +133,7 @@ def test_table2_curves_and_evaluation_from_the_runs(runs):
     assert auc["mean"] == round((1.5 + 1 + 150) / 350, 6) and auc["iqm"] == auc["mean"]
     md = (out / "report.md").read_text()
     assert "| PPO | lyapunov vs none | success rate from the ROBOTIS origin | 1.00 [1.00, 1.00] | +40.0 pp " \
-        "| shaping better (3 vs 3 seeds) |" in md
+        "| no difference shown (3 vs 3 seeds, too few for any verdict at this level) |" in md
     assert "| DDPG | lyapunov vs none | success rate from random free start poses | 0.50 [" in md
     assert "## Evaluation from the ROBOTIS origin" in md
     assert "## Evaluation from random free start poses" in md
@@ -174,7 +176,8 @@ def test_four_algorithms_from_the_matrix_get_every_table_figure_and_verdict(tmp_
     assert len(result["variants"]) == 8
     metrics = json.loads((out / "metrics.json").read_text())
     assert sorted(metrics) == ["ddpg", "ppo", "sac", "td3"]
-    assert metrics["td3"]["origin"]["success_rate"]["improvement"]["lyapunov"]["verdict"] == "shaping worse"
+    td3 = metrics["td3"]["origin"]["success_rate"]["improvement"]["lyapunov"]
+    assert (td3["p"], td3["verdict"], td3["resolvable"]) == (0.0, "no difference shown", False)  # 3 seeds: too few
     assert metrics["sac"]["origin"]["success_rate"]["improvement"]["lyapunov"]["verdict"] == "no difference shown"
     md = (out / "report.md").read_text()
     # 4 algorithms x 7 measures: each family-wise interval at 1 - 0.05 / 28
@@ -219,3 +222,38 @@ def test_no_runs_is_one_sentence_exit_2_and_no_report(tmp_path):
         "error: experiment_name = 'smoke' is invalid: it has no finished train run of report.matrix"
     )
     assert not (tmp_path / "reports").exists() and not (tmp_path / "mlflow.db").exists()
+
+
+def test_generalisation_table_from_evaluations_in_other_worlds(tmp_path):
+    """evaluate.worlds writes groups <start>.<world>: the report gives them the main table's statistics and a
+    train world x eval world table."""
+    cfg = make_cfg(tmp_path, "report.matrix.algo=[ppo]")
+    fake_runs(cfg)
+    png = ROOT / "reports/figures/world.png"
+    for c in report.cells(cfg):
+        doc = json.loads((c.eval_dir / "eval.json").read_text())
+        # in stage 4: half the origin success rate of the train world, with world names recorded
+        moved = dict(doc["starts"]["origin"], success_rate=doc["starts"]["origin"]["success_rate"] / 2,
+                     world="turtlebot3_stage4")
+        doc["starts"]["origin.turtlebot3_stage4"] = moved
+        doc["world"] = "randomized"
+        (c.eval_dir / "eval.json").write_text(json.dumps(doc))
+        shutil.copyfile(png, c.eval_dir / "trajectories_origin.turtlebot3_stage4.png")
+    out = Path(cfg.report.out_dir)
+    report.run(cfg)
+    with open(out / "results/generalisation.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    # 3 groups (origin, random, origin in stage 4) x 2 variants
+    assert len(rows) == 6 and {r["train_world"] for r in rows} == {"randomized"}
+    stage4 = {r["variant"]: r for r in rows if r["eval_world"] == "turtlebot3_stage4"}
+    # IQM of 3 seeds is their mean (a 25% trim of 3 values trims none): none 0.6 / 2, lyapunov 1.0 / 2
+    assert float(stage4["ppo-none"]["success_rate_iqm"]) == pytest.approx(0.3)
+    assert float(stage4["ppo-lyapunov"]["success_rate_iqm"]) == pytest.approx(0.5)
+    assert stage4["ppo-none"]["success_verdict"] == "" and stage4["ppo-lyapunov"]["success_verdict"] in (
+        "shaping better", "no difference shown")
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert "origin.turtlebot3_stage4" in metrics["ppo"]
+    md = (out / "report.md").read_text()
+    assert "## Generalisation: worlds never trained in" in md
+    assert "| randomized | turtlebot3_stage4 | from the ROBOTIS origin | PPO with RS | 3 | 50.0%" in md
+    assert (out / "results/trajectories_ppo-none_origin.turtlebot3_stage4.png").is_file()

@@ -109,3 +109,15 @@ def test_familywise_intervals_are_wider_and_claim_less():
     family = stats.improvement(x, y, True, 4000, 1 - 0.05 / 14, 0, "t")
     assert single.p == family.p
     assert family.ci[0] < single.ci[0] and family.ci[1] >= single.ci[1]
+
+
+def test_too_few_seeds_for_the_level_give_no_verdict_by_hand():
+    # full separation is 1 of C(n_x + n_y, n_x) orderings: 3 vs 3 -> 1/20, 10 vs 10 -> 1/184756
+    assert stats.smallest_p(3, 3) == pytest.approx(1 / 20) and stats.smallest_p(10, 10) == pytest.approx(1 / 184756)
+    assert stats.smallest_p(1, 4) == pytest.approx(1 / 5)
+    # a verdict needs smallest_p <= (1 - level) / 2: 3 vs 3 reaches 90% (0.05) but not 95% (0.025); 4 vs 4 (1/70)
+    # reaches 95%; the report's family-wise 99.64% needs C(n + n, n) >= 556: 6 vs 6 (924), not 5 vs 5 (252)
+    assert stats.resolvable(3, 3, 0.90) and not stats.resolvable(3, 3, 0.95)
+    assert stats.resolvable(4, 4, 0.95)
+    level = 1 - 0.05 / 14
+    assert stats.resolvable(6, 6, level) and not stats.resolvable(5, 5, level)
