@@ -3,7 +3,7 @@
 # episode), evaluate on the held-out layout family and on ROBOTIS stages 2-4, none of them trained in; the report's
 # generalisation table gives train world x eval world -> success, collision, SPL with the main table's statistics.
 #   dvc exp run -S experiment=generalisation      (or pipeline.train / pipeline.evaluate / pipeline.report with it)
-# conf/report/matrix/generalisation.yaml: PPO, with and without shaping, on 3 seeds. Evaluation runs on the
+# conf/report/matrix/generalisation.yaml: PPO, with and without shaping, on ten seeds. Evaluation runs on the
 # batched engine, which tests/envs/test_geometry.py holds to pybullet within 5 mm in every one of these worlds:
 # 5 worlds x 2 start modes x 200 episodes per run would take pybullet most of an hour on two cores.
 defaults:
