@@ -5,6 +5,11 @@
 
 Each (engine, N) runs in a fresh subprocess so its peak RSS is its own; random actions in [-1, 1]^2,
 auto-resets included. Prints a markdown table with the batched / pybullet ratio.
+
+With N = 1 among the sizes, a second table has the single-env paths, one env stepped one action at a time
+(what SB3 / CleanRL do): the scalar core (envs/single.py) on each engine and the gymnasium wrapper
+(`gymnasium.make("lyapnav/TurtleBot3Stage2-v0", env=..., backend=...)`, reset by the caller when an episode
+ends), each against the vectorised env at N = 1 on the same engine, measured in the same invocation.
 """
 
 from __future__ import annotations
@@ -17,11 +22,60 @@ import sys
 import time
 
 
+# the single-env paths at N = 1: (worker kind, engine, row label)
+SINGLE = [
+    ("scalar", "batched", "scalar core (batched)"),
+    ("scalar", "pybullet", "scalar core (pybullet)"),
+    ("gym", "batched", "gym wrapper (batched)"),
+    ("gym", "pybullet", "gym wrapper (pybullet)"),
+]
+
+
+def measure_single(kind: str, backend: str, seconds: float, threads: int, env_name: str) -> dict:
+    """env-steps/s of one env stepped one numpy action at a time: the scalar core, or the gym wrapper."""
+    import gymnasium
+    import numpy as np
+    import torch
+
+    import envs
+    from envs import single
+
+    torch.set_num_threads(threads)
+    rng = np.random.default_rng(0)
+    actions = [rng.uniform(-1, 1, 2).astype(np.float32) for _ in range(64)]
+    if kind == "scalar":
+        env = single.make(envs.load_env_cfg(env_name), backend, seed=0)
+        env.reset()
+        step = env.step
+    else:
+        env = gymnasium.make("lyapnav/TurtleBot3Stage2-v0", env=env_name, backend=backend)
+        assert env.unwrapped.fallback_reason is None, env.unwrapped.fallback_reason
+        env.reset(seed=0)
+
+        def step(a):
+            _, _, terminated, truncated, _ = env.step(a)
+            if terminated or truncated:  # a gymnasium user resets; the core has auto-reset already
+                env.reset()
+
+    for a in actions[:8]:  # warm-up
+        step(a)
+    steps, t0 = 0, time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        step(actions[steps % 64])
+        steps += 1
+    wall = time.perf_counter() - t0
+    rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    return {"backend": f"{kind}:{backend}", "n": 1, "steps_per_s": steps / wall, "peak_rss_mb": rss_mb}
+
+
 def measure(backend: str, n: int, seconds: float, threads: int, env_name: str = "turtlebot3_stage2") -> dict:
     import torch
 
     import envs
 
+    if ":" in backend:  # "scalar:<engine>" or "gym:<engine>"
+        kind, engine = backend.split(":")
+        return measure_single(kind, engine, seconds, threads, env_name)
     torch.set_num_threads(threads)
     env = envs.make(envs.load_env_cfg(env_name), n, backend=backend, seed=0)
     env.reset()
@@ -54,11 +108,19 @@ def main() -> None:
     rows = {}
     for env_name in args.envs:
         for n in args.sizes:
-            for backend in ("pybullet", "batched"):
+            backends = ["pybullet", "batched"]
+            if n == 1:
+                backends += [f"{kind}:{engine}" for kind, engine, _ in SINGLE]
+            for backend in backends:
                 cmd = [sys.executable, __file__, "--worker", backend, str(n), env_name, "--seconds",
                        str(args.seconds), "--threads", str(args.threads)]
-                out = subprocess.run(cmd, check=True, capture_output=True, text=True).stdout.strip().splitlines()[-1]
-                rows[env_name, backend, n] = json.loads(out)
+                proc = subprocess.run(cmd, capture_output=True, text=True)
+                if proc.returncode != 0 and backend.startswith("scalar:") and "Unsupported" in proc.stderr:
+                    rows[env_name, backend, n] = None  # a config the scalar core does not cover (env.layout)
+                    continue
+                if proc.returncode != 0:
+                    raise SystemExit(f"{' '.join(cmd)} failed:\n{proc.stderr}")
+                rows[env_name, backend, n] = json.loads(proc.stdout.strip().splitlines()[-1])
     print(f"torch threads: {args.threads}; {args.seconds:g} s per cell; random actions, auto-reset on\n")
     print("| env | N | pybullet steps/s | batched steps/s | batched / pybullet | pybullet peak RSS MB "
           "| batched peak RSS MB |")
@@ -68,6 +130,19 @@ def main() -> None:
             p, b = rows[env_name, "pybullet", n], rows[env_name, "batched", n]
             print(f"| {env_name} | {n} | {p['steps_per_s']:,.0f} | {b['steps_per_s']:,.0f} "
                   f"| {b['steps_per_s'] / p['steps_per_s']:.1f}x | {p['peak_rss_mb']:.0f} | {b['peak_rss_mb']:.0f} |")
+    if 1 in args.sizes:
+        print("\nOne env stepped one action at a time (N = 1); x: against the vectorised env at N = 1 on the "
+              "same engine, above\n")
+        print("| env | path | steps/s | vs vectorised N = 1 | peak RSS MB |")
+        print("| --- | --- |---:|---:|---:|")
+        for env_name in args.envs:
+            for kind, engine, label in SINGLE:
+                r, base = rows[env_name, f"{kind}:{engine}", 1], rows[env_name, engine, 1]
+                if r is None:
+                    print(f"| {env_name} | {label} | not covered: the gym wrapper runs the vectorised env | – | – |")
+                    continue
+                print(f"| {env_name} | {label} | {r['steps_per_s']:,.0f} "
+                      f"| {r['steps_per_s'] / base['steps_per_s']:.1f}x | {r['peak_rss_mb']:.0f} |")
 
 
 if __name__ == "__main__":

@@ -51,7 +51,7 @@ SIDES = (
     'SB3 side: `make_vec_env("lyapnav/TurtleBot3Stage2-v0", n_envs=N, vec_env_cls=DummyVecEnv, '
     'env_kwargs={"backend": ...})`, i.e. gymnasium.make (+ its env checker) and SB3\'s Monitor per copy, '
     "stepped one after another: its rate is flat in N, each copy costing one full engine step at N = 1 "
-    "(our engine's per-call cost, ~1 ms of torch dispatch; the gym wrapper adds ~5%). Ours: "
+    "(the gym wrapper's scalar core, envs/single.py, with no torch in its step). Ours: "
     "`envs.make(cfg, N, backend)`, one vectorised step for all N."
 )
 

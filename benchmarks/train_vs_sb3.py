@@ -86,7 +86,8 @@ ALGORITHM_METHODS = {
 }
 # SB3: these rows, the loop kind's rows below, and the SB3 class's own `train` (learn)
 PROFILE_SB3 = [
-    ("envs.nav_env", "NavVecEnv", "step", "env"),
+    ("envs.nav_env", "NavVecEnv", "step", "env"),  # the gym wrapper's fallback (envs/gym_env.py)
+    ("envs.single", "SingleNavEnv", "step", "env"),  # the gym wrapper's scalar core
     ("stable_baselines3.common.vec_env.dummy_vec_env", "DummyVecEnv", "step_wait", "env"),
     ("stable_baselines3.common.monitor", "Monitor", "step", "logging"),
     ("stable_baselines3.common.logger", "Logger", "record", "logging"),
@@ -706,19 +707,29 @@ class Clock:
 
 
 def instrument(prof: Profile, clock: Clock, table: list[tuple[str, str | None, str, str]]) -> list[str]:
-    """Wrap the profiled methods; count training env steps and episodes at our engine's step."""
+    """Wrap the profiled methods; count training env steps and episodes at our engines' step: the VecEnv's
+    (ours, and the gym wrapper's fallback) and the scalar single env's (the gym wrapper's own path)."""
     from envs.nav_env import NavVecEnv
+    from envs.single import SingleNavEnv
 
-    step = NavVecEnv.step
+    vec_step, single_step = NavVecEnv.step, SingleNavEnv.step
 
     def counted_step(self, actions):
-        out = step(self, actions)
+        out = vec_step(self, actions)
         if not prof.paused:
             clock.env_steps += self.num_envs
             clock.episodes += int(out[2].sum())
         return out
 
+    def counted_single_step(self, action):
+        out = single_step(self, action)
+        if not prof.paused:
+            clock.env_steps += 1
+            clock.episodes += int(out.done)
+        return out
+
     prof.patch(NavVecEnv, "step", counted_step)
+    prof.patch(SingleNavEnv, "step", counted_single_step)
     missing = []
     for module, owner, attr, category in [*table, *PROFILE_TORCH]:
         mod = importlib.import_module(module)
