@@ -451,13 +451,7 @@ class SingleNavEnv:
         require(goal.shape == (2,), "goal", goal.shape, "must have 2 values (x, y)")
         self.x, self.y, self.yaw = (F(v) for v in pose)
         self.goal = (F(goal[0]), F(goal[1]))
-        self.episode_length, self.sim_steps = 0, int(steps)
-        self.ep_return, self.ep_goals = F(0), 0.0
-        self._place()
-        self.ranges = self._read_lidar()
-        d, heading = self._goal_geometry()
-        self.d0 = self.d_prev = d
-        self.obs = self._observe(d, heading)
+        self._start_episode(int(steps))
         self._initialised = True
         return self.obs
 
@@ -579,7 +573,11 @@ class SingleNavEnv:
         # NavVecEnv._reset_envs: the next goal from the last one, then the spawn (the order of the draws)
         self.goal = self._sample_goal()
         self.x, self.y, self.yaw = self._spawn_pose() if self.random_spawn else self.spawn
-        self.episode_length = self.sim_steps = 0
+        self._start_episode(0)
+
+    def _start_episode(self, steps: int) -> None:
+        """A new episode at the current pose and goal, at simulated step `steps`: counters, bodies, LiDAR, obs."""
+        self.episode_length, self.sim_steps = 0, steps
         self.ep_return, self.ep_goals = F(0), 0.0
         self._place()
         self.ranges = self._read_lidar()
