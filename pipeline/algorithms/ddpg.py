@@ -456,41 +456,35 @@ class DDPG:
         """Every optimizer (a changed learning rate is set in each of their param groups)."""
         return [self.actor_optimizer, self.critic_optimizer]
 
+    CHECKPOINT_PARTS: dict[str, tuple[str, ...]] = {
+        "actor": ("actor",),
+        "critic": ("critic",),
+        "target": ("target_actor", "target_critic"),
+        "optimizer": ("actor_optimizer", "critic_optimizer"),
+        "noise": ("noise",),
+    }
+    """What `save` writes and `load` reads: ``load_cfg`` key -> the attributes it covers, each saved as
+    ``<attribute>_state_dict``. A subclass with other parts (SAC: a temperature, no target actor) lists its own."""
+
     def save(self) -> dict:
-        """Return a dict of all models, optimizers and the noise state (not the replay buffer)."""
-        return {
-            "actor_state_dict": self.actor.state_dict(),
-            "critic_state_dict": self.critic.state_dict(),
-            "target_actor_state_dict": self.target_actor.state_dict(),
-            "target_critic_state_dict": self.target_critic.state_dict(),
-            "actor_optimizer_state_dict": self.actor_optimizer.state_dict(),
-            "critic_optimizer_state_dict": self.critic_optimizer.state_dict(),
-            "noise_state_dict": self.noise.state_dict(),
-        }
+        """Return a dict of every part of CHECKPOINT_PARTS: models, optimizers, noise (not the replay buffer)."""
+        return {f"{attr}_state_dict": getattr(self, attr).state_dict()
+                for attrs in self.CHECKPOINT_PARTS.values() for attr in attrs}
 
     def load(self, loaded_dict: dict, load_cfg: dict | None = None, strict: bool = True) -> bool:
-        """Load the parts selected by ``load_cfg`` (all by default); return whether to load counters too."""
+        """Load the parts selected by ``load_cfg`` (keys of CHECKPOINT_PARTS, all by default); return whether to
+        load counters too (``load_cfg["iteration"]``)."""
         if load_cfg is None:
-            load_cfg = {
-                "actor": True,
-                "critic": True,
-                "target": True,
-                "optimizer": True,
-                "noise": True,
-                "iteration": True,
-            }
-        if load_cfg.get("actor"):
-            self.actor.load_state_dict(loaded_dict["actor_state_dict"], strict=strict)
-        if load_cfg.get("critic"):
-            self.critic.load_state_dict(loaded_dict["critic_state_dict"], strict=strict)
-        if load_cfg.get("target"):
-            self.target_actor.load_state_dict(loaded_dict["target_actor_state_dict"], strict=strict)
-            self.target_critic.load_state_dict(loaded_dict["target_critic_state_dict"], strict=strict)
-        if load_cfg.get("optimizer"):
-            self.actor_optimizer.load_state_dict(loaded_dict["actor_optimizer_state_dict"])
-            self.critic_optimizer.load_state_dict(loaded_dict["critic_optimizer_state_dict"])
-        if load_cfg.get("noise"):
-            self.noise.load_state_dict(loaded_dict["noise_state_dict"])
+            load_cfg = {**dict.fromkeys(self.CHECKPOINT_PARTS, True), "iteration": True}
+        for key, attrs in self.CHECKPOINT_PARTS.items():
+            if not load_cfg.get(key):
+                continue
+            for attr in attrs:
+                part, state = getattr(self, attr), loaded_dict[f"{attr}_state_dict"]
+                if isinstance(part, nn.Module):
+                    part.load_state_dict(state, strict=strict)
+                else:  # optimizers and the noise take no `strict`
+                    part.load_state_dict(state)
         return bool(load_cfg.get("iteration", False))
 
     @staticmethod

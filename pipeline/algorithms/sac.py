@@ -333,46 +333,14 @@ class SAC(DDPG):
         """Actor, critic and temperature optimizers (a changed learning rate is set in all of them)."""
         return [self.actor_optimizer, self.critic_optimizer, self.temperature_optimizer]
 
-    def save(self) -> dict:
-        """Return a dict of all models, optimizers and the temperature (not the replay buffer)."""
-        return {
-            "actor_state_dict": self.actor.state_dict(),
-            "critic_state_dict": self.critic.state_dict(),
-            "target_critic_state_dict": self.target_critic.state_dict(),
-            "temperature_state_dict": self.temperature.state_dict(),
-            "actor_optimizer_state_dict": self.actor_optimizer.state_dict(),
-            "critic_optimizer_state_dict": self.critic_optimizer.state_dict(),
-            "temperature_optimizer_state_dict": self.temperature_optimizer.state_dict(),
-        }
-
-    def load(self, loaded_dict: dict, load_cfg: dict | None = None, strict: bool = True) -> bool:
-        """Load the parts selected by ``load_cfg`` (all by default); return whether to load counters too.
-
-        ``load_cfg`` keys: actor, critic, target (the target critics), temperature (log_alpha),
-        optimizer (all three optimizers), iteration.
-        """
-        if load_cfg is None:
-            load_cfg = {
-                "actor": True,
-                "critic": True,
-                "target": True,
-                "temperature": True,
-                "optimizer": True,
-                "iteration": True,
-            }
-        if load_cfg.get("actor"):
-            self.actor.load_state_dict(loaded_dict["actor_state_dict"], strict=strict)
-        if load_cfg.get("critic"):
-            self.critic.load_state_dict(loaded_dict["critic_state_dict"], strict=strict)
-        if load_cfg.get("target"):
-            self.target_critic.load_state_dict(loaded_dict["target_critic_state_dict"], strict=strict)
-        if load_cfg.get("temperature"):
-            self.temperature.load_state_dict(loaded_dict["temperature_state_dict"], strict=strict)
-        if load_cfg.get("optimizer"):
-            self.actor_optimizer.load_state_dict(loaded_dict["actor_optimizer_state_dict"])
-            self.critic_optimizer.load_state_dict(loaded_dict["critic_optimizer_state_dict"])
-            self.temperature_optimizer.load_state_dict(loaded_dict["temperature_optimizer_state_dict"])
-        return bool(load_cfg.get("iteration", False))
+    # save() and load() are DDPG's over these parts (load_cfg keys: actor, critic, target, temperature, optimizer)
+    CHECKPOINT_PARTS: dict[str, tuple[str, ...]] = {
+        "actor": ("actor",),
+        "critic": ("critic",),
+        "target": ("target_critic",),
+        "temperature": ("temperature",),
+        "optimizer": ("actor_optimizer", "critic_optimizer", "temperature_optimizer"),
+    }
 
 
 def build_sac_train_cfg(algo_cfg: dict, shaping_cfg: dict | None) -> dict:
