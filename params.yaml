@@ -60,6 +60,8 @@ env:
     obstacle_info: false
   pybullet:
     env_spacing: 5.0
+    collision: convex
+    mesh_segments: 256
   layout:
     randomize: false
     stream: train

@@ -30,11 +30,11 @@ ENV_ID = "lyapnav/TurtleBot3Stage2-v0"
 THREAD_ENV = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
 
 
-def pin_threads() -> None:
-    """One torch thread (intra- and inter-op) in this process."""
+def pin_threads(threads: int = 1) -> None:
+    """`threads` torch threads in this process (intra-op; inter-op one): one core per process by default."""
     import torch
 
-    torch.set_num_threads(1)
+    torch.set_num_threads(threads)
     try:
         torch.set_num_interop_threads(1)
     except RuntimeError:  # already set once in this process

@@ -1,7 +1,10 @@
 """Env throughput: env-steps/s and peak memory of each engine at N in {1, 16, 64, 256, 1024}.
 
     python benchmarks/env_throughput.py [--sizes 1 16 64 256 1024] [--seconds 2] [--threads 1]
-        [--envs turtlebot3_stage2 turtlebot3_stage4]
+        [--envs turtlebot3_stage2 turtlebot3_stage4] [--collision convex mesh]
+
+`--collision` lists the pybullet engine's collision forms to measure (env.pybullet.collision: convex, the
+default, or mesh); each adds its own pybullet cells, the batched engine is measured once.
 
 Each (engine, N) runs in a fresh subprocess so its peak RSS is its own; random actions in [-1, 1]^2,
 auto-resets included. Prints a markdown table with the batched / pybullet ratio.
@@ -31,24 +34,37 @@ SINGLE = [
 ]
 
 
-def measure_single(kind: str, backend: str, seconds: float, threads: int, env_name: str) -> dict:
+def env_cfg(env_name: str, collision: str):
+    """conf/env/<env_name>.yaml with env.pybullet.collision set."""
+    import envs
+
+    cfg = envs.load_env_cfg(env_name)
+    cfg.pybullet.collision = collision
+    return cfg
+
+
+def measure_single(kind: str, backend: str, seconds: float, threads: int, env_name: str,
+                   collision: str = "convex") -> dict:
     """env-steps/s of one env stepped one numpy action at a time: the scalar core, or the gym wrapper."""
     import gymnasium
     import numpy as np
     import torch
 
-    import envs
+    import envs  # noqa: F401  (registers the gym id)
     from envs import single
 
     torch.set_num_threads(threads)
     rng = np.random.default_rng(0)
     actions = [rng.uniform(-1, 1, 2).astype(np.float32) for _ in range(64)]
+    cfg = env_cfg(env_name, collision)
     if kind == "scalar":
-        env = single.make(envs.load_env_cfg(env_name), backend, seed=0)
+        env = single.make(cfg, backend, seed=0)
         env.reset()
         step = env.step
     else:
-        env = gymnasium.make("lyapnav/TurtleBot3Stage2-v0", env=env_name, backend=backend)
+        from omegaconf import OmegaConf
+
+        env = gymnasium.make("lyapnav/TurtleBot3Stage2-v0", cfg=OmegaConf.to_container(cfg), backend=backend)
         assert env.unwrapped.fallback_reason is None, env.unwrapped.fallback_reason
         env.reset(seed=0)
 
@@ -68,16 +84,17 @@ def measure_single(kind: str, backend: str, seconds: float, threads: int, env_na
     return {"backend": f"{kind}:{backend}", "n": 1, "steps_per_s": steps / wall, "peak_rss_mb": rss_mb}
 
 
-def measure(backend: str, n: int, seconds: float, threads: int, env_name: str = "turtlebot3_stage2") -> dict:
+def measure(backend: str, n: int, seconds: float, threads: int, env_name: str = "turtlebot3_stage2",
+            collision: str = "convex") -> dict:
     import torch
 
     import envs
 
     if ":" in backend:  # "scalar:<engine>" or "gym:<engine>"
         kind, engine = backend.split(":")
-        return measure_single(kind, engine, seconds, threads, env_name)
+        return measure_single(kind, engine, seconds, threads, env_name, collision)
     torch.set_num_threads(threads)
-    env = envs.make(envs.load_env_cfg(env_name), n, backend=backend, seed=0)
+    env = envs.make(env_cfg(env_name, collision), n, backend=backend, seed=0)
     env.reset()
     gen = torch.Generator().manual_seed(0)
     actions = [torch.rand(n, 2, generator=gen) * 2 - 1 for _ in range(64)]
@@ -99,37 +116,44 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=2.0)
     ap.add_argument("--threads", type=int, default=1, help="torch threads (1 = one core)")
     ap.add_argument("--envs", nargs="+", default=["turtlebot3_stage2"], help="env configs (conf/env/) to measure")
-    ap.add_argument("--worker", nargs=3, metavar=("BACKEND", "N", "ENV"), help=argparse.SUPPRESS)
+    ap.add_argument("--collision", nargs="+", default=["convex"], choices=["convex", "mesh"],
+                    help="pybullet collision forms to measure (env.pybullet.collision)")
+    ap.add_argument("--worker", nargs=4, metavar=("BACKEND", "N", "ENV", "COLLISION"), help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.worker:
-        backend, n, env_name = args.worker
-        print(json.dumps(measure(backend, int(n), args.seconds, args.threads, env_name)))
+        backend, n, env_name, collision = args.worker
+        print(json.dumps(measure(backend, int(n), args.seconds, args.threads, env_name, collision)))
         return
     rows = {}
     for env_name in args.envs:
         for n in args.sizes:
-            backends = ["pybullet", "batched"]
+            # (backend, collision): the batched engine has no collision forms, measured once
+            cells = [("batched", "convex"), *(("pybullet", c) for c in args.collision)]
             if n == 1:
-                backends += [f"{kind}:{engine}" for kind, engine, _ in SINGLE]
-            for backend in backends:
-                cmd = [sys.executable, __file__, "--worker", backend, str(n), env_name, "--seconds",
+                cells += [(f"{kind}:{engine}", c) for kind, engine, _ in SINGLE
+                          for c in (args.collision if engine == "pybullet" else ["convex"])]
+            for backend, collision in cells:
+                cmd = [sys.executable, __file__, "--worker", backend, str(n), env_name, collision, "--seconds",
                        str(args.seconds), "--threads", str(args.threads)]
                 proc = subprocess.run(cmd, capture_output=True, text=True)
                 if proc.returncode != 0 and backend.startswith("scalar:") and "Unsupported" in proc.stderr:
-                    rows[env_name, backend, n] = None  # a config the scalar core does not cover (env.layout)
+                    rows[env_name, backend, collision, n] = None  # a config the scalar core does not cover
                     continue
                 if proc.returncode != 0:
                     raise SystemExit(f"{' '.join(cmd)} failed:\n{proc.stderr}")
-                rows[env_name, backend, n] = json.loads(proc.stdout.strip().splitlines()[-1])
+                rows[env_name, backend, collision, n] = json.loads(proc.stdout.strip().splitlines()[-1])
     print(f"torch threads: {args.threads}; {args.seconds:g} s per cell; random actions, auto-reset on\n")
-    print("| env | N | pybullet steps/s | batched steps/s | batched / pybullet | pybullet peak RSS MB "
-          "| batched peak RSS MB |")
-    print("| --- |---:|---:|---:|---:|---:|---:|")
+    print("| env | N | pybullet collision | pybullet steps/s | batched steps/s | batched / pybullet "
+          "| pybullet peak RSS MB | batched peak RSS MB |")
+    print("| --- |---:| --- |---:|---:|---:|---:|---:|")
     for env_name in args.envs:
         for n in args.sizes:
-            p, b = rows[env_name, "pybullet", n], rows[env_name, "batched", n]
-            print(f"| {env_name} | {n} | {p['steps_per_s']:,.0f} | {b['steps_per_s']:,.0f} "
-                  f"| {b['steps_per_s'] / p['steps_per_s']:.1f}x | {p['peak_rss_mb']:.0f} | {b['peak_rss_mb']:.0f} |")
+            b = rows[env_name, "batched", "convex", n]
+            for c in args.collision:
+                p = rows[env_name, "pybullet", c, n]
+                print(f"| {env_name} | {n} | {c} | {p['steps_per_s']:,.0f} | {b['steps_per_s']:,.0f} "
+                      f"| {b['steps_per_s'] / p['steps_per_s']:.1f}x | {p['peak_rss_mb']:.0f} "
+                      f"| {b['peak_rss_mb']:.0f} |")
     if 1 in args.sizes:
         print("\nOne env stepped one action at a time (N = 1); x: against the vectorised env at N = 1 on the "
               "same engine, above\n")
@@ -137,12 +161,14 @@ def main() -> None:
         print("| --- | --- |---:|---:|---:|")
         for env_name in args.envs:
             for kind, engine, label in SINGLE:
-                r, base = rows[env_name, f"{kind}:{engine}", 1], rows[env_name, engine, 1]
-                if r is None:
-                    print(f"| {env_name} | {label} | not covered: the gym wrapper runs the vectorised env | – | – |")
-                    continue
-                print(f"| {env_name} | {label} | {r['steps_per_s']:,.0f} "
-                      f"| {r['steps_per_s'] / base['steps_per_s']:.1f}x | {r['peak_rss_mb']:.0f} |")
+                for c in args.collision if engine == "pybullet" else ["convex"]:
+                    r, base = rows[env_name, f"{kind}:{engine}", c, 1], rows[env_name, engine, c, 1]
+                    name = label if engine != "pybullet" else label.replace("pybullet", f"pybullet, {c}")
+                    if r is None:
+                        print(f"| {env_name} | {name} | not covered: the gym wrapper runs the vectorised env | – | – |")
+                        continue
+                    print(f"| {env_name} | {name} | {r['steps_per_s']:,.0f} "
+                          f"| {r['steps_per_s'] / base['steps_per_s']:.1f}x | {r['peak_rss_mb']:.0f} |")
 
 
 if __name__ == "__main__":

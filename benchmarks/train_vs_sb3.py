@@ -759,7 +759,7 @@ def train_ours(a: argparse.Namespace) -> dict[str, Any]:
             f"train.num_envs={a.num_envs}",
             "train.episodes=1000000000",
             "train.progress=false",
-            "train.torch_threads=1",
+            f"train.torch_threads={a.threads}",
             f"artifacts_dir={tmp}",
             f"tracking.uri=sqlite:///{store}",
             *a.override,
@@ -1211,9 +1211,10 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--seed", type=int, default=0, help=argparse.SUPPRESS)
     ap.add_argument("--run-cap", type=float, help=argparse.SUPPRESS)  # one worker's wall-clock cap, s
     ap.add_argument("--max-env-steps", type=int, help=argparse.SUPPRESS)
+    ap.add_argument("--threads", type=int, default=1, help=argparse.SUPPRESS)  # a worker's torch threads
     a = ap.parse_args(argv)
     if a.worker:
-        pin_threads()
+        pin_threads(a.threads)
         emit((train_ours if a.worker == "ours" else train_sb3)(a))
         return
     if importlib.util.find_spec("stable_baselines3") is None:

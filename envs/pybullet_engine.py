@@ -18,7 +18,7 @@ from pybullet_utils.bullet_client import BulletClient
 
 from envs.geometry import positions_at
 from envs.nav_env import NavVecEnv
-from envs.urdf import write_urdfs
+from envs.urdf import local, mesh_segments, meshed, side_mesh, write_urdfs
 from envs.world import World
 
 # pybullet returns nothing for a batch of 16384 rays or more (MAX_RAY_INTERSECTION_BATCH_SIZE)
@@ -30,6 +30,12 @@ BODY_SHAPES = {
                                                                                s.height / 2]),
 }
 """A layout primitive's pybullet collision shape, by kind (the world's own come from envs/urdf.py's URDFs)."""
+
+
+def _mesh_shape(c: BulletClient, s, segments: int) -> int:
+    """A layout primitive as a static triangle mesh of its side faces (env.pybullet.collision = mesh)."""
+    vertices, triangles = side_mesh([local(s)], segments)
+    return c.createCollisionShape(pybullet.GEOM_MESH, vertices=vertices.tolist(), indices=triangles.ravel().tolist())
 
 
 class PybulletNavEnv(NavVecEnv):
@@ -71,9 +77,13 @@ class PybulletNavEnv(NavVecEnv):
             self.layout_bodies[i] = []
             ox, oy = self.offsets[i]
             for s in self.layout.shapes(i):
-                shape = BODY_SHAPES[s.kind](c, s)
+                # a mesh's vertices run from z = 0, a primitive is centred on its half height
+                if meshed(self.world):
+                    shape, z = _mesh_shape(c, s, mesh_segments(self.world)), 0.0
+                else:
+                    shape, z = BODY_SHAPES[s.kind](c, s), s.height / 2
                 orn = [0.0, 0.0, math.sin(s.yaw / 2), math.cos(s.yaw / 2)]
-                self.layout_bodies[i].append(c.createMultiBody(0, shape, -1, [ox + s.x, oy + s.y, s.height / 2], orn))
+                self.layout_bodies[i].append(c.createMultiBody(0, shape, -1, [ox + s.x, oy + s.y, z], orn))
 
     def close(self) -> None:
         """Disconnect the pybullet client."""

@@ -88,6 +88,13 @@ class World:
             c["max_episode_steps"], "must be an integer > 0",
         )
         require(g["grid"]["step"] > 0, "env.goal.grid.step", g["grid"]["step"], "must be > 0 m")
+        pb = c.get("pybullet") or {}
+        # the forms envs/urdf.py's COLLISIONS builds (checked here so a bad value fails before anything is written)
+        require(pb.get("collision", "convex") in ("convex", "mesh"), "env.pybullet.collision", pb.get("collision"),
+                "must be one of convex, mesh")
+        segments = pb.get("mesh_segments", 256)
+        require(isinstance(segments, int) and segments >= 8, "env.pybullet.mesh_segments", segments,
+                "must be an integer >= 8 (sides of a circle's mesh)")
         half = a["interior"] / 2
         for i, (x, y) in enumerate(o["positions"]):
             require(

@@ -42,3 +42,12 @@ def stage_cli(module: str, cwd, *overrides: str, timeout: int = 300):
     root = Path(__file__).resolve().parents[1]
     return subprocess.run([sys.executable, "-m", module, *overrides], cwd=cwd, capture_output=True, text=True,
                           env={**os.environ, "PYTHONPATH": str(root)}, timeout=timeout)
+
+
+def pytest_collection_modifyitems(config, items):
+    # pytest-xdist (`-n 2 --dist loadgroup`, the README's command): a file's tests stay on one worker, so its
+    # module fixtures are built once; the files marked xdist_group("smoke_pipeline") share that worker's one
+    # run of the DVC smoke pipeline
+    for item in items:
+        if item.get_closest_marker("xdist_group") is None:
+            item.add_marker(pytest.mark.xdist_group(item.path.name))

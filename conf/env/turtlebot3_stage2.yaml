@@ -58,6 +58,12 @@ observation:
 
 pybullet:
   env_spacing: 5.0       # m between the arenas of envs sharing one client
+  # how the obstacles collide with rays: convex = URDF solids (a cylinder becomes pybullet's convex hull, a box
+  # a box; the engine of the committed reports) | mesh = static triangle meshes of their side faces, as the
+  # walls: exact for boxes, a `mesh_segments`-gon for circles (0.3 mm from a true circle at 256), with no
+  # collision margin, and ~3x faster rays (benchmarks/env_throughput.py)
+  collision: convex
+  mesh_segments: 256
 
 layout:                  # envs/layout.py: random obstacles per env, drawn anew at every episode reset
   randomize: false       # true: on top of env.obstacles, each env draws circles and boxes from these ranges

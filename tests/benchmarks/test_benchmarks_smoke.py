@@ -185,3 +185,32 @@ def test_time_profile_hand_computed():
     assert "**14 seeds** per variant fit in 15 min" in text
     assert "| train | 1 | 100.0 | 67% | 1.80 of 2 |" in text
     assert "**2.5 min** wall (goal ≤ 15 min: met)" in text
+
+
+@needs_sb3
+def test_time_to_solve_tiny(tmp_path):
+    # every candidate of two algos on both sides, through train_vs_sb3's worker, and the two tables
+    import torch
+
+    from benchmarks import time_to_solve
+
+    assert set(time_to_solve.PRESETS) == set(train_vs_sb3.ALGOS)  # --algos all has a search for every row
+    report, threads = tmp_path / "b.md", torch.get_num_threads()
+    try:
+        time_to_solve.main(
+            ["--override", "experiment=smoke", "--algos", "ppo", "sac", "--cap", "1", "--eval-every", "64",
+             "--eval-episodes", "4", "--target", "0.0", "--inprocess", "--report", str(report)]
+        )
+    finally:
+        torch.set_num_threads(threads)  # a 2-thread candidate ran in this process
+    text = section(report, "solve")
+    summary = table_rows(text, "algo")
+    assert [r[0] for r in summary] == ["PPO", "SAC"]
+    # target 0: the first evaluation reaches it, so every candidate has a time and each side a best
+    assert all(r[1].split(":")[0] in {p.name for p in time_to_solve.PRESETS[r[0].lower()]} for r in summary)
+    assert all(r[5] in ("met", "missed") for r in summary), summary
+    every = table_rows(text[text.index("Every candidate") :], "algo")
+    assert [(r[0], r[1]) for r in every] == [
+        (x.upper(), p.name) for x in ("ppo", "sac") for p in time_to_solve.PRESETS[x]
+    ]
+    assert all(" s (" in c for r in every for c in r[3:5]), every

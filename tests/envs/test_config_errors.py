@@ -39,6 +39,7 @@ def test_bad_backend_and_num_envs(env_cfg):
 
 
 def _build_world(tmp_path, *overrides):
+    """`python -m pipeline.build_world <overrides>` in tmp_path, a process of its own."""
     out = tmp_path / "world"
     fig = tmp_path / "fig" / "world.png"
     cmd = [sys.executable, "-m", "pipeline.build_world", f"build_world.out_dir={out}", f"build_world.figure={fig}"]
@@ -47,19 +48,48 @@ def _build_world(tmp_path, *overrides):
     return proc, out, fig
 
 
-@pytest.mark.parametrize("override, key", [("env.lidar.beams=0", "env.lidar.beams"),
-                                           ("env.obstacles.positions=[[2.0,0.0]]", "env.obstacles.positions[0]"),
-                                           ("env=stage9", "env"),
-                                           ("env.obstacles.shapes=[{kind:circle,x:0.7,y:0.6,radius:0.15}]",
-                                            "env.obstacles.shapes[0]"),
-                                           ("env.obstacles.shapes=[{kind:circle,x:1.0,y:0.0,radius:0.1,"
-                                            "motion:{type:teleport}}]", "env.obstacles.shapes[0].motion.type"),
-                                           ("env=turtlebot3_stage4 env.robot.randomize_spawn=true "
-                                            "env.robot.spawn_clearance=2.0", "env.robot.spawn_clearance")])
-def test_build_world_rejects_bad_config_and_writes_nothing(tmp_path, override, key):
-    proc, out, fig = _build_world(tmp_path, override)
-    assert proc.returncode != 0
-    assert key in proc.stderr
+def _build_world_here(tmp_path, monkeypatch, capsys, *overrides):
+    """The same command line through the stage's __main__ code (pipeline.cli.hydra_main) in this process:
+    its exit status and stderr, without a new interpreter's start-up."""
+    from pipeline import build_world
+    from pipeline.cli import hydra_main
+
+    out, fig = tmp_path / "world", tmp_path / "fig" / "world.png"
+    argv = [f"build_world.out_dir={out}", f"build_world.figure={fig}", *(w for o in overrides for w in o.split(" "))]
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(sys, "argv", ["pipeline.build_world", *argv])
+    with pytest.raises(SystemExit) as done:
+        hydra_main(build_world.main)
+    return done.value.code, capsys.readouterr().err, out, fig
+
+
+BAD_WORLDS = [("env.lidar.beams=0", "env.lidar.beams"),
+              ("env.obstacles.positions=[[2.0,0.0]]", "env.obstacles.positions[0]"),
+              ("env=stage9", "env"),
+              ("env.obstacles.shapes=[{kind:circle,x:0.7,y:0.6,radius:0.15}]", "env.obstacles.shapes[0]"),
+              ("env.obstacles.shapes=[{kind:circle,x:1.0,y:0.0,radius:0.1,motion:{type:teleport}}]",
+               "env.obstacles.shapes[0].motion.type"),
+              ("env=turtlebot3_stage4 env.robot.randomize_spawn=true env.robot.spawn_clearance=2.0",
+               "env.robot.spawn_clearance"),
+              ("env.pybullet.collision=sphere", "env.pybullet.collision")]
+
+
+def test_build_world_rejects_bad_config_and_writes_nothing(tmp_path):
+    # the command line a user types, in its own process: exit 2, one line naming the key, nothing written
+    proc, out, fig = _build_world(tmp_path, BAD_WORLDS[0][0])
+    assert proc.returncode == 2
+    # one line from us (pybullet's C library prints its build time on import, outside our control)
+    lines = [ln for ln in proc.stderr.splitlines() if not ln.startswith("pybullet build time")]
+    assert len(lines) == 1 and lines[0].startswith("error: ") and BAD_WORLDS[0][1] in lines[0], proc.stderr
+    assert not out.exists() and not fig.exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("override, key", BAD_WORLDS[1:])
+def test_build_world_rejects_each_bad_config_and_writes_nothing(tmp_path, monkeypatch, capsys, override, key):
+    code, err, out, fig = _build_world_here(tmp_path, monkeypatch, capsys, override)
+    assert code == 2
+    assert err.startswith("error: ") and key in err and err.count("\n") == 1, err
     assert not out.exists() and not fig.exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == []
 
@@ -74,3 +104,30 @@ def test_build_world_writes_world(tmp_path):
     doc = json.loads((out / "world.json").read_text())
     assert len(doc["cylinders"]) == 4 and doc["half"] == pytest.approx(1.85)
     assert len(doc["goal_grid"]) == len(envs.World.from_cfg(envs.load_env_cfg()).goal_grid)
+
+
+@pytest.mark.parametrize("overrides, message", [
+    ({"pybullet.collision": "sphere"}, "env.pybullet.collision = 'sphere' is invalid: must be one of convex, mesh"),
+    ({"pybullet.mesh_segments": 4}, "env.pybullet.mesh_segments = 4 is invalid: must be an integer >= 8"),
+])
+def test_bad_pybullet_collision(env_cfg, overrides, message):
+    with pytest.raises(envs.ConfigError) as err:
+        make_env(env_cfg, 1, "pybullet", **overrides)
+    assert message in str(err.value) and "\n" not in str(err.value)
+
+
+def test_build_world_writes_the_meshes_the_urdfs_name(tmp_path):
+    # env.pybullet.collision = mesh: obstacles.obj for the static primitives, moving_<k>.obj for each moving one
+    from envs.urdf import side_mesh, write_urdfs
+
+    cfg = envs.load_env_cfg("turtlebot3_stage4")
+    cfg.pybullet.collision = "mesh"
+    world = envs.World.from_cfg(cfg)
+    paths = write_urdfs(world, tmp_path)
+    assert {"obstacles.obj", "moving_0.obj", "moving_1.obj"} <= set(paths)
+    assert 'filename="obstacles.obj"' in paths["obstacles.urdf"].read_text()
+    # 7 boxes of 4 side quads: 8 triangles each; the two cylinders: 256 sides, 2 triangles a side
+    v, t = side_mesh(world.static, 256)
+    assert v.shape == (7 * 8, 3) and t.shape == (7 * 8, 3)
+    assert paths["obstacles.obj"].read_text().count("\nf ") == 7 * 8
+    assert paths["moving_0.obj"].read_text().count("\nf ") == 2 * 256

@@ -13,6 +13,10 @@ from envs.geometry import Rotate, Shape, Waypoints, free
 from tests.conftest import make_env
 
 BACKENDS = ["batched", "pybullet"]
+# the engines the hand-computed readings hold for: pybullet in both collision forms (env.pybullet.collision)
+ENGINES = {"batched": ("batched", {}), "pybullet": ("pybullet", {}),
+           "pybullet-mesh": ("pybullet", {"pybullet.collision": "mesh"})}
+MESH = {"pybullet.collision": "mesh"}
 DT = 0.2  # control step of every stage (s)
 
 
@@ -20,15 +24,16 @@ def stage(n: int):
     return envs.load_env_cfg(f"turtlebot3_stage{n}")
 
 
-def ranges_at(cfg, backend, pose, steps=0, **overrides):
-    env = make_env(cfg, 1, backend, **overrides)
+def ranges_at(cfg, engine, pose, steps=0, **overrides):
+    backend, extra = ENGINES[engine]
+    env = make_env(cfg, 1, backend, **extra, **overrides)
     obs = env.reset_to(torch.tensor([pose]), torch.tensor([[0.0, 0.0]]), steps=torch.tensor([steps]))["policy"][0]
     return obs[:24]
 
 
 # ---- hand-computed readings ------------------------------------------------------------------------------------
 
-@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("backend", ENGINES)
 def test_box_wall_hand_computed(env_cfg, backend):
     # one wall 1.0 x 0.15 across x = 1.0 (yaw pi/2: its length runs along y), in stage 2 without its cylinders
     wall = {"kind": "box", "x": 1.0, "y": 0.0, "length": 1.0, "width": 0.15, "yaw": math.pi / 2}
@@ -46,7 +51,7 @@ def test_box_wall_hand_computed(env_cfg, backend):
     assert float(r[0]) == pytest.approx(0.425, abs=2e-3)
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("backend", ENGINES)
 def test_moving_obstacles_hand_computed(env_cfg, backend):
     # a cylinder r 0.15 at (1, 0), turning about the origin once per 40 s: at t = 10 s (50 steps) it is at (0, 1)
     spin = {"kind": "circle", "x": 1.0, "y": 0.0, "radius": 0.15,
@@ -184,6 +189,42 @@ def test_engines_agree_while_obstacles_move():
                      torch.maximum(out["batched"][0], out["pybullet"][0]))
     diff = (out["batched"][0] - out["pybullet"][0]).abs()[keep]
     assert diff.max() < 5e-3
+
+
+@pytest.mark.parametrize("where", ["stage2", "stage4", "layouts"])
+def test_mesh_collision_agrees_on_every_beam(where):
+    """env.pybullet.collision = mesh: no collision margin, so no grazing rule but exact tangents (a beam within
+    0.1 mm of a circle's edge or a box corner), and within 0.5 mm of the batched caster (a 256-gon's sagitta
+    is 0.01 mm at r 0.15; oblique hits stretch it)."""
+    n = 520
+    gen = torch.Generator().manual_seed(21)
+    if where == "layouts":  # each env's own random layout: the meshes built by createCollisionShape
+        cfg = stage(1)
+        env = {b: make_env(cfg, n, b, seed=5, **LAYOUT, **MESH) for b in BACKENDS}
+        lay = env["batched"].layout
+        cand = (torch.rand(n, 64, 2, generator=gen) * 2 - 1) * (1.85 - 0.12)
+        ok = lay.free(torch.arange(n), cand, 0.12)
+        xy = cand[torch.arange(n), ok.float().argmax(1)]
+        pose, steps = torch.cat([xy, (torch.rand(n, 1, generator=gen) * 2 - 1) * math.pi], 1), torch.zeros(n)
+        base = envs.World.from_cfg(cfg)
+        worlds = [type(base)(base.name, base.half, base.walls, lay.shapes(i), base.goal_grid, base.cfg)
+                  for i in range(n)]
+        cut = [slice(i, i + 1) for i in range(n)]
+    else:  # the world's own obstacles from the URDFs' meshes, moving ones at one random time (stage 4)
+        cfg = stage(int(where[-1]))
+        world = envs.World.from_cfg(cfg)
+        step = int(torch.randint(0, 1000, (1,), generator=gen))
+        pose, steps = _random_free_poses(world, n, [step], gen), torch.full((n,), step)
+        env = {b: make_env(cfg, n, b, **MESH) for b in BACKENDS}
+        worlds, cut = [world], [slice(0, n)]
+    ranges = {b: e.reset_to(pose, torch.zeros(n, 2), steps=steps.long())["policy"][:, :24] for b, e in env.items()}
+    reach = torch.maximum(ranges["batched"], ranges["pybullet"])
+    tangent = torch.cat([_grazing(w, pose[c], steps[c] * DT, reach[c], margin=1e-4, min_sin=0.0)
+                         for w, c in zip(worlds, cut, strict=True)])
+    diff = (ranges["batched"] - ranges["pybullet"]).abs()[~tangent]
+    print(f"mesh collision, {where}: {diff.numel()} beams compared, {int(tangent.sum())} exact tangents left out, "
+          f"max |batched - pybullet| = {diff.max() * 1000:.3f} mm")
+    assert int(tangent.sum()) <= 10 and diff.max() < 5e-4
 
 
 def test_stage_geometry_as_robotis_has_it():

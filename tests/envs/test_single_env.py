@@ -70,6 +70,13 @@ def test_scalar_env_matches_vectorised(stage, backend, random_spawn):
     assert min(counts.values()) >= 3, counts  # every kind of event happened, several times
 
 
+def test_scalar_env_matches_vectorised_with_mesh_collision():
+    # env.pybullet.collision = mesh: the scalar core's pybullet bodies come from the same URDFs and meshes
+    counts = side_by_side(envs.load_env_cfg("turtlebot3_stage4"), "pybullet", 600, seed=3,
+                          **{"max_episode_steps": 80, "pybullet.collision": "mesh"})
+    assert min(counts.values()) >= 3, counts
+
+
 def test_scalar_env_options_match_vectorised():
     # LiDAR noise (a torch.randn per step), mount offset, obstacle_info, ROBOTIS reward, rotating obstacles
     opts = {"max_episode_steps": 60, "robot.randomize_spawn": True, "lidar.noise_std": 0.01,

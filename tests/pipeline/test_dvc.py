@@ -18,6 +18,9 @@ import pytest
 import yaml
 from dvc.utils.hydra import compose_and_dump
 
+# one worker under pytest-xdist runs the session's DVC smoke pipeline for these three files (tests/conftest.py)
+pytestmark = pytest.mark.xdist_group("smoke_pipeline")
+
 ROOT = Path(__file__).resolve().parents[2]
 TINY_MATRIX = {"algo": ["ddpg"], "shaping": ["none", "lyapunov"], "seed": [0]}
 # each cell's folder under runs/<experiment>/ and eval/<experiment>/: <algo>-<shaping>/s<seed>

@@ -12,6 +12,9 @@ import envs
 from pipeline.evaluate import metrics, rollout
 from tests.conftest import stage_cli
 
+# one worker under pytest-xdist runs the session's DVC smoke pipeline for these three files (tests/conftest.py)
+pytestmark = pytest.mark.xdist_group("smoke_pipeline")
+
 KEYS = {
     "success_rate",
     "collision_rate",

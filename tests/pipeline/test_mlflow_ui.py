@@ -26,6 +26,9 @@ from test_dvc import CELLS, ROOT, TINY_MATRIX, run_pipeline
 from pipeline.models import on_store
 from pipeline.tracking import EXPERIMENT_KIND, experiment_url
 
+# one worker under pytest-xdist runs the session's DVC smoke pipeline for these three files (tests/conftest.py)
+pytestmark = pytest.mark.xdist_group("smoke_pipeline")
+
 WAIT_S = 60
 SHOTS = Path(os.environ.get("LYAPNAV_TEST_ARTIFACTS", ROOT / "test-artifacts")) / "mlflow_ui"
 RUN_NAMES = [cell.replace("/", "-") for cell in CELLS]  # folder <algo>-<shaping>/s<seed>, run <algo>-<shaping>-s<seed>
