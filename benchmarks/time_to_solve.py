@@ -13,7 +13,8 @@ wrapper's scalar core (envs/single.py) on the batched engine; ours on the batche
 
 Every run is train_vs_sb3.py's time-to-solve worker (same clock, evaluation excluded, start-up apart; the
 same deterministic-policy evaluation on the same episodes for both sides), candidate by candidate, ours
-then SB3, seeds 0..S-1. Writes the section "solve" of reports/benchmarks.md.
+then SB3, seeds 0..S-1. Writes the section "solve" of reports/benchmarks.md (`--section` another one, so
+invocations for different algorithms stand side by side, each with its own command).
 """
 
 from __future__ import annotations
@@ -178,6 +179,8 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--json", type=Path, help="also write every run's raw result here")
     ap.add_argument("--no-write", action="store_true", help="print only; leave the report alone")
     ap.add_argument("--report", type=Path, help="markdown file to write (default reports/benchmarks.md)")
+    ap.add_argument("--section", default="solve",
+                    help="report section to write (one per invocation: e.g. solve for PPO/DDPG, solve-td3-sac)")
     ap.add_argument("--inprocess", action="store_true", help="run the workers in this process (smoke tests)")
     a = ap.parse_args(argv)
     a.algos = list(dict.fromkeys(n for x in a.algos for n in (PRESETS if x == "all" else [x])))
@@ -195,7 +198,8 @@ def main(argv: list[str] | None = None) -> None:
     every, summary = tables(a, results)
     caps = ", ".join(f"{train_vs_sb3.ALGOS[x].label} {a.cap[x]:.0f} s" for x in a.algos)
     text = "\n".join([
-        f"## 3. Time to {a.target:.0%} evaluated success: each side's best settings",
+        f"## 4. Time to {a.target:.0%} evaluated success, each side's best settings: "
+        + " / ".join(train_vs_sb3.ALGOS[x].label for x in a.algos),
         "",
         f"Command: `{command_line()}` ({time.perf_counter() - t0:.0f} s)  ",
         f"Machine: {machine_line()}.",
@@ -213,7 +217,7 @@ def main(argv: list[str] | None = None) -> None:
     if a.json:
         a.json.write_text(json.dumps(results, indent=1))
     if not a.no_write:
-        write_section("solve", text, a.report)
+        write_section(a.section, text, a.report)
 
 
 if __name__ == "__main__":
