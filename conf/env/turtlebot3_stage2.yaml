@@ -61,7 +61,7 @@ pybullet:
   # how the obstacles collide with rays: convex = URDF solids (a cylinder becomes pybullet's convex hull, a box
   # a box; the engine of the committed reports) | mesh = static triangle meshes of their side faces, as the
   # walls: exact for boxes, a `mesh_segments`-gon for circles (0.3 mm from a true circle at 256), with no
-  # collision margin, and ~3x faster rays (benchmarks/env_throughput.py)
+  # collision margin, and a faster pybullet step (benchmarks/env_throughput.py --collision convex mesh)
   collision: convex
   mesh_segments: 256
 

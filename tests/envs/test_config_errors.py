@@ -48,21 +48,6 @@ def _build_world(tmp_path, *overrides):
     return proc, out, fig
 
 
-def _build_world_here(tmp_path, monkeypatch, capsys, *overrides):
-    """The same command line through the stage's __main__ code (pipeline.cli.hydra_main) in this process:
-    its exit status and stderr, without a new interpreter's start-up."""
-    from pipeline import build_world
-    from pipeline.cli import hydra_main
-
-    out, fig = tmp_path / "world", tmp_path / "fig" / "world.png"
-    argv = [f"build_world.out_dir={out}", f"build_world.figure={fig}", *(w for o in overrides for w in o.split(" "))]
-    monkeypatch.chdir(tmp_path)
-    monkeypatch.setattr(sys, "argv", ["pipeline.build_world", *argv])
-    with pytest.raises(SystemExit) as done:
-        hydra_main(build_world.main)
-    return done.value.code, capsys.readouterr().err, out, fig
-
-
 BAD_WORLDS = [("env.lidar.beams=0", "env.lidar.beams"),
               ("env.obstacles.positions=[[2.0,0.0]]", "env.obstacles.positions[0]"),
               ("env=stage9", "env"),
@@ -74,22 +59,15 @@ BAD_WORLDS = [("env.lidar.beams=0", "env.lidar.beams"),
               ("env.pybullet.collision=sphere", "env.pybullet.collision")]
 
 
-def test_build_world_rejects_bad_config_and_writes_nothing(tmp_path):
-    # the command line a user types, in its own process: exit 2, one line naming the key, nothing written
-    proc, out, fig = _build_world(tmp_path, BAD_WORLDS[0][0])
+@pytest.mark.parametrize("override, key", BAD_WORLDS)
+def test_build_world_rejects_bad_config_and_writes_nothing(tmp_path, override, key):
+    # the command line a user types, in its own process (in-process, Hydra's stdout logging would hold on to
+    # pytest's captured stream): exit 2, one line naming the key, nothing written
+    proc, out, fig = _build_world(tmp_path, override)
     assert proc.returncode == 2
     # one line from us (pybullet's C library prints its build time on import, outside our control)
     lines = [ln for ln in proc.stderr.splitlines() if not ln.startswith("pybullet build time")]
-    assert len(lines) == 1 and lines[0].startswith("error: ") and BAD_WORLDS[0][1] in lines[0], proc.stderr
-    assert not out.exists() and not fig.exists()
-    assert sorted(p.name for p in tmp_path.iterdir()) == []
-
-
-@pytest.mark.parametrize("override, key", BAD_WORLDS[1:])
-def test_build_world_rejects_each_bad_config_and_writes_nothing(tmp_path, monkeypatch, capsys, override, key):
-    code, err, out, fig = _build_world_here(tmp_path, monkeypatch, capsys, override)
-    assert code == 2
-    assert err.startswith("error: ") and key in err and err.count("\n") == 1, err
+    assert len(lines) == 1 and lines[0].startswith("error: ") and key in lines[0], proc.stderr
     assert not out.exists() and not fig.exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == []
 
