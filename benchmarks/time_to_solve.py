@@ -98,6 +98,11 @@ def run(a: argparse.Namespace, store: Path) -> dict[str, list[dict[str, Any]]]:
     return out
 
 
+def of(runs: list[dict[str, Any]], side: str, preset: Preset) -> list[dict[str, Any]]:
+    """The runs of one side and candidate (its seeds)."""
+    return [r for r in runs if r["side"] == side and r["preset"] == preset.name]
+
+
 def solve_time(runs: list[dict[str, Any]]) -> float | None:
     """A candidate's time to the target: the median over its seeds, None if any seed did not reach it."""
     times = [r["reached"]["t"] if "error" not in r and r["reached"] else None for r in runs]
@@ -106,7 +111,7 @@ def solve_time(runs: list[dict[str, Any]]) -> float | None:
 
 def best(runs: list[dict[str, Any]], side: str, presets: tuple[Preset, ...]) -> tuple[Preset | None, float | None]:
     """The side's fastest candidate to the target (None when no candidate reached it on every seed)."""
-    timed = [(solve_time([r for r in runs if r["side"] == side and r["preset"] == p.name]), p) for p in presets]
+    timed = [(solve_time(of(runs, side, p)), p) for p in presets]
     timed = [(t, p) for t, p in timed if t is not None]
     if not timed:
         return None, None
@@ -132,8 +137,7 @@ def tables(a: argparse.Namespace, results: dict[str, list[dict[str, Any]]]) -> t
     for algo, runs in results.items():
         label, presets, cap = train_vs_sb3.ALGOS[algo].label, PRESETS[algo], a.cap[algo]
         for p in presets:
-            side = lambda s: [r for r in runs if r["side"] == s and r["preset"] == p.name]  # noqa: E731
-            rows.append([label, p.name, p.describe(), cell(side("ours"), cap), cell(side("sb3"), cap)])
+            rows.append([label, p.name, p.describe(), cell(of(runs, "ours", p), cap), cell(of(runs, "sb3", p), cap)])
         (po, to), (ps, ts) = best(runs, "ours", presets), best(runs, "sb3", presets)
         floor = max(to or 0.0, 0.01)  # times are rounded to 10 ms
         if to is not None and ts is not None:
@@ -183,6 +187,8 @@ def main(argv: list[str] | None = None) -> None:
                     help="report section to write (one per invocation: e.g. solve for PPO/DDPG, solve-td3-sac)")
     ap.add_argument("--inprocess", action="store_true", help="run the workers in this process (smoke tests)")
     a = ap.parse_args(argv)
+    if a.seeds < 1:
+        ap.error(f"--seeds {a.seeds}: allowed: an integer >= 1 (seeds per candidate and side)")
     a.algos = list(dict.fromkeys(n for x in a.algos for n in (PRESETS if x == "all" else [x])))
     a.cap = train_vs_sb3.per_algo(ap, "--cap", a.cap, CAPS, float, 0)
     a.eval_backend = "batched"

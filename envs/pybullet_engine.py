@@ -18,7 +18,7 @@ from pybullet_utils.bullet_client import BulletClient
 
 from envs.geometry import positions_at
 from envs.nav_env import NavVecEnv
-from envs.urdf import local, mesh_segments, meshed, side_mesh, write_urdfs
+from envs.urdf import local, side_mesh, write_urdfs
 from envs.world import World
 
 # pybullet returns nothing for a batch of 16384 rays or more (MAX_RAY_INTERSECTION_BATCH_SIZE)
@@ -70,7 +70,7 @@ class PybulletNavEnv(NavVecEnv):
             self._relayout(torch.arange(num_envs))
 
     def _relayout(self, ids: torch.Tensor) -> None:
-        c = self.client
+        c, mesh = self.client, self.world.pybullet_collision == "mesh"
         for i in ids.tolist():
             for body in self.layout_bodies[i]:
                 c.removeBody(body)
@@ -78,8 +78,8 @@ class PybulletNavEnv(NavVecEnv):
             ox, oy = self.offsets[i]
             for s in self.layout.shapes(i):
                 # a mesh's vertices run from z = 0, a primitive is centred on its half height
-                if meshed(self.world):
-                    shape, z = _mesh_shape(c, s, mesh_segments(self.world)), 0.0
+                if mesh:
+                    shape, z = _mesh_shape(c, s, self.world.mesh_segments), 0.0
                 else:
                     shape, z = BODY_SHAPES[s.kind](c, s), s.height / 2
                 orn = [0.0, 0.0, math.sin(s.yaw / 2), math.cos(s.yaw / 2)]

@@ -115,22 +115,13 @@ def local(s: Shape) -> Shape:
     return replace(s, x=0.0, y=0.0, yaw=0.0, motion=None)
 
 
-def meshed(world: World) -> bool:
-    """Whether the obstacles collide as triangle meshes (env.pybullet.collision = mesh)."""
-    return (world.cfg.get("pybullet") or {}).get("collision", "convex") == "mesh"
-
-
-def mesh_segments(world: World) -> int:
-    return int((world.cfg.get("pybullet") or {}).get("mesh_segments", 256))
-
-
 def _mesh_collision(name: str) -> str:
     return f'<collision concave="yes"><origin xyz="0 0 0"/><geometry><mesh filename="{name}"/></geometry></collision>'
 
 
 def obstacles_urdf(world: World) -> str:
     """The static obstacles (cylinders, boxes): white, one fixed body."""
-    if meshed(world):  # look at the solids, collide with obstacles.obj
+    if world.pybullet_collision == "mesh":  # look at the solids, collide with obstacles.obj
         body = "".join(_shape((s.x, s.y, s.height / 2), GEOMETRY[s.kind](s), _WHITE, collide=False, yaw=s.yaw)
                        for s in world.static)
         return _robot("obstacles", body + (_mesh_collision("obstacles.obj") if world.static else ""), concave=True)
@@ -141,7 +132,7 @@ def obstacles_urdf(world: World) -> str:
 def moving_urdf(world: World, k: int) -> str:
     """Moving obstacle k: one body with its origin at the primitive's centre (placed by position and yaw)."""
     s, grey = world.moving[k], "0.85 0.85 0.85 1"
-    if meshed(world):
+    if world.pybullet_collision == "mesh":
         body = _shape((0.0, 0.0, s.height / 2), GEOMETRY[s.kind](s), grey, collide=False)
         return _robot(f"moving_{k}", body + _mesh_collision(f"moving_{k}.obj"), concave=True)
     return _robot(f"moving_{k}", _shape((0.0, 0.0, s.height / 2), GEOMETRY[s.kind](s), grey))
@@ -175,8 +166,8 @@ def write_urdfs(world: World, out_dir: str | Path) -> dict[str, Path]:
     out.mkdir(parents=True, exist_ok=True)
     paths = {}
     makers = {**URDFS, **{f"moving_{k}.urdf": (lambda w, k=k: moving_urdf(w, k)) for k in range(len(world.moving))}}
-    if meshed(world):  # the meshes the URDFs name
-        n = mesh_segments(world)
+    if world.pybullet_collision == "mesh":  # the meshes the URDFs name
+        n = world.mesh_segments
         if world.static:
             makers["obstacles.obj"] = lambda w: _obj(*side_mesh(w.static, n))
         for k in range(len(world.moving)):

@@ -29,6 +29,16 @@ class Box:
     h: float
 
 
+# env.pybullet's collision forms (envs/urdf.py) and the values of a config that names none
+PYBULLET_COLLISIONS = ("convex", "mesh")
+PYBULLET_DEFAULTS = {"collision": "convex", "mesh_segments": 256}
+
+
+def _pybullet(cfg: dict[str, Any]) -> dict[str, Any]:
+    """env.pybullet over PYBULLET_DEFAULTS."""
+    return {**PYBULLET_DEFAULTS, **(cfg.get("pybullet") or {})}
+
+
 @dataclass(frozen=True)
 class Cylinder:
     """A static obstacle: centre (x, y), radius r, height h."""
@@ -49,6 +59,16 @@ class World:
     shapes: tuple[Shape, ...]  # every obstacle primitive, static and moving
     goal_grid: tuple[tuple[float, float], ...]  # goals allowed by the static rules (obstacles, origin)
     cfg: dict[str, Any]  # the full env config as a plain dict
+
+    @property
+    def pybullet_collision(self) -> str:
+        """How pybullet's obstacles collide (env.pybullet.collision): "convex" URDF solids or "mesh"."""
+        return _pybullet(self.cfg)["collision"]
+
+    @property
+    def mesh_segments(self) -> int:
+        """Sides of a circle's mesh when pybullet_collision is "mesh" (env.pybullet.mesh_segments)."""
+        return int(_pybullet(self.cfg)["mesh_segments"])
 
     @property
     def static(self) -> tuple[Shape, ...]:
@@ -88,13 +108,12 @@ class World:
             c["max_episode_steps"], "must be an integer > 0",
         )
         require(g["grid"]["step"] > 0, "env.goal.grid.step", g["grid"]["step"], "must be > 0 m")
-        pb = c.get("pybullet") or {}
-        # the forms envs/urdf.py's COLLISIONS builds (checked here so a bad value fails before anything is written)
-        require(pb.get("collision", "convex") in ("convex", "mesh"), "env.pybullet.collision", pb.get("collision"),
-                "must be one of convex, mesh")
-        segments = pb.get("mesh_segments", 256)
-        require(isinstance(segments, int) and segments >= 8, "env.pybullet.mesh_segments", segments,
-                "must be an integer >= 8 (sides of a circle's mesh)")
+        # checked here, before any engine or stage writes a file; envs/urdf.py builds both forms
+        pb = _pybullet(c)
+        require(pb["collision"] in PYBULLET_COLLISIONS, "env.pybullet.collision", pb["collision"],
+                "must be one of " + ", ".join(PYBULLET_COLLISIONS))
+        require(isinstance(pb["mesh_segments"], int) and pb["mesh_segments"] >= 8, "env.pybullet.mesh_segments",
+                pb["mesh_segments"], "must be an integer >= 8 (sides of a circle's mesh)")
         half = a["interior"] / 2
         for i, (x, y) in enumerate(o["positions"]):
             require(
