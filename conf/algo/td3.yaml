@@ -4,6 +4,9 @@
 # the DDPG paper's setup (conf/algo/ddpg.yaml): Adam lr 3e-4, betas (0.9, 0.999), batch 32,
 # actor 26-512-256-2 tanh, each critic (26+2)-512-256-1 tanh.
 # Everything but `name` and `runner` is the OffPolicyRunner train cfg (build_td3_train_cfg adds the shaping).
+# These are the paper's DDPG budget (one critic step per vector step) and the TD3 paper's N(0, 0.1) exploration,
+# as experiment=four_algos compares them; within 1000 episodes they leave many seeds turning on the spot.
+# experiment=td3_tuned (conf/experiment/td3_tuned.yaml) doubles both and says why.
 name: td3
 runner:
   class_name: pipeline.runners.off_policy_runner:OffPolicyRunner

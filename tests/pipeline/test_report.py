@@ -192,6 +192,20 @@ def test_four_algorithms_from_the_matrix_get_every_table_figure_and_verdict(tmp_
         assert (out / f"results/trajectories_{variant}_random.png").is_file()
 
 
+def test_a_matrix_without_the_papers_algorithms_has_no_empty_paper_section(tmp_path):
+    # experiment=td3_tuned: TD3 alone, so none of the paper's PPO / DDPG panels exist; the report says so
+    # instead of an empty "paper's Figs. 4-5" heading, and keeps every other figure
+    cfg = make_cfg(tmp_path, "report.matrix.algo=[td3]")
+    fake_runs(cfg)
+    out = Path(cfg.report.out_dir)
+    assert report.run(cfg)["variants"] == ["td3-lyapunov", "td3-none"]
+    md = (out / "report.md").read_text()
+    assert "paper's Figs. 4-5)" not in md and "## Reward curves\n" in md
+    assert "## All variants" not in md and "(results/reward_all.png)" in md
+    assert not list((out / "results").glob("reward_*_rs.png"))
+    assert "| TD3 | lyapunov vs none | success rate from the ROBOTIS origin |" in md
+
+
 def test_a_missing_evaluation_names_the_matrix_and_writes_nothing(runs, tmp_path):
     (report.cells(runs)[-1].eval_dir / "eval.json").unlink()
     with pytest.raises(

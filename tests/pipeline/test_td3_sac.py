@@ -435,6 +435,42 @@ def test_paper_networks_and_hyper_parameters(algo: str) -> None:
         assert len(alg.optimizers()) == 3 and alg.modules()[-1] is alg.temperature
 
 
+def test_td3_tuned_preset_reaches_the_runner() -> None:
+    # experiment=td3_tuned changes exactly two keys of conf/algo/td3.yaml; both must reach the runner, and
+    # the runner must then take two critic steps per vector step (the actor one per policy_delay of them)
+    from hydra import compose, initialize_config_dir
+
+    with initialize_config_dir(str(CONF), version_base=None):
+        tuned = compose("config", overrides=["experiment=td3_tuned", "shaping=none"])
+        plain = compose("config", overrides=["experiment=paper", "algo=td3", "shaping=none"])
+    assert tuned.algo.name == "td3" and tuned.report.matrix.algo == ["td3"]
+    assert (tuned.train.episodes, tuned.train.num_envs) == (plain.train.episodes, plain.train.num_envs)
+    changed = {k for k, v in _flat(OmegaConf.to_container(tuned.algo)).items()
+               if _flat(OmegaConf.to_container(plain.algo)).get(k) != v}
+    assert changed == {"updates_per_step", "algorithm.noise.std"}
+    cfg = build_train_cfg(tuned.algo, {"name": "none"}, "td3")
+    cfg["num_warmup_steps"] = 8
+    cfg["actor"]["hidden_dims"] = cfg["critic"]["hidden_dims"] = [16, 16]
+    cfg["algorithm"].update({"buffer_size": 64, "batch_size": 4})
+    torch.manual_seed(0)
+    runner = OffPolicyRunner(DummyVecEnv(num_envs=NUM_ENVS), cfg)
+    assert runner.updates_per_step == 2 and runner.alg.noise.std == 0.2
+    runner.learn(num_env_steps=8 + 5 * NUM_ENVS)  # warm-up ends after 2 vector steps, 5 more follow
+    # the first update comes on the vector step that reaches the warm-up (env_steps 8): 6 vector steps x 2
+    assert runner.num_updates == 12 and runner.alg.num_critic_updates == 12
+
+
+def _flat(tree: dict, prefix: str = "") -> dict:
+    """{"a.b": leaf} of a nested dict."""
+    out = {}
+    for key, value in tree.items():
+        if isinstance(value, dict):
+            out.update(_flat(value, f"{prefix}{key}."))
+        else:
+            out[f"{prefix}{key}"] = value
+    return out
+
+
 def test_bad_input_fails_with_one_sentence() -> None:
     with pytest.raises(ValueError, match="algorithm.policy_delay is 0; allowed: an integer >= 1"):
         small_runner("td3", policy_delay=0)
