@@ -8,8 +8,9 @@
 # policy turns on the spot (both tanh outputs at their bounds, (-1, +1): v = 0, w = w_max), and for the next
 # 200-300 episodes every episode is a 500-step time-out with no goal and no collision. Turning on the spot
 # earns 0 under the telescoping progress reward, the pessimistic clipped double-Q target makes driving look
-# worse, and N(0, 0.1) noise around saturated outputs barely moves the robot, so no new goal reaches the buffer. Two changes, each alone not enough on seed 0 (batched-engine evaluation
-# from the origin: both 100%, updates alone 72.5%, noise alone 60.5%, the four_algos setting 47% in reports/four_algos, pybullet):
+# worse, and N(0, 0.1) noise around saturated outputs barely moves the robot, so no new goal reaches the
+# buffer. Two changes, each alone not enough on seed 0 (success from the origin, batched-engine evaluation:
+# both 100%, updates alone 72.5%, noise alone 60.5%; the four_algos setting 47% in reports/four_algos, pybullet):
 defaults:
   - paper
   - override /algo: td3

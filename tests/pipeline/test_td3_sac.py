@@ -26,6 +26,7 @@ from pipeline.algorithms.sac import (
 from pipeline.algorithms.td3 import TD3, TwinCritic, clipped_double_q_target, smoothed_target_actions
 from pipeline.policy_io import export_onnx
 from pipeline.runners.off_policy_runner import OffPolicyRunner
+from pipeline.tracking import flatten
 from tests.conftest import make_env
 
 NUM_ENVS = 4
@@ -445,8 +446,8 @@ def test_td3_tuned_preset_reaches_the_runner() -> None:
         plain = compose("config", overrides=["experiment=paper", "algo=td3", "shaping=none"])
     assert tuned.algo.name == "td3" and tuned.report.matrix.algo == ["td3"]
     assert (tuned.train.episodes, tuned.train.num_envs) == (plain.train.episodes, plain.train.num_envs)
-    changed = {k for k, v in _flat(OmegaConf.to_container(tuned.algo)).items()
-               if _flat(OmegaConf.to_container(plain.algo)).get(k) != v}
+    tuned_keys, plain_keys = (flatten(OmegaConf.to_container(c.algo)) for c in (tuned, plain))
+    changed = {k for k, v in tuned_keys.items() if plain_keys.get(k) != v}
     assert changed == {"updates_per_step", "algorithm.noise.std"}
     cfg = build_train_cfg(tuned.algo, {"name": "none"}, "td3")
     cfg["num_warmup_steps"] = 8
@@ -458,17 +459,6 @@ def test_td3_tuned_preset_reaches_the_runner() -> None:
     runner.learn(num_env_steps=8 + 5 * NUM_ENVS)  # warm-up ends after 2 vector steps, 5 more follow
     # the first update comes on the vector step that reaches the warm-up (env_steps 8): 6 vector steps x 2
     assert runner.num_updates == 12 and runner.alg.num_critic_updates == 12
-
-
-def _flat(tree: dict, prefix: str = "") -> dict:
-    """{"a.b": leaf} of a nested dict."""
-    out = {}
-    for key, value in tree.items():
-        if isinstance(value, dict):
-            out.update(_flat(value, f"{prefix}{key}."))
-        else:
-            out[f"{prefix}{key}"] = value
-    return out
 
 
 def test_bad_input_fails_with_one_sentence() -> None:
