@@ -432,8 +432,8 @@ def _save_axes(ax: Any, path: Path, title: str, xlabel: str, ylabel: str, histor
     plt.close(fig)
 
 
-def write_reports(cfg: DictConfig, study: optuna.Study) -> dict[str, Any]:
-    """best.json, trials.csv and the figures into tune.out_dir (each file replaced atomically)."""
+def write_reports(cfg: DictConfig, study: optuna.Study) -> tuple[dict[str, Any], list[Path]]:
+    """best.json, trials.csv and the figures into tune.out_dir (each file replaced atomically); returns them."""
     t = cfg.tune
     trials = study.get_trials(deepcopy=False)
     complete = [tr for tr in trials if tr.state == TrialState.COMPLETE]
@@ -472,9 +472,10 @@ def write_reports(cfg: DictConfig, study: optuna.Study) -> dict[str, Any]:
         for name in t.space:
             _save_axes(viz.plot_slice(study, params=[name], target_name=target), staged / f"slice_{name}.png",
                        f"{head}\n{name} vs objective (complete trials)", name, target)
-        for f in staged.iterdir():
-            os.replace(f, out / f.name)
-    return doc
+        written = [out / f.name for f in sorted(staged.iterdir())]
+        for dest in written:
+            os.replace(staged / dest.name, dest)
+    return doc, written
 
 
 def run(cfg: DictConfig) -> dict[str, Any]:
@@ -486,7 +487,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     objective = Objective(cfg, study, parent.run_id)
     try:
         work(cfg, study, objective)
-        doc = write_reports(cfg, study)
+        doc, written = write_reports(cfg, study)
     except BaseException:
         parent.finish("KILLED")
         raise
@@ -499,7 +500,9 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         numbers = {f"best/{k}": v for k, v in params.items()
                    if isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)}
         parent.metrics({"best/objective": best["value"], **numbers}, finished)
-    parent.artifacts(sorted(Path(cfg.tune.out_dir).iterdir()))
+    # only the files this worker wrote: out_dir also holds a second worker's staging dir while it writes,
+    # which vanishes under a listing (os.replace keeps each logged file whole)
+    parent.artifacts(written)
     parent.finish("FINISHED")
     return {"study": doc["study"], "out_dir": str(cfg.tune.out_dir), "parent_run_id": parent.run_id,
             "trials": doc["trials"], "trained_here": objective.trained, "best": doc["best"],

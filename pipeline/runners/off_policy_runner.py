@@ -35,6 +35,7 @@ from rsl_rl.env import VecEnv
 from rsl_rl.utils import check_nan, resolve_callable
 from tensordict import TensorDict
 
+from envs.config import require
 from pipeline.algorithms import build_train_cfg
 from pipeline.runners.stage_logger import StageLogger
 
@@ -106,7 +107,13 @@ class OffPolicyRunner:
     @staticmethod
     def train_cfg(algo_cfg: Any, shaping_cfg: Any, num_envs: int) -> dict[str, Any]:
         """The train cfg this runner is built from (the train stage checks it before anything runs)."""
-        return build_train_cfg(algo_cfg, shaping_cfg)
+        cfg = build_train_cfg(algo_cfg, shaping_cfg)
+        # the loop below would take these as given: 0 updates per step trains nothing, without a word
+        for key, low in (("updates_per_step", 1), ("num_warmup_steps", 0), ("save_interval", 0)):
+            value = cfg.get(key, low)
+            require(isinstance(value, int) and not isinstance(value, bool) and value >= low, f"algo.{key}", value,
+                    f"must be an integer >= {low}")
+        return cfg
 
     def advance(self) -> None:
         """train.off_policy_chunk_steps vector steps of acting and updating."""

@@ -127,6 +127,8 @@ TRAIN = [
     ("backend", none, ["backend=cuda_magic"], "backend = 'cuda_magic'"),
     ("class-name", none, ["algo.algorithm.class_name=foo:Bar"], "algo.algorithm.class_name = 'foo:Bar'"),
     ("runner-class-name", none, ["algo.runner.class_name=foo:Bar"], "algo.runner.class_name = 'foo:Bar'"),
+    ("updates-per-step-0", none, ["algo=td3", "algo.updates_per_step=0"], "algo.updates_per_step = 0"),
+    ("warmup-negative", none, ["algo=sac", "algo.num_warmup_steps=-1"], "algo.num_warmup_steps = -1"),
     ("eta-abc", none, ["shaping.eta=abc"], "shaping.eta = 'abc'"),
     ("eta-above-1", none, ["shaping.eta=1.5"], "shaping.eta"),
     ("eta-below-0", none, ["shaping.eta=-0.1"], "shaping.eta"),

@@ -121,14 +121,20 @@ def test_rerun_continues_the_study(study3, monkeypatch):
     tmp, _ = study3
     monkeypatch.chdir(tmp)
     before = {t.number: (t.params, t.value) for t in done(load(tmp))}
+    # what a second worker's staging dir looks like while it writes: it is not this worker's to log
+    staging = tmp / "reports" / "tuning" / STUDY / "tmp_other_worker"
+    staging.mkdir()
+    (staging / "best.json").write_text("{")
     assert tune.run(config(tmp, "tune.n_trials=4"))["trained_here"] == 1
     assert tune.run(config(tmp, "tune.n_trials=4"))["trained_here"] == 0  # complete: nothing more to run
     study = load(tmp)
     assert len(optuna.get_all_study_names(f"sqlite:///{tmp / 'optuna.db'}")) == 1
     after = {t.number: (t.params, t.value) for t in done(study)}
     assert sorted(after) == [0, 1, 2, 3] and all(after[k] == v for k, v in before.items())
-    _, parents, children = tune_runs(tmp)
+    client, parents, children = tune_runs(tmp)
     assert len(parents) == 1 and len(children) == 4  # the same parent run, one more child
+    logged = {a.path for a in client.list_artifacts(parents[0].info.run_id)}
+    assert logged == {"best.json", "trials.csv", "history.png", "intermediate.png", "slice_eta.png"}
 
 
 def test_bad_config_leaves_an_existing_study_untouched(study3, monkeypatch):
