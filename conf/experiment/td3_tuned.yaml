@@ -11,6 +11,8 @@
 # worse, and N(0, 0.1) noise around saturated outputs barely moves the robot, so no new goal reaches the
 # buffer. Two changes, each alone not enough on seed 0 (success from the origin, batched-engine evaluation:
 # both 100%, updates alone 72.5%, noise alone 60.5%; the four_algos setting 47% in reports/four_algos, pybullet):
+# On fresh seeds (experiment=td3_tuned_replication, 10-19) one unshaped seed of ten still stands still for
+# its last 900 episodes (0% success) and two more end below 70%: the standstill is rarer, not gone.
 defaults:
   - paper
   - override /algo: td3
