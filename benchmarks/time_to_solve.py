@@ -29,9 +29,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import yaml
+
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/ is not an installed package
 from benchmarks import train_vs_sb3
 from benchmarks.common import command_line, machine_line, markdown_table, median, run_worker, write_section
+from envs.config import CONF_DIR
+from pipeline.tracking import flatten
 
 
 @dataclass(frozen=True)
@@ -63,7 +67,19 @@ _OFF = (
     Preset("paper", 16),
     Preset("wide", 64, ("algo.algorithm.batch_size=128",)),
 )
-PRESETS: dict[str, tuple[Preset, ...]] = {"ppo": _PPO, "ddpg": _OFF, "td3": _OFF, "sac": _OFF}
+
+
+def preset_keys(experiment: str) -> tuple[str, ...]:
+    """The algo keys conf/experiment/<experiment>.yaml sets, as overrides: a candidate that is that preset."""
+    doc = yaml.safe_load((CONF_DIR / "experiment" / f"{experiment}.yaml").read_text())
+    return tuple(f"{k}={v}" for k, v in flatten(doc["algo"], "algo.").items())
+
+
+# TD3 also at experiment=td3_tuned's two keys (2 critic steps per vector step, exploration N(0, 0.2)), which
+# SB3 reads as gradient_steps=2 and a N(0, 0.2) action noise: the setting that learns within 1000 episodes
+PRESETS: dict[str, tuple[Preset, ...]] = {
+    "ppo": _PPO, "ddpg": _OFF, "td3": (*_OFF, Preset("tuned", 16, preset_keys("td3_tuned"))), "sac": _OFF,
+}
 CAPS = {"ppo": 120.0, "ddpg": 180.0, "td3": 180.0, "sac": 180.0}
 AIM = 10.0  # the issue's aim: ours reaches the target >= 10x sooner
 

@@ -214,3 +214,20 @@ def test_time_to_solve_tiny(tmp_path):
         (x.upper(), p.name) for x in ("ppo", "sac") for p in time_to_solve.PRESETS[x]
     ]
     assert all(" s (" in c for r in every for c in r[3:5]), every
+
+
+def test_td3_tuned_candidate_is_the_preset_on_both_sides():
+    # time_to_solve's "tuned" TD3 candidate is experiment=td3_tuned's change, and SB3 gets it as its own arguments
+    from omegaconf import OmegaConf
+
+    from benchmarks import time_to_solve
+
+    tuned = next(p for p in time_to_solve.PRESETS["td3"] if p.name == "tuned")
+    ours = train_vs_sb3.compose_cfg("td3", list(tuned.overrides))
+    preset = train_vs_sb3.compose_cfg("td3", ["experiment=td3_tuned"])
+    assert OmegaConf.to_container(ours.algo) == OmegaConf.to_container(preset.algo)
+    plain = train_vs_sb3.td3_hparams(train_vs_sb3.compose_cfg("td3", []))
+    hp = train_vs_sb3.td3_hparams(ours)
+    assert (plain["gradient_steps"], plain["noise"]["std"]) == (1, 0.1)
+    assert (hp["gradient_steps"], hp["noise"]["std"]) == (2, 0.2)
+    assert train_vs_sb3._off_policy_sb3(hp)["gradient_steps"] == 2
