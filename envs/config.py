@@ -16,6 +16,11 @@ class ConfigError(ValueError):
     """A config value a user can fix: the message names the key, the value and what is allowed."""
 
 
+def is_int(v: Any) -> bool:
+    """An integer, not a bool (YAML's true is an int to Python): the type a count or seed must have."""
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
 def require(ok: bool, key: str, value: Any, allowed: str) -> None:
     """Raise ConfigError("<key> = <value> is invalid: <allowed>.") unless ok."""
     if not ok:

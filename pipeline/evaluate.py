@@ -43,7 +43,7 @@ import torch  # noqa: E402
 from omegaconf import DictConfig, ListConfig, OmegaConf  # noqa: E402
 
 import envs  # noqa: E402
-from envs.config import CONF_DIR, _load_group_file, choose, require  # noqa: E402
+from envs.config import CONF_DIR, _load_group_file, choose, is_int, require  # noqa: E402
 from envs.geometry import draw as draw_shapes  # noqa: E402
 from pipeline.cli import hydra_main, run_stage  # noqa: E402
 from pipeline.paths import check_writable, confine  # noqa: E402
@@ -188,7 +188,7 @@ def _starts(cfg: DictConfig) -> dict[str, dict[str, Any]]:
                 OmegaConf.to_container(s) if isinstance(s, DictConfig) else s,
                 "must be {random_start: true|false, seed_offset: <integer>}")
         require(isinstance(s.random_start, bool), f"{key}.random_start", s.random_start, "must be true or false")
-        require(isinstance(s.seed_offset, int) and not isinstance(s.seed_offset, bool) and s.seed_offset >= 1000,
+        require(is_int(s.seed_offset) and s.seed_offset >= 1000,
                 f"{key}.seed_offset", s.seed_offset, "must be an integer >= 1000 (clear of training seeds)")
         out[str(name)] = {"random_start": bool(s.random_start), "seed_offset": int(s.seed_offset)}
     return out
@@ -256,14 +256,13 @@ def validate(cfg: DictConfig) -> tuple[Target, Path, dict[str, dict[str, Any]]]:
     run_dir = Path(e.run_dir or cfg.train.run_dir)
     target = _target(cfg, run_dir)
     require(
-        isinstance(e.episodes, int) and not isinstance(e.episodes, bool) and e.episodes > 0,
+        is_int(e.episodes) and e.episodes > 0,
         "evaluate.episodes",
         e.episodes,
         "must be an integer > 0",
     )
     require(
-        isinstance(e.trajectories, int) and not isinstance(e.trajectories, bool)
-        and 0 <= e.trajectories <= e.episodes,
+        is_int(e.trajectories) and 0 <= e.trajectories <= e.episodes,
         "evaluate.trajectories",
         e.trajectories,
         "must be an integer in [0, evaluate.episodes]",

@@ -19,7 +19,7 @@ from typing import Any
 import yaml
 from omegaconf import DictConfig, OmegaConf
 
-from envs.config import CONF_DIR, ConfigError, choose, require
+from envs.config import CONF_DIR, ConfigError, choose, is_int, require
 from pipeline.cli import run_stage
 
 ROOT = CONF_DIR.parent
@@ -105,7 +105,7 @@ def validate_matrix(matrix: DictConfig | dict[str, Any], key: str = "report.matr
             choose(options(group), f"{key}.{name}", value)
     for seed in m["seed"]:
         require(
-            isinstance(seed, int) and not isinstance(seed, bool) and seed >= 0,
+            is_int(seed) and seed >= 0,
             f"{key}.seed",
             seed,
             "every seed must be an integer >= 0",

@@ -34,7 +34,7 @@ from rsl_rl.utils import resolve_callable
 from tqdm import tqdm
 
 import envs
-from envs.config import CONF_DIR, ConfigError, _load_group_file, choose, require, to_dict
+from envs.config import CONF_DIR, ConfigError, _load_group_file, choose, is_int, require, to_dict
 from pipeline.cli import hydra_main, run_stage
 from pipeline.errors import NaNError
 from pipeline.paths import check_writable, confine
@@ -77,13 +77,9 @@ def set_learning_rate(trainer: StageRunner, lr: float) -> None:
             group["lr"] = lr
 
 
-def _is_int(v: Any) -> bool:
-    return isinstance(v, int) and not isinstance(v, bool)
-
-
 # a value must have the type its default in conf/ has: train.episodes=true or shaping.eta=abc are refused
 TYPES: dict[type, tuple[Callable[[Any], bool], str]] = {
-    int: (_is_int, "must be an integer"),
+    int: (is_int, "must be an integer"),
     float: (lambda v: isinstance(v, int | float) and not isinstance(v, bool), "must be a number"),
     bool: (lambda v: isinstance(v, bool), "must be true or false"),
     str: (lambda v: isinstance(v, str), "must be a string"),
@@ -138,10 +134,10 @@ def validate(cfg: DictConfig) -> None:
     budgets = {k: t[k] for k in ("episodes", "env_steps") if t[k] is not None}
     require(len(budgets) == 1, "train.episodes", t.episodes, "set exactly one of train.episodes, train.env_steps")
     key, value = next(iter(budgets.items()))
-    require(_is_int(value) and value > 0, f"train.{key}", value, "must be an integer > 0")
+    require(is_int(value) and value > 0, f"train.{key}", value, "must be an integer > 0")
     for k in ("num_envs", "checkpoint_every", "off_policy_chunk_steps", "torch_threads"):
-        require(_is_int(t[k]) and t[k] > 0, f"train.{k}", t[k], "must be an integer > 0")
-    require(_is_int(cfg.seed), "seed", cfg.seed, "must be an integer")
+        require(is_int(t[k]) and t[k] > 0, f"train.{k}", t[k], "must be an integer > 0")
+    require(is_int(cfg.seed), "seed", cfg.seed, "must be an integer")
     choose(envs.BACKENDS, "backend", cfg.backend)
     _check_device(cfg.device)
     envs.World.from_cfg(cfg.env)

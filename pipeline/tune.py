@@ -41,7 +41,7 @@ from omegaconf import DictConfig, OmegaConf  # noqa: E402
 from optuna.trial import FrozenTrial, Trial, TrialState  # noqa: E402
 
 from envs import BACKENDS  # noqa: E402
-from envs.config import CONF_DIR, ConfigError, choose, require, to_dict  # noqa: E402
+from envs.config import CONF_DIR, ConfigError, choose, is_int, require, to_dict  # noqa: E402
 from pipeline import train  # noqa: E402
 from pipeline.cli import hydra_main, run_stage  # noqa: E402
 from pipeline.evaluate import metrics, rollout  # noqa: E402
@@ -186,7 +186,7 @@ def _check_space(cfg: DictConfig) -> dict[str, dict[str, Any]]:
 def _check_counts(t: DictConfig) -> None:
     """n_trials, budget, evaluation, objective and heartbeat values."""
     def positive_int(key: str, value: Any) -> None:
-        require(isinstance(value, int) and not isinstance(value, bool) and value > 0, key, value,
+        require(is_int(value) and value > 0, key, value,
                 "must be an integer > 0")
 
     positive_int("tune.n_trials", t.n_trials)
@@ -221,7 +221,7 @@ def make_pruner(t: DictConfig) -> optuna.pruners.BasePruner:
 
 def make_sampler(t: DictConfig) -> TrialSeededTPE:
     """TPE seeded with tune.seed, with the kwargs of tune.sampler."""
-    require(isinstance(t.seed, int) and not isinstance(t.seed, bool), "tune.seed", t.seed,
+    require(is_int(t.seed), "tune.seed", t.seed,
             "must be an integer")
     kwargs = to_dict(t.sampler) if t.sampler else {}
     try:

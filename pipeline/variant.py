@@ -29,7 +29,7 @@ from typing import Any
 import hydra
 from omegaconf import DictConfig, OmegaConf
 
-from envs.config import CONF_DIR, choose, require
+from envs.config import CONF_DIR, choose, is_int, require
 from pipeline.cells import cells, with_values
 from pipeline.cli import hydra_main, run_stage
 
@@ -53,13 +53,13 @@ def validate(cfg: DictConfig) -> tuple[str, int, list[int]]:
     stage = str(v.stage)
     choose(STAGES, "variant.stage", stage)
     jobs = v.jobs if v.jobs is not None else os.cpu_count() or 1
-    require(isinstance(jobs, int) and not isinstance(jobs, bool) and jobs > 0, "variant.jobs", v.jobs,
+    require(is_int(jobs) and jobs > 0, "variant.jobs", v.jobs,
             "must be an integer > 0, or null for every core")
     seeds = list(cfg.report.matrix.seed)
     require(len(seeds) > 0, "report.matrix.seed", seeds, "must list at least one seed")
     module = importlib.import_module(STAGES[stage][0])
     for s in seeds:
-        require(isinstance(s, int) and not isinstance(s, bool) and s >= 0, "report.matrix.seed", seeds,
+        require(is_int(s) and s >= 0, "report.matrix.seed", seeds,
                 "must list integers >= 0")
         module.validate(with_values(cfg, {"seed": s}))
     return stage, min(jobs, len(seeds)), seeds

@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 from omegaconf import DictConfig
 
-from envs.config import require, to_dict
+from envs.config import is_int, require, to_dict
 from pipeline.cells import Cell
 from pipeline.paths import check_writable, confine
 from pipeline.tracking import check_uri
@@ -73,7 +73,7 @@ def validate(cfg: DictConfig, runs: list[Cell]) -> None:
             r.rliable.seed, "must be an integer in [0, 2^32)")
     require(isinstance(r.verdict.familywise, bool), "report.verdict.familywise", r.verdict.familywise,
             "must be true or false")
-    require(isinstance(r.verdict.reps, int) and not isinstance(r.verdict.reps, bool) and r.verdict.reps >= 100,
+    require(is_int(r.verdict.reps) and r.verdict.reps >= 100,
             "report.verdict.reps", r.verdict.reps, "must be an integer >= 100")
     reward_scale(cfg)
     trained = [c for c in runs if (c.run_dir / "episodes.csv").is_file()]

@@ -35,7 +35,7 @@ from rsl_rl.env import VecEnv
 from rsl_rl.utils import check_nan, resolve_callable
 from tensordict import TensorDict
 
-from envs.config import require
+from envs.config import is_int, require
 from pipeline.algorithms import build_train_cfg
 from pipeline.runners.stage_logger import StageLogger
 
@@ -111,8 +111,7 @@ class OffPolicyRunner:
         # the loop below would take these as given: 0 updates per step trains nothing, without a word
         for key, low in (("updates_per_step", 1), ("num_warmup_steps", 0), ("save_interval", 0)):
             value = cfg.get(key, low)
-            require(isinstance(value, int) and not isinstance(value, bool) and value >= low, f"algo.{key}", value,
-                    f"must be an integer >= {low}")
+            require(is_int(value) and value >= low, f"algo.{key}", value, f"must be an integer >= {low}")
         return cfg
 
     def advance(self) -> None:
