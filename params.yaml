@@ -181,6 +181,9 @@ report:
     - 7
     - 8
     - 9
+  sources: null
+  variant_seeds: {}
+  sequential: null
   out_dir: reports
   window: 20
   confidence: 0.95
@@ -188,8 +191,43 @@ report:
     reps: 2000
     seed: 0
   verdict:
-    familywise: true
-    reps: 10000
+    primary:
+      group: random
+      measure: success_rate
+    alpha: 0.05
+    margins:
+      success_rate:
+        delta: 0.03
+        why: '3 pp, twice the binomial sd of one run''s rate over its 200 evaluation
+          episodes near 95% success (sqrt(0.95 * 0.05 / 200) = 1.5 pp): a smaller
+          shift is within a seed''s own evaluation noise'
+      collision_rate:
+        delta: 0.03
+        why: the success rate's margin, since at these rates nearly every failure
+          is a collision
+      spl:
+        delta: 0.03
+        why: the success rate's 3 pp, on SPL's same 0-1 scale (SPL is success weighted
+          by path efficiency)
+      return_auc:
+        delta: 0.25
+        why: a quarter of one goal's pay per episode on the normalised return scale,
+          (R + 150) / 350, where the seeds of one variant spread by about 1
+    power:
+      target: 0.8
+      sims: 400
+      grid:
+      - 5
+      - 10
+      - 15
+      - 20
+      - 25
+      - 30
+      - 40
+      - 50
+      - 60
+      - 80
+      - 100
 tune:
   name: eta
   study_name: eta-ppo-lyapunov-paper
@@ -270,6 +308,12 @@ evaluate:
 variant:
   stage: train
   jobs: null
+adaptive:
+  group: 5
+  interims: 5
+  first_seed: 0
+  permutations: 10000
+  seed: 0
 build_world:
   out_dir: artifacts/world
   figure: reports/figures/world.png

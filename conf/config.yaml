@@ -50,6 +50,13 @@ variant:                   # python -m pipeline.variant: one stage for every see
   stage: train             # train | evaluate
   jobs: null               # worker processes; null: one per core
 
+adaptive:                  # python -m pipeline.adaptive: seeds in groups until every primary question is decided
+  group: 5                 # seeds per variant per interim (interim k: first_seed + k * group, ...)
+  interims: 5              # at most; AdaStop calls what is open after the last one "equal"
+  first_seed: 0
+  permutations: 10000      # AdaStop's B, random permutations per interim (all of them where there are fewer)
+  seed: 0                  # AdaStop's permutation generator: the same values give the same decisions
+
 build_world:
   out_dir: ${artifacts_dir}/world
   figure: ${reports_dir}/figures/world.png

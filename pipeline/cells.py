@@ -10,7 +10,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig, ListConfig, OmegaConf
+
+from envs.config import require
 
 from pipeline.params import validate_matrix
 
@@ -24,6 +26,8 @@ class Cell:
     seed: int
     run_dir: Path
     eval_dir: Path
+    experiment: str = ""
+    """The experiment whose run dirs hold it (a pooled report reads several)."""
 
     @property
     def variant(self) -> str:
@@ -38,6 +42,40 @@ def with_values(cfg: DictConfig, values: dict[str, Any]) -> DictConfig:
     return c
 
 
+def sources(cfg: DictConfig) -> list[tuple[str, list[int]]]:
+    """(experiment, seeds) whose runs the matrix holds: report.sources where set (a pooled report over several
+    experiments' run dirs), else this experiment's own report.matrix.seed. Pooled seeds must be distinct: the same
+    seed of the same config is the same run, counted twice."""
+    pooled = OmegaConf.select(cfg, "report.sources")
+    if not pooled:
+        return [(str(cfg.experiment_name), list(validate_matrix(cfg.report.matrix)["seed"]))]
+    listed = OmegaConf.to_container(pooled, resolve=True) if isinstance(pooled, ListConfig) else pooled
+    require(isinstance(listed, list) and all(isinstance(s, dict) and set(s) == {"experiment", "seed"}
+                                             and isinstance(s["experiment"], str) for s in listed),
+            "report.sources", listed, "must list {experiment: <name>, seed: [<int>, ...]} entries")
+    out, seen = [], {}
+    for s in listed:
+        seeds = validate_matrix({"algo": list(cfg.report.matrix.algo), "shaping": list(cfg.report.matrix.shaping),
+                                 "seed": s["seed"]}, "report.sources")["seed"]
+        both = sorted(set(seeds) & set(seen))
+        if both:
+            require(False, "report.sources", listed, f"seed {both[0]} is in both {seen[both[0]]} and "
+                    f"{s['experiment']}: pooled seeds must not overlap (one seed of one config is one run)")
+        seen.update(dict.fromkeys(seeds, s["experiment"]))
+        out.append((s["experiment"], list(seeds)))
+    return out
+
+
+def variant_seeds(cfg: DictConfig, variant: str, seeds: list[int]) -> list[int]:
+    """report.variant_seeds[variant] where set (experiment=adaptive: a decided comparison stops adding seeds, so
+    its variants have fewer than the undecided ones), else `seeds`."""
+    own = OmegaConf.select(cfg, f"report.variant_seeds.{variant}")
+    if own is None:
+        return seeds
+    return list(validate_matrix({"algo": list(cfg.report.matrix.algo), "shaping": list(cfg.report.matrix.shaping),
+                                 "seed": list(own)}, f"report.variant_seeds.{variant}")["seed"])
+
+
 def cells(cfg: DictConfig) -> list[Cell]:
     """The matrix's runs, their dirs resolved by the same config rules train and evaluate use."""
     from pipeline.evaluate import eval_dir
@@ -46,9 +84,12 @@ def cells(cfg: DictConfig) -> list[Cell]:
     out = []
     for algo in m["algo"]:
         for shaping in m["shaping"]:
-            for seed in m["seed"]:
-                # this cell's config: train.run_dir and evaluate.out_dir interpolate algo, shaping and seed
-                c = with_values(cfg, {"algo.name": algo, "shaping.name": shaping, "seed": seed})
-                run_dir = Path(c.train.run_dir)
-                out.append(Cell(algo, shaping, seed, run_dir, eval_dir(c, run_dir)))
+            for experiment, seeds in sources(cfg):
+                for seed in variant_seeds(cfg, f"{algo}-{shaping}", seeds):
+                    # this cell's config: train.run_dir and evaluate.out_dir interpolate algo, shaping, seed and
+                    # the experiment (a source's, in a pooled report)
+                    c = with_values(cfg, {"algo.name": algo, "shaping.name": shaping, "seed": seed,
+                                          "experiment_name": experiment})
+                    run_dir = Path(c.train.run_dir)
+                    out.append(Cell(algo, shaping, seed, run_dir, eval_dir(c, run_dir), experiment))
     return out

@@ -8,7 +8,9 @@ evaluate.episodes episodes drawn from its seed_offset + seed, a range training n
 are small integers). Writes eval.json ({"starts": {<mode>: {success_rate, collision_rate, spl, ...}}}) and
 trajectories_<mode>.png into evaluate.out_dir (default <artifacts_dir>/eval/<experiment>/<algo>-<shaping>/s<seed>:
 beside the train run, never inside it, because the run dir is the train stage's DVC output) and logs
-eval/<mode>/* and the files into the run's MLflow run.
+eval/<mode>/* and the files into the run's MLflow run. Where a mode has failed episodes (collision or
+timeout), failures_<mode>.png draws the first evaluate.trajectories of them; every drawn failure is marked
+where it ended.
 
 evaluate.worlds adds worlds the policy was not trained in: conf/env names (turtlebot3_stage3, ...) or `heldout`
 (the train world's random layouts, drawn from the held-out seed stream). Each is evaluated from every start mode,
@@ -27,6 +29,7 @@ import math
 import re
 import shutil
 import tempfile
+import textwrap
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -276,46 +279,73 @@ def validate(cfg: DictConfig) -> tuple[Target, Path, dict[str, dict[str, Any]]]:
     return target, out, starts
 
 
+OUTCOMES = ("success", "collision", "timeout")
+# where a failed episode ended, marked on its path's last point (a success ends on its goal square anyway)
+END_MARKERS = {
+    "collision": {"marker": "X", "color": "red", "ms": 11, "mec": "black", "mew": 0.8},
+    "timeout": {"marker": "D", "color": "gold", "ms": 8, "mec": "black", "mew": 0.8},
+}
+TITLE_WIDTH = 80  # characters per title line, at fontsize 10: half of one stays right of the left edge
+
+
+def outcome(r: dict[str, torch.Tensor], i: int) -> str:
+    """How episode `i` ended: success, collision or timeout (each single-goal episode ends in exactly one)."""
+    return next(k for k in OUTCOMES if r[k][i] > 0)
+
+
+def failures(r: dict[str, torch.Tensor]) -> list[int]:
+    """The failed episodes (collision or timeout), in episode order."""
+    return [i for i in range(len(r["success"])) if outcome(r, i) != "success"]
+
+
 def draw_trajectories(
-    world: envs.World, r: dict[str, torch.Tensor], paths: torch.Tensor, count: int, path: Path, title: str
+    world: envs.World, r: dict[str, torch.Tensor], paths: torch.Tensor, episodes: list[int], path: Path,
+    title: str,
 ) -> None:
-    """Paths of the first `count` episodes over the arena map (walls, obstacles, goal squares)."""
+    """Paths of `episodes` (episode indices) over the arena map (walls, obstacles, goal squares), each failed
+    one marked where it ended."""
     fig, ax = plt.subplots(figsize=(9.0, 6.2), dpi=110)
     h = world.half
     ax.add_patch(mpatches.Rectangle((-h, -h), 2 * h, 2 * h, fill=False, lw=3, color="0.4"))
     draw_shapes(ax, world.shapes)  # moving obstacles at their reset positions, their paths dashed
-    if r.get("layouts"):  # random layouts: one episode per picture, over its own obstacles
-        count = min(count, 1)
-        draw_shapes(ax, r["layouts"][0])
+    if r.get("layouts"):  # random layouts (one per episode): one episode per picture, over its own obstacles
+        draw_shapes(ax, r["layouts"][episodes[0] if episodes else 0])
+        episodes = episodes[:1]
     size = world.cfg["goal"]["marker_size"]
     colours = plt.cm.tab10.colors
-    for i in range(min(count, paths.shape[1])):
+    ended = set()
+    for j, i in enumerate(episodes):
         g = r["goals"][i]
         ax.add_patch(
             mpatches.Rectangle((g[0] - size / 2, g[1] - size / 2), size, size, color="red", alpha=0.18)
         )
         xy = paths[:, i]
         steps = int(r["steps"][i]) + 1
-        outcome = next(k for k in ("success", "collision", "timeout") if r[k][i] > 0)
+        how = outcome(r, i)
         ax.plot(
             xy[:steps, 0],
             xy[:steps, 1],
-            color=colours[i % 10],
+            color=colours[j % 10],
             lw=1.6,
-            label=f"episode {i}: {outcome} after {steps - 1} steps",
+            label=f"episode {i}: {how} after {steps - 1} steps",
         )
-        ax.plot(*xy[0], "o", color=colours[i % 10], ms=4)
-        ax.plot(*g, "x", color=colours[i % 10], ms=7, mew=2)
+        ax.plot(*xy[0], "o", color=colours[j % 10], ms=4)
+        ax.plot(*g, "x", color=colours[j % 10], ms=7, mew=2)
+        if how in END_MARKERS:
+            ax.plot(*xy[steps - 1], ls="", zorder=4, **END_MARKERS[how])
+            ended.add(how)
     ax.set_xlim(-h - 0.1, h + 0.1)
     ax.set_ylim(-h - 0.1, h + 0.1)
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
-    ax.set_title(title)
-    # what the markers mean, after one entry per episode
+    # wrapped: one long line, centred on the axes, ran off the figure's left edge
+    ax.set_title("\n".join(textwrap.fill(line, TITLE_WIDTH) for line in title.splitlines()), fontsize=10)
+    # what the markers mean, after one entry per episode (an end marker only where one is drawn)
     keys = [
         mlines.Line2D([], [], color="0.3", marker="o", ls="", ms=4, label="start"),
         mlines.Line2D([], [], color="0.3", marker="x", ls="", ms=7, mew=2, label="goal"),
+        *(mlines.Line2D([], [], ls="", label=how, **m) for how, m in END_MARKERS.items() if how in ended),
         mpatches.Patch(color="red", alpha=0.18, label=f"goal marker ({size:g} m)"),
         mpatches.Patch(facecolor="white", edgecolor="black", label="obstacle"),
     ]
@@ -326,23 +356,37 @@ def draw_trajectories(
     plt.close(fig)
 
 
+def failures_file(trajectories: Path) -> Path:
+    """failures_<group>.png beside trajectories_<group>.png."""
+    return trajectories.with_name("failures_" + trajectories.name.removeprefix("trajectories_"))
+
+
 def evaluate_start(
     policy: torch.nn.Module, cfg: DictConfig, name: str, start: dict[str, Any], png: Path,
     env_cfg: DictConfig | None = None,
 ) -> dict[str, Any]:
     """One start mode's episodes in `env_cfg` (default: the train world, cfg.env): its eval.json entry (strict
-    JSON: NaN becomes null) and its trajectory plot."""
+    JSON: NaN becomes null), its trajectory plot `png` (the first evaluate.trajectories episodes) and, when
+    an episode failed, failures_file(png) (the first evaluate.trajectories failed episodes)."""
     e = cfg.evaluate
     env_cfg = cfg.env if env_cfg is None else env_cfg
     seed = start["seed_offset"] + int(cfg.seed)
     r, paths = rollout(policy, env_cfg, int(e.episodes), seed, backend=e.backend, random_start=start["random_start"])
     m = metrics(r, float(cfg.env.control_dt), float(cfg.env.goal.reach_distance))
     title = (
-        f"{cfg.algo.name} / {cfg.shaping.name} / seed {cfg.seed}, {env_cfg.name}, {name.partition('.')[0]} starts: success "
-        f"{m['eval/success_rate']:.0%}, collision {m['eval/collision_rate']:.0%}, SPL {m['eval/spl']:.2f} "
-        f"({e.episodes} episodes)"
+        f"{cfg.algo.name} / {cfg.shaping.name} / seed {cfg.seed}, {env_cfg.name}, "
+        f"{name.partition('.')[0]} starts:\n"
+        f"success {m['eval/success_rate']:.0%}, collision {m['eval/collision_rate']:.0%}, "
+        f"SPL {m['eval/spl']:.2f} ({e.episodes} episodes)"
     )
-    draw_trajectories(envs.World.from_cfg(env_cfg), r, paths, int(e.trajectories), png, title)
+    world, count = envs.World.from_cfg(env_cfg), int(e.trajectories)
+    draw_trajectories(world, r, paths, list(range(min(count, int(e.episodes)))), png, title)
+    failed = failures(r)
+    if failed:
+        shown = min(len(failed), count, 1 if r.get("layouts") else count)  # random layouts: one per picture
+        kinds = ", ".join(f"{k} {sum(outcome(r, i) == k for i in failed)}" for k in END_MARKERS)
+        title += f"\nfailed episodes only: {shown} of the run's {len(failed)} failures ({kinds})"
+        draw_trajectories(world, r, paths, failed[:count], failures_file(png), title)
     values = {k.removeprefix("eval/"): (None if math.isnan(v) else v) for k, v in m.items()}
     return {"episode_seed": seed, "random_start": start["random_start"], "world": str(env_cfg.name), **values}
 
@@ -354,7 +398,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     # (group, start, env config): the train world's start modes, then each start mode in every other world
     jobs = [(name, s, cfg.env) for name, s in starts.items()]
     jobs += [(f"{name}.{world}", s, env) for world, env in _worlds(cfg).items() for name, s in starts.items()]
-    files = ["eval.json"] + [f"trajectories_{group}.png" for group, _, _ in jobs]
+    pngs = [f"trajectories_{group}.png" for group, _, _ in jobs]
     # stage outputs into a temporary folder, then move: nothing half-written on failure
     with tempfile.TemporaryDirectory() as tmp:
         t = Path(tmp)
@@ -363,7 +407,13 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         doc = {"model_uri" if target.is_model else "run_dir": target.source, "algo": cfg.algo.name, "shaping": cfg.shaping.name,
                "seed": int(cfg.seed), "backend": cfg.evaluate.backend, "world": str(cfg.env.name), "starts": results}
         (t / "eval.json").write_text(json.dumps(doc, indent=2) + "\n")
+        # a group's failures figure exists only where one of its episodes failed
+        failure_pngs = [failures_file(Path(f)).name for f in pngs]
+        files = ["eval.json", *pngs, *(f for f in failure_pngs if (t / f).exists())]
         out.mkdir(parents=True, exist_ok=True)
+        for f in failure_pngs:  # an earlier evaluation's, which this one's figures would contradict
+            if f not in files:
+                (out / f).unlink(missing_ok=True)
         for f in files:
             shutil.move(str(t / f), out / f)
     # MLflow: eval/<start>/<measure> (null values are not metrics)

@@ -67,6 +67,27 @@ def compose(overrides: list[str]) -> dict[str, Any]:
     return OmegaConf.to_container(cfg, resolve=True)  # type: ignore[return-value]
 
 
+def recompose(extra: list[str]) -> DictConfig:
+    """conf/ composed as this process's own command line composed it, with `extra` overrides on top (they replace
+    the command line's own value of the same key): one stage composing another's config, as its CLI would.
+    Inside a Hydra app it composes through that app (its search path, its overrides); outside, from CONF_DIR."""
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+    from hydra.core.hydra_config import HydraConfig
+
+    def key(o: str) -> str:
+        return o.split("=", 1)[0].lstrip("+~")
+
+    base = list(HydraConfig.get().overrides.task) if HydraConfig.initialized() else []
+    replaced = {key(e) for e in extra}
+    overrides = [o for o in base if key(o) not in replaced] + list(extra)
+    if GlobalHydra.instance().is_initialized():
+        return hydra_compose(config_name=CONFIG_NAME, overrides=overrides)
+    with initialize_config_dir(str(CONF_DIR), version_base=None):
+        return hydra_compose(config_name=CONFIG_NAME, overrides=overrides)
+
+
 def choices(params: dict[str, Any]) -> list[str]:
     """The group overrides params.yaml was composed with, read back from the names it holds."""
     cfg = OmegaConf.create(params)
@@ -113,12 +134,12 @@ def validate_matrix(matrix: DictConfig | dict[str, Any], key: str = "report.matr
     return m
 
 
-def _first_difference(got: Any, want: Any, key: str = "") -> tuple[str, Any, Any] | None:
+def first_difference(got: Any, want: Any, key: str = "") -> tuple[str, Any, Any] | None:
     # depth-first: the first dotted key whose value differs (a missing key reads as <missing>)
     if isinstance(got, dict) and isinstance(want, dict):
         for k in sorted(set(got) | set(want), key=str):
             sub = f"{key}.{k}" if key else str(k)
-            found = _first_difference(got.get(k, "<missing>"), want.get(k, "<missing>"), sub)
+            found = first_difference(got.get(k, "<missing>"), want.get(k, "<missing>"), sub)
             if found:
                 return found
         return None
@@ -135,7 +156,7 @@ def check(path: Path = PARAMS) -> dict[str, Any]:
     )
     params = yaml.safe_load(path.read_text())
     overrides = choices(params)
-    diff = _first_difference(params, compose(overrides))
+    diff = first_difference(params, compose(overrides))
     if diff:
         key, got, want = diff
         raise ConfigError(

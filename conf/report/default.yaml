@@ -11,12 +11,53 @@ matrix:
   # ten seeds per variant: a statistical choice, not a paper number (experiment=quick runs three)
   seed: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]
 
+# pooled report: the runs of several experiments, [{experiment: <name>, seed: [...]}, ...], instead of this
+# experiment's report.matrix.seed (conf/experiment/pooled.yaml); their seeds must not overlap, and their runs'
+# configs may differ in nothing but the seed
+sources: null
+# per variant (<algo>-<shaping>), seeds instead of matrix.seed: experiment=adaptive stops adding seeds to a decided
+# comparison, so its variants end with different counts
+variant_seeds: {}
+# a sequential study's own primary verdicts (pipeline.adaptive writes them; null: the fixed design's Holm)
+sequential: null
 out_dir: ${reports_dir}      # report.md, metrics.json and results/ (figures, tables, plot series)
 window: 20                   # episodes in the trailing moving average of the reward curves and Table 2
 confidence: 0.95             # level of the curve bands (t over seeds) and of rliable's bootstrap CIs
 rliable:                     # IQM / mean CIs and profile bands (stratified bootstrap)
   reps: 2000                 # bootstrap resamples per quantity
   seed: 0                    # seeds each quantity's resampling: the same inputs give the same report
-verdict:                     # what "shaping better / worse" reads: the P(improvement) interval
-  familywise: true           # Bonferroni over the report's comparisons: each CI at 1 - (1 - confidence) / count
-  reps: 10000                # resamples of each P(improvement) (its far tails need more than report.rliable.reps)
+verdict:                     # what the report concludes (pipeline/report/hypotheses.py)
+  # the question each algorithm's study is for, declared before the data: tested with Holm at family-wise
+  # `alpha` among the algorithms' primaries only; every other (group, measure) is secondary, exploratory, in a
+  # Holm family of its own, so adding or dropping a secondary measure never moves a primary verdict
+  primary:
+    group: random              # an evaluation start mode of evaluate.starts (or train)
+    measure: success_rate      # a key of MEASURES (pipeline/report/measures.py)
+  alpha: 0.05                  # family-wise error of each family (primaries; secondaries)
+  # equivalence margins of the shaped - unshaped shift, per measure key: "equivalent within +-delta" where both
+  # one-sided rank tests at the margins reject (TOST); a measure without one can only be better, worse or
+  # inconclusive
+  margins:
+    success_rate:
+      delta: 0.03
+      why: >-
+        3 pp, twice the binomial sd of one run's rate over its 200 evaluation episodes near 95% success
+        (sqrt(0.95 * 0.05 / 200) = 1.5 pp): a smaller shift is within a seed's own evaluation noise
+    collision_rate:
+      delta: 0.03
+      why: the success rate's margin, since at these rates nearly every failure is a collision
+    spl:
+      delta: 0.03
+      why: the success rate's 3 pp, on SPL's same 0-1 scale (SPL is success weighted by path efficiency)
+    return_auc:
+      delta: 0.25
+      why: >-
+        a quarter of one goal's pay per episode on the normalised return scale, (R + 150) / 350, where
+        the seeds of one variant spread by about 1
+  # an inconclusive question prints the seeds a side it would need: the smallest count in `grid` at which
+  # `sims` studies drawn with replacement from the observed seeds decide it (its lean: a difference on the
+  # observed side, or equivalence) at Holm's first-step level in at least `target` of them
+  power:
+    target: 0.8
+    sims: 400
+    grid: [5, 10, 15, 20, 25, 30, 40, 50, 60, 80, 100]

@@ -22,12 +22,14 @@ from typing import Any
 
 from omegaconf import DictConfig
 
+from envs.config import to_dict
+
 from pipeline.report import figures, markdown, tables
-from pipeline.cells import cells
+from pipeline.cells import cells, sources
 from pipeline.report.inputs import load, validate
-from pipeline.report.measures import PAPER_FIGURES, group_label, label
+from pipeline.report.measures import MEASURES, PAPER_FIGURES, group_label, label
 from pipeline.report.mlflow_log import log_report
-from pipeline.report.summary import Summary, summarise
+from pipeline.report.summary import PRIMARY, SECONDARY, Summary, summarise
 
 __all__ = ["cells", "run", "write_report"]
 
@@ -56,6 +58,40 @@ def _groups(cfg: DictConfig, summary: Summary, runs) -> list[dict[str, Any]]:
     return out
 
 
+def picked_seeds(cfg: DictConfig, summary: Summary) -> dict[str, tuple[int, int]]:
+    """Per variant, the indices of its median and its worst run by the primary measure (the lower median of an
+    even count; ties by seed order), so the trajectories show a typical seed and how the failing ones fail."""
+    p = cfg.report.verdict.primary
+    s = next(s for s in summary.scores if s.group == str(p.group) and s.measure.key == str(p.measure))
+    out = {}
+    for name, x in s.values.items():
+        sign = 1.0 if s.measure.higher_is_better else -1.0
+        order = sorted(range(len(x)), key=lambda i: (sign * x[i], i))  # worst first
+        out[name] = (order[(len(x) - 1) // 2], order[0])
+    return out
+
+
+def _trajectories(cfg: DictConfig, summary: Summary, res: Path) -> list[dict[str, Any]]:
+    """evaluate's figures of each variant's median seed (trajectories_<start>.png: its first episodes) and worst
+    seed (failures_<start>.png: its failed episodes, collisions marked; its first episodes if it never failed)."""
+    eval_starts = [g for g, ms in summary.groups.items() if ms[0].group == "eval"]
+    out = []
+    for name, (median, worst) in picked_seeds(cfg, summary).items():
+        v = summary.variants[name]
+        for start in eval_starts:
+            for role, i in (("median", median), ("worst", worst)):
+                run = v.runs[i]
+                src = run.cell.eval_dir / f"failures_{start}.png"
+                if role == "median" or not src.is_file():
+                    src = run.cell.eval_dir / f"trajectories_{start}.png"
+                file = f"trajectories_{name}_{start}_{role}.png"
+                shutil.copyfile(src, res / file)
+                what = "its failed episodes" if src.name.startswith("failures") else "its first episodes"
+                out.append({"file": file, "variant": name, "label": group_label(start),
+                            "caption": f"{role} seed by the primary measure: seed {run.cell.seed}, {what}"})
+    return out
+
+
 def write_report(cfg: DictConfig, summary: Summary, runs, out: Path) -> dict[str, Any]:
     """report.md, metrics.json and results/ into `out`; returns metrics.json's content."""
     r = cfg.report
@@ -77,24 +113,18 @@ def write_report(cfg: DictConfig, summary: Summary, runs, out: Path) -> dict[str
     for group in summary.groups:
         figures.aggregates(summary, group, res / f"aggregates_{group}.png", conf)
         figures.profiles(summary, group, res / f"profiles_{group}.png", reps, conf, seed)
-    figures.improvement(summary.comparisons, res / "improvement.png", summary.verdict_level)
+    figures.improvement(summary.comparisons, res / "improvement.png", conf)
 
     groups = _groups(cfg, summary, runs)
-    verdicts, table2 = tables.verdict_table(summary, conf), tables.table2(summary, conf)
+    primary, secondary = (tables.verdict_table(summary, f, conf) for f in (PRIMARY, SECONDARY))
+    table2 = tables.table2(summary, conf)
     general = tables.generalisation(summary, str(runs[0].eval.get("world", cfg.env.name)))
-    for t in (verdicts, table2, *(g["table"] for g in groups), *([general] if general else [])):
+    per_seed = tables.seed_values(summary)
+    for t in (primary, secondary, table2, per_seed, *(g["table"] for g in groups), *([general] if general else [])):
         t.write_csv(res)
     for t in tables.curve_rows(summary).values():
         t.write_csv(res / "curves")
-    # the first seed's trajectories of each variant, one figure per start mode (evaluate's trajectories_<start>.png)
-    eval_starts = [g for g, ms in summary.groups.items() if ms[0].group == "eval"]
-    trajectories = []
-    for name, v in summary.variants.items():
-        for start in eval_starts:
-            shutil.copyfile(v.runs[0].cell.eval_dir / f"trajectories_{start}.png",
-                            res / f"trajectories_{name}_{start}.png")
-            trajectories.append({"file": f"trajectories_{name}_{start}.png", "variant": name,
-                                 "label": group_label(start)})
+    trajectories = _trajectories(cfg, summary, res)
     world = Path(cfg.build_world.figure)
     if world.is_file():
         shutil.copyfile(world, res / "world.png")
@@ -112,18 +142,26 @@ def write_report(cfg: DictConfig, summary: Summary, runs, out: Path) -> dict[str
         "starts": starts,
         "world": world.is_file(),
         "confidence_pct": int(100 * conf),
-        "verdict_pct": tables.pct(summary.verdict_level),
-        "comparisons": len(summary.comparisons),
-        "familywise": bool(cfg.report.verdict.familywise),
-        "verdict_reps": int(cfg.report.verdict.reps),
+        "alpha_pct": tables.pct(summary.alpha),
+        "primary": {"measure": next(m.label for m in MEASURES if m.key == cfg.report.verdict.primary.measure),
+                    "group": group_label(str(cfg.report.verdict.primary.group)),
+                    "questions": sum(c.family == PRIMARY for c in summary.comparisons)},
+        "secondaries": sum(c.family == SECONDARY for c in summary.comparisons),
+        "margins": [{"label": m.label, "delta": m.diff(float(cfg.report.verdict.margins[m.key].delta)).lstrip("+"),
+                     "why": cfg.report.verdict.margins[m.key].why}
+                    for m in MEASURES if m.key in cfg.report.verdict.margins],
+        "power": cfg.report.verdict.power,
         "reps": reps,
         "window": window,
-        "verdicts": verdicts,
+        "primary_table": primary,
+        "secondary_table": secondary,
         "generalisation": general,
         "groups": groups,
         "panels": panels,
         "table2": table2,
         "trajectories": trajectories,
+        "sequential": to_dict(cfg.report.sequential) if cfg.report.sequential else None,
+        "sources": [{"experiment": e, "seeds": seeds} for e, seeds in sources(cfg)] if cfg.report.sources else [],
     }))
     return metrics
 

@@ -9,9 +9,9 @@ from typing import Any
 import matplotlib
 
 matplotlib.use("Agg")
+import matplotlib.colors as mcolors  # noqa: E402
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-import seaborn as sns  # noqa: E402
 from rliable import plot_utils  # noqa: E402
 
 from pipeline.report import stats  # noqa: E402
@@ -84,9 +84,22 @@ def reward_all(variants: dict[str, Variant], path: Path, window: int, confidence
     save(fig, path)
 
 
+# where a line style cannot tell shapings apart (aggregates' bars): the algorithm's hue, mixed with white
+# for the unshaped baseline and with black for a second or third shaping
+SHAPING_SHADES = {"none": 0.5, "lyapunov": 0.0, "lyapunov_value": -0.35, "potential": -0.55}
+
+
+def _shade(v: Variant) -> tuple[float, float, float]:
+    """v.algo's hue, lighter (mixed with white) or darker (with black) by SHAPING_SHADES[v.shaping]."""
+    rgb = np.array(mcolors.to_rgb(colour(v.algo)))
+    amount = SHAPING_SHADES.get(v.shaping, 0.0)
+    mix = np.ones(3) if amount > 0 else np.zeros(3)
+    return tuple(float(c) for c in (1 - abs(amount)) * rgb + abs(amount) * mix)
+
+
 def _palette(summary: Summary) -> dict[str, Any]:
-    names = [label(v.algo, v.shaping) for v in summary.variants.values()]
-    return dict(zip(names, sns.color_palette("colorblind", n_colors=len(names))))
+    """Each variant's colour by its label: one hue per algorithm (measures.colour), a shade per shaping."""
+    return {label(v.algo, v.shaping): _shade(v) for v in summary.variants.values()}
 
 
 def _ci(agg: stats.Aggregate) -> tuple[float, float]:
@@ -128,7 +141,9 @@ def profiles(summary: Summary, group: str, path: Path, reps: int, confidence: fl
     """rliable performance profiles per measure: the fraction of seeds doing better than tau."""
     rows = [s for s in summary.scores if s.group == group]
     names = {n: label(v.algo, v.shaping) for n, v in summary.variants.items()}
-    styles = {names[n]: "dashed" if v.shaping == "none" else "solid" for n, v in summary.variants.items()}
+    # a pair reads as a pair: one hue per algorithm, one line style per shaping (as in reward_all)
+    colours = {names[n]: _style(v)["color"] for n, v in summary.variants.items()}
+    styles = {names[n]: _style(v)["ls"] for n, v in summary.variants.items()}
     fig, axes = plt.subplots(1, len(rows), figsize=(4.6 * len(rows), 3.8), dpi=110, squeeze=False)
     for ax, s in zip(axes[0], rows):
         taus = _taus(s)
@@ -137,7 +152,7 @@ def profiles(summary: Summary, group: str, path: Path, reps: int, confidence: fl
                                   s.measure.key, "profile")
         op = ">" if s.measure.higher_is_better else "<"
         plot_utils.plot_performance_profiles(
-            prof, taus, performance_profile_cis=cis, ax=ax, colors=_palette(summary), linestyles=styles,
+            prof, taus, performance_profile_cis=cis, ax=ax, colors=colours, linestyles=styles,
             xlabel=rf"{s.measure.label} ($\tau$)", ylabel=rf"fraction of seeds with score {op} $\tau$",
             labelsize="medium", ticklabelsize="small",
         )

@@ -4,16 +4,20 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import yaml
 from omegaconf import DictConfig
 
 from envs.config import is_int, require, to_dict
 from pipeline.cells import Cell
+from pipeline.params import first_difference
 from pipeline.paths import check_writable, confine
+from pipeline.report.measures import MEASURES
 from pipeline.tracking import check_uri
 
 # the reward terms that fix the training-return normalisation, by their function name in conf/reward
@@ -65,16 +69,13 @@ def validate(cfg: DictConfig, runs: list[Cell]) -> None:
     r = cfg.report
     # the report writes only inside reports_dir (report.out_dir=../../etc is refused, as train's run dirs are)
     check_writable(confine(cfg, "report.out_dir", r.out_dir, "reports_dir"), "report.out_dir")
-    require(isinstance(r.window, int) and r.window >= 1, "report.window", r.window, "must be an integer >= 1")
-    require(0 < r.confidence < 1, "report.confidence", r.confidence, "must be in (0, 1)")
-    require(isinstance(r.rliable.reps, int) and r.rliable.reps >= 100, "report.rliable.reps",
+    require(is_int(r.window) and r.window >= 1, "report.window", r.window, "must be an integer >= 1")
+    require(_is_real(r.confidence) and 0 < r.confidence < 1, "report.confidence", r.confidence, "must be in (0, 1)")
+    require(is_int(r.rliable.reps) and r.rliable.reps >= 100, "report.rliable.reps",
             r.rliable.reps, "must be an integer >= 100")
-    require(isinstance(r.rliable.seed, int) and 0 <= r.rliable.seed < 2**32, "report.rliable.seed",
+    require(is_int(r.rliable.seed) and 0 <= r.rliable.seed < 2**32, "report.rliable.seed",
             r.rliable.seed, "must be an integer in [0, 2^32)")
-    require(isinstance(r.verdict.familywise, bool), "report.verdict.familywise", r.verdict.familywise,
-            "must be true or false")
-    require(is_int(r.verdict.reps) and r.verdict.reps >= 100,
-            "report.verdict.reps", r.verdict.reps, "must be an integer >= 100")
+    validate_verdict(r.verdict)
     reward_scale(cfg)
     trained = [c for c in runs if (c.run_dir / "episodes.csv").is_file()]
     require(
@@ -94,12 +95,90 @@ def validate(cfg: DictConfig, runs: list[Cell]) -> None:
         f"{len(missing)} of its runs are not trained or evaluated yet "
         f"(first: {missing[0] if missing else ''}); run them (dvc repro) or narrow the matrix",
     )
+    starts = []
     for c in runs:
         e = read_eval(c.eval_dir)
         require(isinstance(e.get("starts"), dict) and len(e["starts"]) > 0, "evaluate.out_dir",
                 str(c.eval_dir), "its eval.json has no 'starts' (an evaluation from an older lyapnav); "
                 "rerun the evaluation (dvc repro)")
+        starts.append(list(e["starts"]))
+    check_primary(cfg, [s for s in starts[0] if all(s in other for other in starts)] + ["train"])
+    check_sources(cfg, runs)
     check_uri(cfg.tracking.uri)
+
+
+def _is_real(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def validate_verdict(v: DictConfig) -> None:
+    """report.verdict: the primary question, the family-wise alpha, the margins and the power search."""
+    keys = [m.key for m in MEASURES]
+    require(str(v.primary.measure) in keys, "report.verdict.primary.measure", v.primary.measure,
+            "must be one of " + ", ".join(keys))
+    require(_is_real(v.alpha) and 0 < v.alpha < 0.5, "report.verdict.alpha", v.alpha, "must be in (0, 0.5)")
+    for key, m in v.margins.items():
+        require(key in keys, f"report.verdict.margins.{key}", to_dict(m), "names no measure (one of "
+                + ", ".join(keys) + ")")
+        require(_is_real(m.get("delta")) and m.delta > 0, f"report.verdict.margins.{key}.delta", m.get("delta"),
+                "must be a number > 0")
+        require(isinstance(m.get("why"), str) and m.why.strip() != "", f"report.verdict.margins.{key}.why",
+                m.get("why"), "must say why this margin (the report prints it)")
+    p = v.power
+    require(_is_real(p.target) and 0 < p.target < 1, "report.verdict.power.target", p.target, "must be in (0, 1)")
+    require(is_int(p.sims) and p.sims >= 10, "report.verdict.power.sims", p.sims, "must be an integer >= 10")
+    grid = list(p.grid)
+    require(len(grid) > 0 and all(is_int(n) and n >= 2 for n in grid) and grid == sorted(set(grid)),
+            "report.verdict.power.grid", grid, "must list increasing integers >= 2")
+
+
+def check_primary(cfg: DictConfig, groups: list[str]) -> None:
+    """The primary question's group must be one the runs have (an evaluation start mode, or train)."""
+    g = cfg.report.verdict.primary.group
+    require(str(g) in groups, "report.verdict.primary.group", g, "must be one of the groups these runs have: "
+            + ", ".join(groups))
+
+
+# what a run is, in its config.yaml (pipeline.train's RUN_PARAMS and the engine), less what names it
+RUN_KEYS = ("env", "algo", "shaping", "train", "backend")
+NOT_RUN_KEYS = ("train.run_dir", "train.progress", "train.overwrite")
+# what an evaluation is, per start mode in eval.json; its episode seed is offset + seed
+EVAL_KEYS = ("episodes", "backend")
+
+
+def _run_config(cell: Cell) -> dict[str, Any]:
+    doc = yaml.safe_load((cell.run_dir / "config.yaml").read_text()) or {}
+    out = {k: doc.get(k, "<missing>") for k in RUN_KEYS}
+    for dotted in NOT_RUN_KEYS:
+        section, _, key = dotted.partition(".")
+        if isinstance(out.get(section), dict):
+            out[section].pop(key, None)
+    e = read_eval(cell.eval_dir)
+    out["evaluation"] = {g: {**{k: s.get(k) for k in EVAL_KEYS}, "seed_offset": s.get("episode_seed", 0) - cell.seed}
+                         for g, s in e["starts"].items()}
+    out["evaluation_backend"] = e.get("backend")
+    return out
+
+
+def check_sources(cfg: DictConfig, cells: list[Cell]) -> None:
+    """A pooled report's sources must be one study on other seeds: per variant, every source's first run has the
+    first source's config (RUN_KEYS) and evaluation settings."""
+    names = list(dict.fromkeys(c.experiment for c in cells))
+    if len(names) < 2:
+        return
+    firsts: dict[tuple[str, str], Cell] = {}
+    for c in cells:
+        firsts.setdefault((c.variant, c.experiment), c)
+    for (variant, experiment), c in firsts.items():
+        if experiment == names[0]:
+            continue
+        ref = firsts[(variant, names[0])]
+        diff = first_difference(_run_config(c), _run_config(ref))
+        if diff:
+            key, got, want = diff
+            require(False, "report.sources", to_dict(cfg.report.sources),
+                    f"{experiment}'s {variant} runs differ from {names[0]}'s in {key} ({got!r} vs {want!r}); "
+                    "pooled sources may differ only in their seeds")
 
 
 def read_returns(run_dir: Path) -> np.ndarray:

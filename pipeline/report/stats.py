@@ -14,12 +14,10 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
+from absl import logging as absl_logging
 from rliable import library as rly
 from rliable import metrics as rlm
 from scipy import stats as sps
-
-VERDICT_BETTER, VERDICT_WORSE, VERDICT_NONE = "shaping better", "shaping worse", "no difference shown"
-
 
 @dataclass(frozen=True)
 class Aggregate:
@@ -41,16 +39,20 @@ class Improvement:
 
 @contextlib.contextmanager
 def seeded(seed: int, *names: str) -> Iterator[None]:
-    """numpy's global generator seeded from (seed, names) inside the block, restored after it.
+    """numpy's global generator seeded from (seed, names) inside the block, restored after it, and rliable's
+    progress logging quiet.
 
     rliable's StratifiedBootstrap draws its indices from np.random, not from its random_state.
     """
-    state = np.random.get_state()
+    state, verbosity = np.random.get_state(), absl_logging.get_verbosity()
     np.random.seed([seed, *(zlib.crc32(n.encode()) for n in names)])
+    # rliable logs "Calculating estimates for x ..." at INFO for every quantity: 74 lines in a dvc repro log
+    absl_logging.set_verbosity(absl_logging.WARNING)
     try:
         yield
     finally:
         np.random.set_state(state)
+        absl_logging.set_verbosity(verbosity)
 
 
 def _column(values: np.ndarray) -> np.ndarray:
@@ -97,27 +99,6 @@ def improvement(
             {"xy": [sx, sy]}, poi, reps=reps, confidence_interval_size=confidence
         )
     return Improvement(float(point["xy"][0]), _ci(bounds["xy"], 0))
-
-
-def smallest_p(n_x: int, n_y: int) -> float:
-    """The smallest one-sided p-value any rank test of n_x against n_y seeds can give: full separation, one of
-    C(n_x + n_y, n_x) equally likely orderings under no effect (3 vs 3 seeds: 1/20)."""
-    return 1.0 / math.comb(n_x + n_y, n_x)
-
-
-def resolvable(n_x: int, n_y: int, level: float) -> bool:
-    """Whether n_x vs n_y seeds can support a verdict at `level` at all: a bootstrap interval of P(improvement)
-    collapses onto 0 or 1 when the seeds separate fully, however few they are, so it is trusted only where an exact
-    test could reach (1 - level) / 2 on one side."""
-    return smallest_p(n_x, n_y) <= (1.0 - level) / 2 + 1e-12  # 1/20 at 90%: equal, not below by float error
-
-
-def verdict(ci: tuple[float, float] | None) -> str:
-    """"shaping better" only where the P(improvement) CI lies entirely above 0.5, "shaping worse"
-    entirely below; otherwise (0.5 inside or on it, or no CI) "no difference shown"."""
-    if ci is None:
-        return VERDICT_NONE
-    return VERDICT_BETTER if ci[0] > 0.5 else VERDICT_WORSE if ci[1] < 0.5 else VERDICT_NONE
 
 
 def profile(

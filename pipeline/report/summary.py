@@ -1,14 +1,16 @@
 """All the report's numbers, from the loaded runs: curves and Table 2 per variant, per-seed scores,
-their aggregates, and each shaping's P(improvement) over the baseline with its verdict."""
+their aggregates, and each shaping's comparison with the baseline: P(improvement) and the verdict of its family
+(primary or secondary, pipeline/report/hypotheses.py)."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import math
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from omegaconf import DictConfig
 
-from pipeline.report import stats
+from pipeline.report import hypotheses, stats
 from pipeline.report.inputs import SeedRun, start_modes
 from pipeline.report.measures import BASELINE, MEASURES, Measure
 
@@ -46,6 +48,9 @@ class Scores:
     aggregates: dict[str, stats.Aggregate]
 
 
+PRIMARY, SECONDARY = "primary", "secondary"
+
+
 @dataclass(frozen=True)
 class Comparison:
     """A shaping against the baseline, for one algorithm and one measure in one group."""
@@ -55,13 +60,27 @@ class Comparison:
     group: str
     measure: Measure
     improvement: stats.Improvement
-    verdict: str
+    """P(improvement) with its report.confidence bootstrap CI: descriptive; the verdict rests on `test`."""
     seeds: tuple[int, int]
     """Seeds of the shaped and of the baseline variant."""
     iqm_diff: float
-    resolvable: bool = True
-    """Whether these seed counts can support a verdict at the report's level (stats.resolvable); if not, the
-    verdict is "no difference shown" whatever the interval says."""
+    test: hypotheses.Test
+    family: str
+    """PRIMARY (report.verdict.primary: one question per algorithm, declared before the data) or SECONDARY
+    (every other measure: exploratory, its own family, so it can never move a primary's verdict)."""
+    margin: float
+    """The equivalence margin of this measure (report.verdict.margins; 0: none declared)."""
+    verdict: str = hypotheses.INCONCLUSIVE
+    p_difference_adj: float = 1.0
+    """Holm-adjusted within the family."""
+    p_equivalence_adj: float = 1.0
+    shift: float = 0.0
+    """Hodges-Lehmann shift shaped - unshaped (the median of the pairwise differences)."""
+    shift_ci: tuple[float, float] = (0.0, 0.0)
+    """The shifts neither one-sided test rejects at the family's first Holm step, alpha / questions."""
+    seeds_needed: int | None = None
+    """Inconclusive questions: seeds a side for report.verdict.power.target at the effect observed (None: more
+    than the grid's largest); decided ones: None."""
 
 
 @dataclass
@@ -72,8 +91,8 @@ class Summary:
     comparisons: list[Comparison]
     episodes: int
     """The span of the training-return AUC."""
-    verdict_level: float
-    """The level of the P(improvement) intervals the verdicts read (family-wise over all comparisons)."""
+    alpha: float
+    """Family-wise error of each family of verdicts (report.verdict.alpha)."""
 
 
 def measure_groups(runs: list[SeedRun]) -> dict[str, list[Measure]]:
@@ -100,21 +119,42 @@ def _variants(cfg: DictConfig, runs: list[SeedRun]) -> dict[str, Variant]:
     return variants
 
 
-def verdict_level(confidence: float, comparisons: int, familywise: bool) -> float:
-    """The level of the P(improvement) intervals that verdicts read.
-
-    A report asks one question per (algorithm, shaping, measure) at once; at 95% each, 14 questions with
-    no effect anywhere still give a "better" or "worse" about half the time. Family-wise (Bonferroni),
-    each interval is at 1 - (1 - confidence) / comparisons, so the chance of any false verdict in the
-    whole report stays below 1 - confidence.
-    """
-    return 1.0 - (1.0 - confidence) / max(comparisons, 1) if familywise else confidence
-
-
 def _pairs(variants: dict[str, Variant]) -> list[tuple[str, str]]:
     """(shaped variant, its baseline) for every shaped variant whose algorithm has a baseline run."""
     return [(n, f"{v.algo}-{BASELINE}") for n, v in variants.items()
             if v.shaping != BASELINE and f"{v.algo}-{BASELINE}" in variants]
+
+
+def _family(cfg: DictConfig, comparisons: list[Comparison], values: dict, name: str) -> list[Comparison]:
+    """One family's verdicts (Holm at report.verdict.alpha over its questions), shift intervals at its first step's
+    level, and the seeds each inconclusive question would need."""
+    v = cfg.report.verdict
+    alpha, members = float(v.alpha), [c for c in comparisons if c.family == name]
+    if not members:
+        return []
+    level = alpha / len(members)  # Holm's first step: the strictest any question of the family meets
+    out = []
+    for c, (verdict, adj_d, adj_e) in zip(members, hypotheses.family([c.test for c in members], alpha)):
+        x, y = values[(c.group, c.measure.key, c.algo, c.shaping)], values[(c.group, c.measure.key, c.algo, BASELINE)]
+        pairs = np.subtract.outer(x, y)
+        needed = None
+        if verdict == hypotheses.INCONCLUSIVE:
+            needed = hypotheses.seeds_needed(x, y, c.measure.higher_is_better, c.margin, level, list(v.power.grid),
+                                             float(v.power.target), int(v.power.sims), int(cfg.report.rliable.seed))
+        out.append(replace(c, verdict=verdict, p_difference_adj=adj_d, p_equivalence_adj=adj_e,
+                           shift=float(np.median(pairs)), shift_ci=hypotheses.shift_ci(x, y, level),
+                           seeds_needed=needed))
+    return out
+
+
+def is_primary(cfg: DictConfig, group: str, measure: Measure) -> bool:
+    p = cfg.report.verdict.primary
+    return group == str(p.group) and measure.key == str(p.measure)
+
+
+def margin(cfg: DictConfig, measure: Measure) -> float:
+    m = cfg.report.verdict.margins.get(measure.key)
+    return 0.0 if m is None else float(m.delta)
 
 
 def summarise(cfg: DictConfig, runs: list[SeedRun]) -> Summary:
@@ -123,22 +163,31 @@ def summarise(cfg: DictConfig, runs: list[SeedRun]) -> Summary:
     variants = _variants(cfg, runs)
     groups = measure_groups(runs)
     pairs = _pairs(variants)
-    count = len(pairs) * sum(len(ms) for ms in groups.values())
-    level = verdict_level(conf, count, bool(r.verdict.familywise))
-    scores, comparisons = [], []
+    scores, comparisons, values = [], [], {}
     for group, measures in groups.items():
         for m in measures:
-            values = {n: np.array([m.per_seed(r, group) for r in v.runs]) for n, v in variants.items()}
-            aggs = {n: stats.aggregate(x, reps, conf, seed, n, group, m.key) for n, x in values.items()}
-            scores.append(Scores(group, m, values, aggs))
+            per = {n: np.array([m.per_seed(r, group) for r in v.runs]) for n, v in variants.items()}
+            values.update({(group, m.key, v.algo, v.shaping): per[n] for n, v in variants.items()})
+            aggs = {n: stats.aggregate(x, reps, conf, seed, n, group, m.key) for n, x in per.items()}
+            scores.append(Scores(group, m, per, aggs))
             for n, base in pairs:
                 v = variants[n]
-                imp = stats.improvement(values[n], values[base], m.higher_is_better, int(r.verdict.reps),
-                                        level, seed, n, base, group, m.key)
-                seeds = (len(values[n]), len(values[base]))
-                enough = stats.resolvable(*seeds, level)
+                imp = stats.improvement(per[n], per[base], m.higher_is_better, reps, conf, seed, n, base, group,
+                                        m.key)
                 comparisons.append(Comparison(
-                    v.algo, v.shaping, group, m, imp, stats.verdict(imp.ci) if enough else stats.VERDICT_NONE,
-                    seeds, aggs[n].iqm - aggs[base].iqm, enough,
+                    v.algo, v.shaping, group, m, imp, (len(per[n]), len(per[base])),
+                    aggs[n].iqm - aggs[base].iqm, hypotheses.test(per[n], per[base], m.higher_is_better,
+                                                                  margin(cfg, m)),
+                    PRIMARY if is_primary(cfg, group, m) else SECONDARY, margin(cfg, m),
                 ))
-    return Summary(variants, groups, scores, comparisons, runs[0].span, level)
+    decided = {(c.algo, c.shaping, c.group, c.measure.key): c
+               for name in (PRIMARY, SECONDARY) for c in _family(cfg, comparisons, values, name)}
+    if r.sequential:
+        # a sequential study's seeds were chosen by its interim decisions: the fixed design's tests do not hold
+        # for its primaries, AdaStop's decisions do (pipeline.adaptive)
+        for k, c in decided.items():
+            if c.family == PRIMARY:
+                decided[k] = replace(c, verdict=str(r.sequential.decisions[f"{c.algo}-{c.shaping}"]),
+                                     p_difference_adj=math.nan, p_equivalence_adj=math.nan, seeds_needed=None)
+    comparisons = [decided[(c.algo, c.shaping, c.group, c.measure.key)] for c in comparisons]
+    return Summary(variants, groups, scores, comparisons, runs[0].span, float(r.verdict.alpha))

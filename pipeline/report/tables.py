@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -12,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from pipeline.report.measures import GROUP_LABELS, PAPER_TABLE2, algo_label, group_label, label, split_group
+from pipeline.report import hypotheses
 from pipeline.report.stats import Aggregate
 from pipeline.report.summary import Summary
 
@@ -34,7 +36,12 @@ class Table:
 
 
 def num(x: float | None, digits: int = 6) -> float | None:
-    return None if x is None else round(float(x), digits)
+    """A number for CSV and metrics.json: rounded, and None for a missing or unbounded one (strict JSON)."""
+    return None if x is None or not math.isfinite(x) else round(float(x), digits)
+
+
+def _bound(x: float, fmt) -> str:
+    return fmt(x) if math.isfinite(x) else ("-∞" if x < 0 else "+∞")
 
 
 def fmt_ci(ci: tuple[float, float] | None, fmt) -> str:
@@ -45,10 +52,23 @@ def _seeds(n: tuple[int, int]) -> str:
     return f"{n[0]} vs {n[1]}"
 
 
-def _verdict(c) -> str:
-    """A comparison's verdict with its seed counts, and why there is none when they are too few for the level."""
-    few = "" if c.resolvable else ", too few for any verdict at this level"
-    return f"{c.verdict} ({_seeds(c.seeds)} seeds{few})"
+def verdict_text(c) -> str:
+    """A comparison's verdict as the report writes it: the margin of an equivalence, the seeds an inconclusive
+    question would need."""
+    if c.verdict == hypotheses.EQUIVALENT:
+        return f"equivalent within ±{c.measure.diff(c.margin).lstrip('+')}"
+    if c.verdict == hypotheses.INCONCLUSIVE and math.isnan(c.p_difference_adj):
+        return "inconclusive (AdaStop: undecided at its last interim)"
+    if c.verdict == hypotheses.INCONCLUSIVE:
+        need = c.seeds_needed
+        return "inconclusive (" + (f"~{need} seeds a side for 80% power" if need else "over the power grid's seeds") \
+            + ")"
+    return c.verdict
+
+
+def _p(x: float) -> str:
+    # nan: a sequential study's primary, decided by AdaStop rather than by these p-values
+    return "AdaStop" if math.isnan(x) else f"{x:.2g}" if x < 0.01 else f"{x:.3f}"
 
 
 def _agg_csv(a: Aggregate) -> list[float | None]:
@@ -102,23 +122,31 @@ def pct(level: float) -> str:
     return f"{100 * level:.4g}%"
 
 
-def verdict_table(summary: Summary, confidence: float) -> Table:
-    """Each shaping against the baseline: P(improvement) [CI], IQM difference, verdict and seeds."""
+def verdict_table(summary: Summary, family: str, confidence: float) -> Table:
+    """One family's questions: means, the shift and its interval, P(improvement), both tests' Holm-adjusted
+    p-values, the verdict and the seeds an inconclusive one would need."""
     rows, csv_rows = [], []
-    for c in summary.comparisons:
-        imp, m = c.improvement, c.measure
+    for c in (c for c in summary.comparisons if c.family == family):
+        imp, m, t = c.improvement, c.measure, c.test
+        lo, hi = c.shift_ci
+        margin = f"±{m.diff(c.margin).lstrip('+')}" if c.margin > 0 else "none"
         rows.append([algo_label(c.algo), f"{c.shaping} vs none", f"{m.label} {group_label(c.group)}",
-                     f"{imp.p:.2f} {fmt_ci(imp.ci, '{:.2f}'.format)}", m.diff(c.iqm_diff),
-                     _verdict(c)])
-        csv_rows.append([c.algo, c.shaping, c.group, m.key, num(imp.p),
-                         *(num(x) for x in imp.ci or (None, None)), num(c.iqm_diff), c.verdict, *c.seeds])
+                     f"{m.diff(t.mean_diff)}", f"{m.diff(c.shift)} [{_bound(lo, m.diff)}, {_bound(hi, m.diff)}]",
+                     f"{imp.p:.2f} {fmt_ci(imp.ci, '{:.2f}'.format)}", _p(c.p_difference_adj),
+                     f"{_p(c.p_equivalence_adj)} ({margin})", f"**{verdict_text(c)}**", _seeds(c.seeds)])
+        csv_rows.append([c.algo, c.shaping, c.group, m.key, c.family, num(t.mean_diff), num(c.shift), num(lo),
+                         num(hi), num(imp.p), *(num(x) for x in imp.ci or (None, None)), num(t.p_difference),
+                         num(c.p_difference_adj), num(t.p_equivalence), num(c.p_equivalence_adj), num(c.margin),
+                         c.verdict, c.seeds_needed, *c.seeds])
     return Table(
-        "verdicts",
-        ["algorithm", "shaping", "measure", f"P(improvement) [{pct(summary.verdict_level)} CI]",
-         "IQM shaped - unshaped", "verdict (seeds shaped vs unshaped)"],
+        f"verdicts_{family}",
+        ["algorithm", "shaping", "measure", "mean shaped - unshaped", "shift [interval]",
+         f"P(improvement) [{int(100 * confidence)}% CI]", "p difference (Holm)", "p equivalence (Holm, margin)",
+         "verdict", "seeds"],
         rows,
-        ["algo", "shaping", "group", "measure", "p_improvement", "p_ci_low", "p_ci_high", "iqm_diff",
-         "verdict", "seeds_shaped", "seeds_unshaped"],
+        ["algo", "shaping", "group", "measure", "family", "mean_diff", "shift", "shift_ci_low", "shift_ci_high",
+         "p_improvement", "p_ci_low", "p_ci_high", "p_difference", "p_difference_holm", "p_equivalence",
+         "p_equivalence_holm", "margin", "verdict", "seeds_needed", "seeds_shaped", "seeds_unshaped"],
         csv_rows,
     )
 
@@ -147,7 +175,7 @@ def generalisation(summary: Summary, train_world: str) -> Table | None:
                 row.append(f"{f(a.iqm)} {fmt_ci(a.iqm_ci, f)}")
                 crow += [num(a.iqm), *(num(x) for x in a.iqm_ci or (None, None))]
             c = verdicts.get((g, "success_rate", v.algo, v.shaping))
-            row.append("-" if c is None else f"P = {c.improvement.p:.2f}: {_verdict(c)}")
+            row.append("-" if c is None else f"P = {c.improvement.p:.2f}: {verdict_text(c)} ({_seeds(c.seeds)})")
             crow.append(None if c is None else c.verdict)
             rows.append(row)
             csv_rows.append(crow)
@@ -160,6 +188,18 @@ def generalisation(summary: Summary, train_world: str) -> Table | None:
          *(f"{k}_{x}" for k in keys for x in ("iqm", "iqm_ci_low", "iqm_ci_high")), "success_verdict"],
         csv_rows,
     )
+
+
+def seed_values(summary: Summary) -> Table:
+    """Every seed's value of every measure: what the statistics resample, so a reader (or
+    benchmarks/verdict_power.py --seeds-csv) can redo them from the committed report alone."""
+    rows = []
+    for s in summary.scores:
+        for name, v in summary.variants.items():
+            rows += [[name, v.algo, v.shaping, r.cell.experiment, r.cell.seed, s.group, s.measure.key, num(x)]
+                     for r, x in zip(v.runs, s.values[name])]
+    return Table("seeds", [], [], ["variant", "algo", "shaping", "experiment", "seed", "group", "measure", "value"],
+                 rows)
 
 
 def curve_rows(summary: Summary) -> dict[str, Table]:
@@ -191,9 +231,12 @@ def metrics(summary: Summary) -> dict[str, Any]:
         ci = c.improvement.ci or (None, None)
         out[c.algo][c.group][c.measure.key]["improvement"][c.shaping] = {
             "p": num(c.improvement.p), "p_ci_low": num(ci[0]), "p_ci_high": num(ci[1]),
-            "ci_level": num(summary.verdict_level),
-            "verdict": c.verdict, "seeds_shaped": c.seeds[0], "seeds_unshaped": c.seeds[1],
-            "resolvable": c.resolvable,
+            "family": c.family, "verdict": c.verdict, "seeds_needed": c.seeds_needed,
+            "seeds_shaped": c.seeds[0], "seeds_unshaped": c.seeds[1],
+            "mean_diff": num(c.test.mean_diff), "shift": num(c.shift),
+            "shift_ci_low": num(c.shift_ci[0]), "shift_ci_high": num(c.shift_ci[1]), "margin": num(c.margin),
+            "p_difference": num(c.test.p_difference), "p_difference_holm": num(c.p_difference_adj),
+            "p_equivalence": num(c.test.p_equivalence), "p_equivalence_holm": num(c.p_equivalence_adj),
         }
     return out
 

@@ -9,6 +9,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -231,3 +232,29 @@ def test_td3_tuned_candidate_is_the_preset_on_both_sides():
     assert (plain["gradient_steps"], plain["noise"]["std"]) == (1, 0.1)
     assert (hp["gradient_steps"], hp["noise"]["std"]) == (2, 0.2)
     assert train_vs_sb3._off_policy_sb3(hp)["gradient_steps"] == 2
+
+
+def test_verdict_power_from_a_reports_seeds_csv(tmp_path):
+    # the committed-report path: per-seed values as the report writes them (results/seeds.csv)
+    rng = np.random.default_rng(0)
+    rows = [["variant", "algo", "shaping", "experiment", "seed", "group", "measure", "value"]]
+    means = {"ppo-none": 0.98, "ppo-lyapunov": 0.98, "ddpg-none": 0.8, "ddpg-lyapunov": 0.95}
+    for variant, mean in means.items():
+        algo, shaping = variant.split("-")
+        rows += [[variant, algo, shaping, "paper", s, "random", "success_rate",
+                  float(np.clip(mean + rng.normal(0, 0.02), 0, 1))] for s in range(10)]
+        rows += [[variant, algo, shaping, "paper", s, "origin", "success_rate", 0.0] for s in range(10)]
+    seeds_csv = tmp_path / "seeds.csv"
+    with open(seeds_csv, "w", newline="") as fh:
+        csv.writer(fh).writerows(rows)
+    proc = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "verdict_power.py"), "--seeds-csv",
+                           str(seeds_csv), "--sims", "20", "--seq-sims", "3", "--seeds", "10"],
+                          capture_output=True, text=True, timeout=600, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "ddpg-none 10 seeds mean" in proc.stdout and "family of 2 questions" in proc.stdout
+    table = table_rows(proc.stdout, "design")
+    assert [r[0] for r in table] == ["fixed, 10 seeds a side", "sequential (AdaStop, 5 per interim, <= 5)"]
+    # every cell a rate; the fixed design's power: DDPG's 15 pp against a 2 pp spread decides nearly always
+    fixed = table[0]
+    assert all(c.endswith("%") for c in (fixed[1], fixed[2], fixed[3], fixed[5]))
+    assert float(fixed[3].rstrip("%")) >= 50.0 and float(fixed[4]) == 10.0

@@ -111,7 +111,9 @@ def test_exp_run_composes_params_and_writes_every_output(smoke_pipeline):
     assert sorted(metrics) == ["ddpg"] and sorted(metrics["ddpg"]) == ["origin", "random", "train"]
     success = metrics["ddpg"]["random"]["success_rate"]
     assert sorted(success["variants"]) == ["lyapunov", "none"]
-    assert success["improvement"]["lyapunov"]["verdict"] == "no difference shown"  # one seed: no interval
+    # one seed a side: no test can reject anything at 5%
+    assert success["improvement"]["lyapunov"]["verdict"] == "inconclusive"
+    assert success["improvement"]["lyapunov"]["family"] == "primary"
     assert "![all variants](results/reward_all.png)" in (repo / "reports/report.md").read_text()
     # DVC sees the metrics and the plot series
     shown = dvc(repo, "metrics", "show", "--json")

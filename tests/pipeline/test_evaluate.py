@@ -152,3 +152,40 @@ def test_bad_worlds_are_one_sentence(tmp_path, worlds, message):
     with pytest.raises(envs.ConfigError) as err:
         evaluate._worlds(cfg)
     assert str(err.value).startswith(message) and "\n" not in str(err.value)
+
+
+class _Straight(torch.nn.Module):
+    """Full speed ahead, no turning: into the arena wall (or, by chance, a goal)."""
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return torch.ones(obs.shape[0], 2) * torch.tensor([1.0, 0.0])
+
+
+class _ToGoal(torch.nn.Module):
+    """Turn to the goal, then drive to it: in the obstacle-free stage 1 every episode reaches its goal."""
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        heading = obs[:, 24]  # after the 24 LiDAR beams: goal heading, goal distance
+        v = torch.where(heading.abs() < 0.3, 1.0, -1.0)  # -1: v_min = 0, turn in place
+        return torch.stack([v, (2.0 * heading).clamp(-1.0, 1.0)], 1)
+
+
+def test_failures_figure_exactly_when_an_episode_failed(tmp_path):
+    """failures_<start>.png beside trajectories_<start>.png where an episode failed, and only there: a second
+    evaluation without failures removes the first one's."""
+    from pipeline import evaluate
+
+    run, out = tmp_path / "artifacts" / "runs" / "ppo-none", tmp_path / "artifacts" / "eval"
+    run.mkdir(parents=True)
+    # 120 steps: time for _ToGoal from a random start (smoke's 40 are not), and for _Straight to hit a wall
+    cfg = _compose(tmp_path, "experiment=smoke", "env=turtlebot3_stage1", "env.max_episode_steps=120",
+                   f"evaluate.run_dir={run}", f"evaluate.out_dir={out}", "evaluate.episodes=4",
+                   "evaluate.trajectories=2", "evaluate.backend=batched")
+    for policy, fails in ((_Straight(), True), (_ToGoal(), False)):
+        torch.jit.save(torch.jit.script(policy), str(run / "policy.pt"))
+        evaluate.run(cfg)
+        doc = json.loads((out / "eval.json").read_text())
+        for start, m in doc["starts"].items():
+            assert (m["success_rate"] < 1) == fails  # the policies do what they are here for
+            assert (out / f"trajectories_{start}.png").stat().st_size > 0
+            assert (out / f"failures_{start}.png").is_file() == fails

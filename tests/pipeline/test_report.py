@@ -11,9 +11,11 @@ import numpy as np
 import pytest
 from hydra import compose, initialize_config_dir
 from mlflow.tracking import MlflowClient
+from omegaconf import OmegaConf
 
 from envs.config import CONF_DIR, ConfigError
 from pipeline import report
+from pipeline.cells import with_values
 from pipeline.report import stats
 from tests.conftest import stage_cli
 
@@ -34,7 +36,7 @@ SUCCESS = {
 }
 
 
-def make_cfg(tmp_path: Path, *overrides: str):
+def make_cfg(tmp_path: Path, *overrides: str, seeds: list[int] = SEEDS):
     with initialize_config_dir(str(CONF_DIR), version_base=None):
         return compose(
             "config",
@@ -43,9 +45,9 @@ def make_cfg(tmp_path: Path, *overrides: str):
                 f"reports_dir={tmp_path / 'reports'}",
                 f"tracking.uri=sqlite:///{tmp_path / 'mlflow.db'}",
                 "report.window=2",
-                f"report.matrix.seed=[{','.join(map(str, SEEDS))}]",
+                f"report.matrix.seed=[{','.join(map(str, seeds))}]",
                 "report.rliable.reps=200",
-                "report.verdict.reps=200",
+                "report.verdict.power.sims=50",
                 *overrides,
             ],
         )
@@ -72,7 +74,10 @@ def fake_runs(cfg) -> None:
             w = csv.writer(fh)
             w.writerow(["episode", "env_steps", "return", "length", "goals", "collision", "wall_time"])
             w.writerows([e, 10 * (e + 1), e + c.seed + offset, 10, 0, 0, 0.1 * e] for e in range(EPISODES))
-        success = SUCCESS[(c.algo, c.shaping)][c.seed]
+        success = SUCCESS[(c.algo, c.shaping)][c.seed % len(SEEDS)]
+        # what train writes: the whole config of the cell (a pooled report compares them)
+        cell = with_values(cfg, {"algo.name": c.algo, "shaping.name": c.shaping, "seed": c.seed})
+        (c.run_dir / "config.yaml").write_text(OmegaConf.to_yaml(cell, resolve=True))
         c.eval_dir.mkdir(parents=True)
         (c.eval_dir / "eval.json").write_text(json.dumps(eval_json(c, success)))
         for start in ("origin", "random"):
@@ -116,29 +121,46 @@ def test_table2_curves_and_evaluation_from_the_runs(runs):
     assert success["variants"]["lyapunov"]["iqm"] == 1.0 and success["variants"]["none"]["seeds"] == 3
     none = success["variants"]["none"]
     assert 0.5 <= none["mean_ci_low"] <= none["mean"] <= none["mean_ci_high"] <= 0.7
-    # PPO: every lyapunov seed beats every none seed; lower collision is better, so it is better there too. The
-    # bootstrap interval collapses onto 1, but 3 vs 3 seeds separate fully by chance 1 time in 20, far likelier than
-    # the 99.64% level allows: no verdict (tests/pipeline/test_report_stats.py has the rule by hand)
+    # PPO: every lyapunov seed beats every none seed (lower collision is better, so there too). 3 vs 3 seeds separate
+    # fully by chance 2 times in 20 (either side), the exact two-sided p-value: too few seeds to decide at 5%, and
+    # the verdict says how many would (tests/pipeline/test_report_hypotheses.py has the tests by hand)
     for measure in ("success_rate", "collision_rate", "spl"):
         for start in ("origin", "random"):
             imp = metrics["ppo"][start][measure]["improvement"]["lyapunov"]
-            assert (imp["p"], imp["p_ci_low"], imp["verdict"]) == (1.0, 1.0, "no difference shown")
-            assert (imp["seeds_shaped"], imp["seeds_unshaped"], imp["resolvable"]) == (3, 3, False)
+            assert (imp["p"], imp["p_ci_low"], imp["p_difference"]) == (1.0, 1.0, 0.1)
+            assert (imp["verdict"], imp["seeds_shaped"], imp["seeds_unshaped"]) == ("inconclusive", 3, 3)
+            assert isinstance(imp["seeds_needed"], int) and imp["seeds_needed"] > 3
+            # the primary question (success from random starts) is in a family of 2 (PPO, DDPG), the rest of 12
+            assert imp["family"] == ("primary" if (measure, start) == ("success_rate", "random") else "secondary")
+    primary = metrics["ppo"]["random"]["success_rate"]["improvement"]["lyapunov"]
+    assert primary["p_difference_holm"] == pytest.approx(0.2)  # Holm's first of 2 questions: 2 x 0.1
     # DDPG: the same three values in another seed order, so P = 0.5 and the CI holds 0.5
     imp = metrics["ddpg"]["origin"]["success_rate"]["improvement"]["lyapunov"]
     assert imp["p"] == 0.5 and imp["p_ci_low"] < 0.5 < imp["p_ci_high"]
-    assert imp["verdict"] == "no difference shown"
+    assert imp["verdict"] == "inconclusive" and imp["p_difference"] == 1.0 and imp["mean_diff"] == 0.0
     # training return: z = (R + 150) / 350, R_e = e + seed (+10 PPO), e < 4: AUC = (1.5 + seed + 150) / 350
     auc = metrics["ddpg"]["train"]["return_auc"]["variants"]["none"]
     assert auc["mean"] == round((1.5 + 1 + 150) / 350, 6) and auc["iqm"] == auc["mean"]
     md = (out / "report.md").read_text()
-    assert "| PPO | lyapunov vs none | success rate from the ROBOTIS origin | 1.00 [1.00, 1.00] | +40.0 pp " \
-        "| no difference shown (3 vs 3 seeds, too few for any verdict at this level) |" in md
-    assert "| DDPG | lyapunov vs none | success rate from random free start poses | 0.50 [" in md
+    head, secondary = md.split("### Secondary (exploratory)")
+    assert "| PPO | lyapunov vs none | success rate from random free start poses | +40.0 pp | +40.0 pp [" in head
+    assert "| DDPG | lyapunov vs none | success rate from random free start poses | +0.0 pp |" in head
+    assert "| PPO | lyapunov vs none | success rate from the ROBOTIS origin | +40.0 pp |" in secondary
+    assert "**inconclusive (~" in head and "seeds a side for 80% power)** | 3 vs 3 |" in head
+    assert "success rate: ±3.0 pp: 3 pp, twice the binomial sd" in head  # the margin and why
     assert "## Evaluation from the ROBOTIS origin" in md
     assert "## Evaluation from random free start poses" in md
-    with open(out / "results/verdicts.csv") as fh:
-        assert len(list(csv.DictReader(fh))) == 2 * (3 * 2 + 1)
+    with open(out / "results/verdicts_primary.csv") as fh:
+        assert [(r["algo"], r["group"], r["measure"]) for r in csv.DictReader(fh)] == [
+            ("ppo", "random", "success_rate"), ("ddpg", "random", "success_rate")]
+    with open(out / "results/verdicts_secondary.csv") as fh:
+        assert len(list(csv.DictReader(fh))) == 2 * (3 * 2 + 1) - 2
+    # trajectories: each variant's median and worst seed by the primary measure
+    for variant in ("ppo-none", "ddpg-lyapunov"):
+        for role in ("median", "worst"):
+            assert f"(results/trajectories_{variant}_random_{role}.png)" in md
+    assert "ppo-none, from random free start poses: worst seed by the primary measure: seed 0" in md
+    assert "ppo-none, from random free start poses: median seed by the primary measure: seed 1" in md
     for name in ("improvement", "aggregates_origin", "aggregates_random", "aggregates_train",
                  "profiles_origin", "profiles_random", "profiles_train"):
         assert f"(results/{name}.png)" in md and (out / f"results/{name}.png").stat().st_size > 0
@@ -177,19 +199,22 @@ def test_four_algorithms_from_the_matrix_get_every_table_figure_and_verdict(tmp_
     metrics = json.loads((out / "metrics.json").read_text())
     assert sorted(metrics) == ["ddpg", "ppo", "sac", "td3"]
     td3 = metrics["td3"]["origin"]["success_rate"]["improvement"]["lyapunov"]
-    assert (td3["p"], td3["verdict"], td3["resolvable"]) == (0.0, "no difference shown", False)  # 3 seeds: too few
-    assert metrics["sac"]["origin"]["success_rate"]["improvement"]["lyapunov"]["verdict"] == "no difference shown"
+    assert (td3["p"], td3["verdict"], td3["p_difference"]) == (0.0, "inconclusive", 0.1)  # 3 seeds: too few
+    assert metrics["sac"]["origin"]["success_rate"]["improvement"]["lyapunov"]["verdict"] == "inconclusive"
     md = (out / "report.md").read_text()
-    # 4 algorithms x 7 measures: each family-wise interval at 1 - 0.05 / 28
-    assert "28" in md and "| TD3 | lyapunov vs none | success rate from the ROBOTIS origin |" in md
-    with open(out / "results/verdicts.csv") as fh:
-        assert len(list(csv.DictReader(fh))) == 4 * (3 * 2 + 1)
+    # 4 algorithms: 4 primary questions, 4 x 7 - 4 secondary ones
+    assert "4 in all" in md and "The other 24 questions" in md
+    assert "| TD3 | lyapunov vs none | success rate from the ROBOTIS origin |" in md
+    with open(out / "results/verdicts_primary.csv") as fh:
+        assert len(list(csv.DictReader(fh))) == 4
+    with open(out / "results/verdicts_secondary.csv") as fh:
+        assert len(list(csv.DictReader(fh))) == 4 * (3 * 2 + 1) - 4
     with open(out / "results/table2.csv") as fh:
         assert {row["variant"] for row in csv.DictReader(fh)} == {f"{a}-{s}" for a in ("ppo", "ddpg", "td3", "sac")
                                                                   for s in ("none", "lyapunov")}
     for variant in ("td3-none", "sac-lyapunov"):
         assert (out / f"results/curves/{variant}.csv").is_file()
-        assert (out / f"results/trajectories_{variant}_random.png").is_file()
+        assert (out / f"results/trajectories_{variant}_random_worst.png").is_file()
 
 
 def test_a_matrix_without_the_papers_algorithms_has_no_empty_paper_section(tmp_path):
@@ -263,11 +288,59 @@ def test_generalisation_table_from_evaluations_in_other_worlds(tmp_path):
     # IQM of 3 seeds is their mean (a 25% trim of 3 values trims none): none 0.6 / 2, lyapunov 1.0 / 2
     assert float(stage4["ppo-none"]["success_rate_iqm"]) == pytest.approx(0.3)
     assert float(stage4["ppo-lyapunov"]["success_rate_iqm"]) == pytest.approx(0.5)
-    assert stage4["ppo-none"]["success_verdict"] == "" and stage4["ppo-lyapunov"]["success_verdict"] in (
-        "shaping better", "no difference shown")
+    assert stage4["ppo-none"]["success_verdict"] == "" and stage4["ppo-lyapunov"]["success_verdict"] == "inconclusive"
     metrics = json.loads((out / "metrics.json").read_text())
     assert "origin.turtlebot3_stage4" in metrics["ppo"]
     md = (out / "report.md").read_text()
     assert "## Generalisation: worlds never trained in" in md
     assert "| randomized | turtlebot3_stage4 | from the ROBOTIS origin | PPO with RS | 3 | 50.0%" in md
-    assert (out / "results/trajectories_ppo-none_origin.turtlebot3_stage4.png").is_file()
+    assert (out / "results/trajectories_ppo-none_origin.turtlebot3_stage4_median.png").is_file()
+
+
+POOLED = "report.sources=[{experiment:paper,seed:[0,1,2]},{experiment:replication,seed:[3,4,5]}]"
+
+
+@pytest.fixture
+def two_sources(tmp_path):
+    """experiment=paper on seeds 0-2 and experiment=replication on 3-5, as hand-made runs."""
+    for overrides, seeds in ((["experiment=paper"], [0, 1, 2]), (["experiment=replication"], [3, 4, 5])):
+        fake_runs(make_cfg(tmp_path, *overrides, seeds=seeds))
+    return tmp_path
+
+
+def test_a_pooled_report_reads_both_sources_runs(two_sources):
+    cfg = make_cfg(two_sources, "experiment=pooled", POOLED)
+    out = Path(cfg.report.out_dir)
+    assert out == two_sources / "reports/pooled"
+    report.run(cfg)
+    metrics = json.loads((out / "metrics.json").read_text())
+    imp = metrics["ppo"]["random"]["success_rate"]["improvement"]["lyapunov"]
+    # 6 vs 6 seeds, every shaped one above every unshaped one: 2 of C(12, 6) = 924 orderings, p = 0.0022; Holm
+    # over the 2 primaries doubles it, still below 5%: the pooled seeds decide what 3 vs 3 could not
+    assert (imp["seeds_shaped"], imp["seeds_unshaped"]) == (6, 6)
+    assert imp["p_difference"] == pytest.approx(2 / 924, abs=1e-6) and imp["verdict"] == "shaping better"
+    md = (out / "report.md").read_text()
+    assert "Pooled over experiment `paper` (seeds 0, 1, 2), experiment `replication` (seeds 3, 4, 5)" in md
+
+
+def test_pooled_sources_with_overlapping_seeds_are_refused_before_any_write(two_sources):
+    cfg = make_cfg(two_sources, "experiment=pooled",
+                   "report.sources=[{experiment:paper,seed:[0,1,2]},{experiment:replication,seed:[2,3,4]}]")
+    with pytest.raises(ConfigError, match=r"^report.sources = .* is invalid: seed 2 is in both paper and "
+                                          r"replication: pooled seeds must not overlap"):
+        report.run(cfg)
+    assert not (two_sources / "reports/pooled").exists()
+
+
+def test_pooled_sources_whose_configs_differ_are_refused_before_any_write(two_sources):
+    cfg = make_cfg(two_sources, "experiment=pooled", POOLED)
+    cell = next(c for c in report.cells(cfg) if c.experiment == "replication")
+    doc = OmegaConf.load(cell.run_dir / "config.yaml")
+    doc.train.episodes = 500
+    (cell.run_dir / "config.yaml").write_text(OmegaConf.to_yaml(doc))
+    with pytest.raises(ConfigError) as err:
+        report.run(cfg)
+    assert str(err.value).endswith(
+        f"is invalid: replication's {cell.variant} runs differ from paper's in train.episodes (500 vs 1000); "
+        "pooled sources may differ only in their seeds.")
+    assert not (two_sources / "reports/pooled").exists()

@@ -1,5 +1,5 @@
-"""pipeline.report.stats: rliable's numbers against direct computations, and the verdict rule on
-synthetic per-seed data whose answer is known."""
+"""pipeline.report.stats: rliable's numbers against direct computations and on synthetic per-seed data whose
+answer is known (the verdicts: test_report_hypotheses.py)."""
 
 from __future__ import annotations
 
@@ -14,9 +14,8 @@ CONF = 0.95
 SEEDS = 10
 
 
-def _verdict(x, y, higher_is_better=True) -> str:
-    imp = stats.improvement(np.asarray(x), np.asarray(y), higher_is_better, REPS, CONF, 0, "test")
-    return stats.verdict(imp.ci)
+def _p(x, y, higher_is_better=True) -> float:
+    return stats.improvement(np.asarray(x), np.asarray(y), higher_is_better, REPS, CONF, 0, "test").p
 
 
 def test_iqm_and_mean_match_a_hand_computation():
@@ -44,42 +43,31 @@ def test_probability_of_improvement_is_the_mann_whitney_pair_count():
     assert stats.improvement(x, y, False, REPS, CONF, 0, "poi").p == pytest.approx(1 - wins / 12)
 
 
-def test_verdict_rule_on_its_bounds():
-    cis = ((0.6, 0.9), (0.1, 0.4), (0.3, 0.7), (0.5, 0.9), (0.1, 0.5), None)
-    assert [stats.verdict(ci) for ci in cis] == [
-        "shaping better", "shaping worse", "no difference shown", "no difference shown",
-        "no difference shown", "no difference shown",
-    ]
-
-
-def test_verdicts_on_synthetic_seeds_with_a_known_answer():
+def test_improvement_on_synthetic_seeds_with_a_known_answer():
     rng = np.random.default_rng(0)
     base = rng.normal(0.5, 0.05, SEEDS)
     # a clear improvement and a clear degradation: every shaped seed 0.3 above (below) every unshaped one
-    assert _verdict(base + 0.3, base) == "shaping better"
-    assert _verdict(base - 0.3, base) == "shaping worse"
+    assert _p(base + 0.3, base) == 1.0 and _p(base - 0.3, base) == 0.0
     # lower is better (collision rate): fewer collisions with shaping is better
-    assert _verdict(base - 0.3, base, higher_is_better=False) == "shaping better"
-    # a null effect: two draws from one distribution
-    assert _verdict(rng.normal(0.5, 0.05, SEEDS), rng.normal(0.5, 0.05, SEEDS)) == "no difference shown"
+    assert _p(base - 0.3, base, higher_is_better=False) == 1.0
     # the same seeds in another order: P = 0.5 exactly
     assert stats.improvement(base[::-1], base, True, REPS, CONF, 0, "perm").p == pytest.approx(0.5)
 
 
-def test_all_tied_seeds_show_no_difference():
+def test_all_tied_seeds_give_one_half():
     ones = np.ones(SEEDS)
     imp = stats.improvement(ones, ones, True, REPS, CONF, 0, "tied")
-    assert (imp.p, imp.ci, stats.verdict(imp.ci)) == (0.5, (0.5, 0.5), "no difference shown")
+    assert (imp.p, imp.ci) == (0.5, (0.5, 0.5))
     # tied but unequal seed counts go through scipy's Mann-Whitney: still one half
     imp = stats.improvement(ones, ones[:7], False, REPS, CONF, 0, "tied")
-    assert imp.p == 0.5 and stats.verdict(imp.ci) == "no difference shown"
+    assert imp.p == 0.5
     agg = stats.aggregate(ones, REPS, CONF, 0, "tied")
     assert (agg.iqm, agg.iqm_ci, agg.mean_ci) == (1.0, (1.0, 1.0), (1.0, 1.0))
 
 
-def test_one_seed_on_a_side_gives_no_interval_and_no_claim():
+def test_one_seed_on_a_side_gives_no_interval():
     imp = stats.improvement(np.array([1.0]), np.array([0.0, 0.1]), True, REPS, CONF, 0, "one")
-    assert imp.p == 1.0 and imp.ci is None and stats.verdict(imp.ci) == "no difference shown"
+    assert imp.p == 1.0 and imp.ci is None
 
 
 def test_intervals_are_seeded_per_quantity_and_leave_numpy_alone():
@@ -90,34 +78,3 @@ def test_intervals_are_seeded_per_quantity_and_leave_numpy_alone():
     assert (np.random.get_state()[1] == before).all()
     assert stats.improvement(x, y, True, REPS, CONF, 7, "a", "b") == first
     assert stats.aggregate(x, REPS, CONF, 7, "a") == stats.aggregate(x, REPS, CONF, 7, "a")
-
-
-def test_familywise_verdict_level_hand_computed():
-    from pipeline.report.summary import verdict_level
-
-    # 2 algorithms x 7 measures at 95%: each interval at 1 - 0.05 / 14
-    assert verdict_level(0.95, 14, True) == pytest.approx(0.99642857142857)
-    assert verdict_level(0.95, 14, False) == 0.95
-    assert verdict_level(0.95, 1, True) == pytest.approx(0.95)
-
-
-def test_familywise_intervals_are_wider_and_claim_less():
-    # a moderate effect: 8 of 10 shaped seeds above every unshaped one, 2 among them
-    x = np.array([0.9, 0.91, 0.92, 0.93, 0.94, 0.95, 0.96, 0.97, 0.5, 0.55])
-    y = np.array([0.5, 0.52, 0.54, 0.56, 0.58, 0.6, 0.62, 0.64, 0.66, 0.68])
-    single = stats.improvement(x, y, True, 4000, 0.95, 0, "t")
-    family = stats.improvement(x, y, True, 4000, 1 - 0.05 / 14, 0, "t")
-    assert single.p == family.p
-    assert family.ci[0] < single.ci[0] and family.ci[1] >= single.ci[1]
-
-
-def test_too_few_seeds_for_the_level_give_no_verdict_by_hand():
-    # full separation is 1 of C(n_x + n_y, n_x) orderings: 3 vs 3 -> 1/20, 10 vs 10 -> 1/184756
-    assert stats.smallest_p(3, 3) == pytest.approx(1 / 20) and stats.smallest_p(10, 10) == pytest.approx(1 / 184756)
-    assert stats.smallest_p(1, 4) == pytest.approx(1 / 5)
-    # a verdict needs smallest_p <= (1 - level) / 2: 3 vs 3 reaches 90% (0.05) but not 95% (0.025); 4 vs 4 (1/70)
-    # reaches 95%; the report's family-wise 99.64% needs C(n + n, n) >= 556: 6 vs 6 (924), not 5 vs 5 (252)
-    assert stats.resolvable(3, 3, 0.90) and not stats.resolvable(3, 3, 0.95)
-    assert stats.resolvable(4, 4, 0.95)
-    level = 1 - 0.05 / 14
-    assert stats.resolvable(6, 6, level) and not stats.resolvable(5, 5, level)

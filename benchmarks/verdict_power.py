@@ -1,0 +1,166 @@
+"""How often the report's verdicts are wrong, and how often they decide: a simulation over the observed seeds.
+
+    python benchmarks/verdict_power.py [--experiment paper] [--sims 1000] [--seeds 10 20] [--seq-sims 200]
+    python benchmarks/verdict_power.py --seeds-csv reports/pooled/results/seeds.csv   # from a committed report
+
+Reads each variant's per-seed primary measure (report.verdict.primary: success from random starts) from the
+experiment's evaluated runs (dvc repro first), then simulates studies by drawing seeds with replacement from them
+and deciding the primary family exactly as the report does (pipeline.report.hypotheses: exact rank tests, TOST
+within the declared margin, Holm over the algorithms' questions), and as pipeline.adaptive does (AdaStop, groups of
+adaptive.group seeds up to adaptive.interims):
+- false verdicts under no effect: both sides of every algorithm's question drawn from its unshaped variant's seeds;
+  any "better" or "worse" in the family is a family-wise error (it must stay below report.verdict.alpha);
+- power at the observed effects: shaped seeds from the shaped variant, where it was evaluated;
+- equivalence at the margin: the shaped side shifted by exactly +margin, where "equivalent" is false (the TOST's
+  error, below alpha), and the equivalence verdicts under no effect (its power there).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from pipeline.report import hypotheses  # noqa: E402
+from pipeline.report.measures import BASELINE, MEASURES  # noqa: E402
+
+
+def observed(experiment: str, seeds_csv: Path | None) -> tuple[dict[str, np.ndarray], object, object]:
+    """Per variant, the primary measure of every evaluated seed (from the experiment's runs, or from a report's
+    results/seeds.csv); the config and the primary Measure."""
+    from pipeline.cells import cells
+    from pipeline.params import recompose
+    from pipeline.report.inputs import load
+
+    cfg = recompose([f"experiment={experiment}"])
+    p = cfg.report.verdict.primary
+    measure = next(m for m in MEASURES if m.key == str(p.measure))
+    if seeds_csv is not None:
+        with open(seeds_csv) as fh:
+            rows = [r for r in csv.DictReader(fh) if r["group"] == str(p.group) and r["measure"] == measure.key]
+        found: dict[str, list[float]] = {}
+        for r in rows:
+            found.setdefault(r["variant"], []).append(float(r["value"]))
+        return {k: np.array(v) for k, v in found.items()}, cfg, measure
+    done = [c for c in cells(cfg) if (c.eval_dir / "eval.json").is_file() and (c.run_dir / "episodes.csv").is_file()]
+    if not done:
+        sys.exit(f"error: experiment {experiment!r} has no evaluated runs; run its pipeline first (dvc repro)")
+    values: dict[str, list[float]] = {}
+    for run in load(cfg, done):
+        values.setdefault(run.cell.variant, []).append(measure.per_seed(run, str(p.group)))
+    return {k: np.array(v) for k, v in values.items()}, cfg, measure
+
+
+def questions(values: dict[str, np.ndarray]) -> list[tuple[str, str | None]]:
+    """(baseline variant, shaped variant or None where it was not evaluated) per algorithm with a baseline."""
+    algos = sorted({v.split("-", 1)[0] for v in values})
+    out = []
+    for a in algos:
+        base = f"{a}-{BASELINE}"
+        if base in values:
+            shaped = next((v for v in values if v.startswith(f"{a}-") and v != base), None)
+            out.append((base, shaped))
+    return out
+
+
+def fixed(draws: list[tuple[np.ndarray, np.ndarray]], measure, margin: float, alpha: float) -> list[str]:
+    return [v for v, _, _ in hypotheses.family(
+        [hypotheses.test(x, y, measure.higher_is_better, margin) for x, y in draws], alpha)]
+
+
+def sequential(pools: list[tuple[np.ndarray, np.ndarray]], cfg, measure, rng: np.random.Generator
+               ) -> tuple[list[str], int]:
+    """AdaStop over the family's questions, seeds drawn from the pools group by group; (verdicts, seeds a side
+    used by the longest-running question)."""
+    from adastop import MultipleAgentsComparator
+
+    a = cfg.adaptive
+    n, k_max = int(a.group), int(a.interims)
+    pairs = [(2 * i, 2 * i + 1) for i in range(len(pools))]
+    comp = MultipleAgentsComparator(n=n, K=k_max, B=int(a.permutations), comparisons=np.array(pairs),
+                                    alpha=float(cfg.report.verdict.alpha), beta=0, seed=int(rng.integers(2**31)))
+    sign = 1.0 if measure.higher_is_better else -1.0
+    values = {str(i): np.zeros(0) for i in range(2 * len(pools))}
+    used = 0
+    for k in range(k_max):
+        for q, (xs, ys) in enumerate(pools):
+            for i, pool in ((2 * q, xs), (2 * q + 1, ys)):
+                values[str(i)] = np.concatenate([values[str(i)], sign * rng.choice(pool, n)])
+        used += n
+        comp.partial_compare(values, verbose=False)
+        if comp.is_finished:
+            break
+    words = {"larger": hypotheses.BETTER, "smaller": hypotheses.WORSE, "equal": hypotheses.INCONCLUSIVE}
+    return [words[comp.decisions[str(np.array(p))]] for p in pairs], used
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--experiment", default="paper")
+    ap.add_argument("--sims", type=int, default=1000, help="simulated fixed-design studies per row")
+    ap.add_argument("--seq-sims", type=int, default=200, help="simulated sequential studies per row")
+    ap.add_argument("--seeds", type=int, nargs="+", default=[10, 20], help="seeds a side of the fixed design")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--seeds-csv", type=Path, default=None,
+                    help="a report's results/seeds.csv instead of the experiment's runs (e.g. reports/pooled/...)")
+    args = ap.parse_args()
+    values, cfg, measure = observed(args.experiment, args.seeds_csv)
+    alpha = float(cfg.report.verdict.alpha)
+    m = cfg.report.verdict.margins.get(measure.key)
+    margin = 0.0 if m is None else float(m.delta)
+    qs = questions(values)
+    print(f"experiment {args.experiment}: primary {measure.key} ({cfg.report.verdict.primary.group}), observed "
+          + "; ".join(f"{k} {len(v)} seeds mean {v.mean():.3f}" for k, v in sorted(values.items()))
+          + f"; family of {len(qs)} questions at alpha {alpha}, margin ±{margin}\n")
+
+    def rate(kind: str, n: int | None, sims: int) -> tuple[float, float, float, float]:
+        """(any false verdict, share of questions decided, share equivalent, mean seeds a side) over sims."""
+        rng = np.random.default_rng([args.seed, n or 0, len(kind)])
+        false = decided = equiv = seeds = 0.0
+        for _ in range(sims):
+            pools = []
+            for base, shaped in qs:
+                y = values[base]
+                x = {"null": y, "power": values[shaped] if shaped else y, "margin": y + margin}[kind]
+                pools.append((x, y))
+            if n is None:
+                verdicts, used = sequential(pools, cfg, measure, rng)
+            else:
+                draws = [(rng.choice(x, n), rng.choice(y, n)) for x, y in pools]
+                verdicts, used = fixed(draws, measure, margin, alpha), n
+            wrong = {"null": (hypotheses.BETTER, hypotheses.WORSE), "power": (),
+                     "margin": (hypotheses.EQUIVALENT,)}[kind]
+            false += any(v in wrong for v in verdicts)
+            decided += np.mean([v != hypotheses.INCONCLUSIVE for v in verdicts])
+            equiv += np.mean([v == hypotheses.EQUIVALENT for v in verdicts])
+            seeds += used
+        return false / sims, decided / sims, equiv / sims, seeds / sims
+
+    a = cfg.adaptive
+    designs = [(f"fixed, {n} seeds a side", n, args.sims) for n in args.seeds]
+    designs.append((f"sequential (AdaStop, {a.group} per interim, <= {a.interims})", None, args.seq_sims))
+    print("| design | false verdicts, no effect (family-wise) | equivalent, no effect | decided, observed effects "
+          "| seeds a side, observed effects | false 'equivalent' at the margin | wall s |")
+    print("|---|---:|---:|---:|---:|---:|---:|")
+    for name, n, sims in designs:
+        t0 = time.perf_counter()
+        null_false, _, null_equiv, _ = rate("null", n, sims)
+        _, power, _, used = rate("power", n, sims)
+        margin_false, _, _, _ = rate("margin", n, sims) if n is not None else (float("nan"),) * 4
+        margin_cell = "n/a (no equivalence test)" if n is None else f"{margin_false:.1%}"
+        equiv_cell = "n/a" if n is None else f"{null_equiv:.1%}"
+        print(f"| {name} | {null_false:.1%} | {equiv_cell} | {power:.1%} | {used:.1f} | {margin_cell} "
+              f"| {time.perf_counter() - t0:.0f} |", flush=True)
+    print(f"\n{args.sims} fixed / {args.seq_sims} sequential simulated studies per cell; 'decided': the share of the "
+          "family's questions with a verdict other than inconclusive.")
+
+
+if __name__ == "__main__":
+    main()

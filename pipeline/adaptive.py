@@ -1,0 +1,167 @@
+"""Stage adaptive: seeds in groups until every primary question is decided, with AdaStop's family-wise control.
+
+    python -m pipeline.adaptive experiment=adaptive [adaptive.group=5] [adaptive.interims=5]
+
+A fixed design picks its seed count before it knows the effect; here the seeds come in groups of `adaptive.group`
+per variant (interim k trains seeds first_seed + k * group ... + group - 1), and after each interim AdaStop
+(Mathieu et al. 2023, `adastop`: a group-sequential permutation test over several comparisons) decides each primary
+question (report.verdict.primary: one per algorithm, its shapings against `none`) or asks for another group. A
+decided comparison stops adding seeds; the study stops when every one is decided, or after `adaptive.interims`
+groups, where AdaStop calls what is left "equal". The family-wise error stays below report.verdict.alpha over all
+interims and comparisons.
+
+Every cell is trained and evaluated through pipeline.variant (same run dirs, same numbers as a fixed design's
+cells, a killed cell resumes from its checkpoint), and a cell that already has its policy or its eval.json is not
+run again: a rerun continues where the last one stopped. At the end the report stage runs over the seeds each
+variant got, with AdaStop's primary verdicts and the interims (which seeds, which decisions) in report.md.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from typing import Any
+
+import hydra
+import numpy as np
+from omegaconf import DictConfig
+
+from envs.config import CONF_DIR, is_int, require
+from pipeline.cells import cells, with_values
+from pipeline.cli import hydra_main, run_stage
+from pipeline.params import recompose
+from pipeline.report.measures import BASELINE, MEASURES
+
+# AdaStop's decisions for comparison (shaped, baseline) on values oriented so that higher is better
+ADASTOP_VERDICTS = {"larger": "shaping better", "smaller": "shaping worse", "equal": "inconclusive"}
+
+
+def comparisons(cfg: DictConfig) -> tuple[list[str], list[tuple[int, int]]]:
+    """The variants (algo-shaping) and each primary question as (shaped index, baseline index) into them."""
+    m = cfg.report.matrix
+    require(BASELINE in list(m.shaping) and len(m.shaping) > 1, "report.matrix.shaping", list(m.shaping),
+            f"must hold '{BASELINE}' and at least one shaping to compare with it")
+    agents = [f"{a}-{s}" for a in m.algo for s in m.shaping]
+    pairs = [(agents.index(f"{a}-{s}"), agents.index(f"{a}-{BASELINE}")) for a in m.algo for s in m.shaping
+             if s != BASELINE]
+    return agents, pairs
+
+
+def validate(cfg: DictConfig) -> None:
+    """Every check a user can fail, before any cell runs: the design, the primary question, every cell's config."""
+    from pipeline import report, variant
+
+    a = cfg.adaptive
+    for key in ("group", "interims"):
+        require(is_int(a[key]) and a[key] >= 1, f"adaptive.{key}", a[key], "must be an integer >= 1")
+    require(a.group >= 2, "adaptive.group", a.group, "must be an integer >= 2 (a permutation test needs seeds to "
+            "permute)")
+    require(is_int(a.first_seed) and a.first_seed >= 0, "adaptive.first_seed", a.first_seed,
+            "must be an integer >= 0")
+    least = math.comb(2 * a.group, a.group)
+    require(is_int(a.permutations) and a.permutations > least, "adaptive.permutations", a.permutations,
+            f"must be an integer > C(2 group, group) = {least} (AdaStop normalises wrongly with fewer)")
+    require(is_int(a.seed) and 0 <= a.seed < 2**32, "adaptive.seed", a.seed, "must be an integer in [0, 2^32)")
+    report.inputs.validate_verdict(cfg.report.verdict)
+    require(not cfg.report.sources, "report.sources", cfg.report.sources, "must be null: a sequential study "
+            "trains its own seeds")
+    comparisons(cfg)
+    # every variant's first group, through each stage's own checks (a later group differs only in its seeds)
+    for name, vcfg in variant_cfgs(cfg, seeds(cfg, 0), "train").items():
+        variant.validate(vcfg)
+
+
+def seeds(cfg: DictConfig, interim: int) -> list[int]:
+    a = cfg.adaptive
+    return [int(a.first_seed) + interim * int(a.group) + i for i in range(int(a.group))]
+
+
+def variant_cfgs(cfg: DictConfig, seed_list: list[int], stage: str) -> dict[str, DictConfig]:
+    """Each variant's config for `stage` over `seed_list`, composed as `python -m pipeline.variant` would be."""
+    out = {}
+    for name in comparisons(cfg)[0]:
+        algo, shaping = name.split("-", 1)
+        out[name] = recompose([f"algo={algo}", f"shaping={shaping}", f"variant.stage={stage}", "resume=true",
+                               f"report.matrix.seed=[{','.join(map(str, seed_list))}]",
+                               f"report.matrix.algo=[{algo}]", f"report.matrix.shaping=[{shaping}]"])
+    return out
+
+
+def _primary_values(cfg: DictConfig, name: str, seed_list: list[int]) -> np.ndarray:
+    """The primary measure of `name`'s cells over `seed_list`, oriented so that higher is better."""
+    from pipeline.report.inputs import load
+
+    algo, shaping = name.split("-", 1)
+    rcfg = with_values(cfg, {"report.matrix.algo": [algo], "report.matrix.shaping": [shaping],
+                             "report.matrix.seed": seed_list})
+    p = cfg.report.verdict.primary
+    measure = next(m for m in MEASURES if m.key == str(p.measure))
+    values = np.array([measure.per_seed(r, str(p.group)) for r in load(rcfg, cells(rcfg))])
+    return values if measure.higher_is_better else -values
+
+
+def _run_missing(vcfg: DictConfig, stage: str) -> int:
+    """Run `stage` for this variant's cells that lack its marker; returns how many ran."""
+    from pipeline import variant
+
+    marker = variant.STAGES[stage][1]
+    todo = [c.seed for c in cells(vcfg) if not ((c.run_dir if stage == "train" else c.eval_dir) / marker).is_file()]
+    if todo:
+        variant.run(with_values(vcfg, {"report.matrix.seed": todo}))
+    return len(todo)
+
+
+def run(cfg: DictConfig) -> dict[str, Any]:
+    """Interims until AdaStop decides every primary question (or the last one); then the report."""
+    from adastop import MultipleAgentsComparator
+
+    from pipeline import report
+
+    validate(cfg)
+    a = cfg.adaptive
+    agents, pairs = comparisons(cfg)
+    comparator = MultipleAgentsComparator(
+        n=int(a.group), K=int(a.interims), B=int(a.permutations), comparisons=np.array(pairs),
+        alpha=float(cfg.report.verdict.alpha), beta=0, seed=int(a.seed))
+    values = {name: np.zeros(0) for name in agents}
+    used: dict[str, list[int]] = {name: [] for name in agents}
+    interims = []
+    for k in range(int(a.interims)):
+        group = seeds(cfg, k)
+        # the variants of the comparisons still open (all at the first interim) get this group
+        open_pairs = pairs if k == 0 else [tuple(int(i) for i in p) for p in comparator.current_comparisons]
+        active = [agents[i] for i in sorted({i for p in open_pairs for i in p})]
+        ran = 0  # cells this interim trained (the rest were done by an earlier run of the study)
+        for stage in ("train", "evaluate"):
+            for name, vcfg in variant_cfgs(cfg, group, stage).items():
+                if name in active:
+                    count = _run_missing(vcfg, stage)
+                    ran += count if stage == "train" else 0
+        for name in active:
+            values[name] = np.concatenate([values[name], _primary_values(cfg, name, group)])
+            used[name] += group
+        comparator.partial_compare(values, verbose=False)
+        decisions = {agents[i]: comparator.decisions[str(np.array([i, j]))] for i, j in pairs}
+        interims.append({"interim": k + 1, "seeds": group, "variants": active, "cells_run": ran,
+                         "decisions": decisions})
+        print(f"[adaptive] interim {k + 1}/{int(a.interims)}: seeds {group[0]}-{group[-1]} for "
+              f"{', '.join(active)} · " + ", ".join(f"{n}: {d}" for n, d in decisions.items()),
+              file=sys.stderr, flush=True)
+        if comparator.is_finished:
+            break
+    final = {agents[i]: comparator.decisions[str(np.array([i, j]))] for i, j in pairs}
+    rcfg = with_values(cfg, {"report.variant_seeds": used, "report.sequential": {
+        "method": "AdaStop", "alpha": float(cfg.report.verdict.alpha), "group": int(a.group),
+        "max_interims": int(a.interims), "permutations": int(a.permutations), "interims": interims,
+        "decisions": {n: ADASTOP_VERDICTS[d] for n, d in final.items()}}})
+    result = report.run(rcfg)
+    return {"interims": len(interims), "decisions": final, "seeds": used, **result}
+
+
+@hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name="config")
+def main(cfg: DictConfig) -> None:
+    run_stage(run, cfg)
+
+
+if __name__ == "__main__":
+    hydra_main(main)

@@ -1,0 +1,66 @@
+"""pipeline.adaptive end to end on the smoke budget: seeds in groups through pipeline.variant, AdaStop's decisions
+after each interim, the report over the seeds used; a rerun runs no cell again; bad input writes nothing."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from tests.conftest import stage_cli
+
+
+def _args(tmp: Path, *extra: str) -> list[str]:
+    return ["experiment=smoke", "report.matrix.algo=[ppo]", "adaptive.group=2", "adaptive.interims=2",
+            "adaptive.permutations=100", f"artifacts_dir={tmp / 'artifacts'}", f"reports_dir={tmp / 'reports'}",
+            f"tracking.uri=sqlite:///{tmp / 'mlflow.db'}", "report.rliable.reps=100", "report.verdict.power.sims=20",
+            "variant.jobs=2", "train.progress=false", *extra]
+
+
+def test_adaptive_trains_in_groups_decides_and_reports(tmp_path):
+    proc = stage_cli("pipeline.adaptive", tmp_path, *_args(tmp_path), timeout=1200)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    result = json.loads(proc.stdout.strip().splitlines()[-1])
+    # 2 seeds a side cannot reject at any interim (the smallest permutation p is 1/6): AdaStop runs both interims
+    # and calls the question "equal" at the last one
+    assert result["interims"] == 2 and result["decisions"] == {"ppo-lyapunov": "equal"}
+    assert result["seeds"] == {"ppo-none": [0, 1, 2, 3], "ppo-lyapunov": [0, 1, 2, 3]}
+    lines = [line for line in proc.stderr.splitlines() if line.startswith("[adaptive]")]
+    assert lines == [
+        "[adaptive] interim 1/2: seeds 0-1 for ppo-none, ppo-lyapunov · ppo-lyapunov: continue",
+        "[adaptive] interim 2/2: seeds 2-3 for ppo-none, ppo-lyapunov · ppo-lyapunov: equal",
+    ]
+    for variant in ("ppo-none", "ppo-lyapunov"):
+        for seed in range(4):
+            assert (tmp_path / f"artifacts/runs/smoke/{variant}/s{seed}/policy.pt").is_file()
+            assert (tmp_path / f"artifacts/eval/smoke/{variant}/s{seed}/eval.json").is_file()
+    md = (tmp_path / "reports/report.md").read_text()
+    assert "**Sequential design.** The primary verdicts above are AdaStop's" in md
+    assert "| 1 | 0-1 | ppo-none, ppo-lyapunov | 4 | ppo-lyapunov: continue |" in md
+    assert "| 2 | 2-3 | ppo-none, ppo-lyapunov | 4 | ppo-lyapunov: equal |" in md
+    assert "inconclusive (AdaStop: undecided at its last interim)" in md
+    metrics = json.loads((tmp_path / "reports/metrics.json").read_text())
+    primary = metrics["ppo"]["random"]["success_rate"]["improvement"]["lyapunov"]
+    assert (primary["family"], primary["verdict"], primary["seeds_shaped"]) == ("primary", "inconclusive", 4)
+    assert primary["p_difference_holm"] is None  # AdaStop decided it, not the fixed design's p-values
+
+    # a rerun finds every cell done: nothing trains or evaluates again, the same decisions
+    again = stage_cli("pipeline.adaptive", tmp_path, *_args(tmp_path), timeout=1200)
+    assert again.returncode == 0, again.stderr[-3000:]
+    assert json.loads(again.stdout.strip().splitlines()[-1])["decisions"] == result["decisions"]
+    assert "| 1 | 0-1 | ppo-none, ppo-lyapunov | 0 | ppo-lyapunov: continue |" in \
+        (tmp_path / "reports/report.md").read_text()
+
+
+def test_adaptive_bad_input_is_one_sentence_and_writes_nothing(tmp_path):
+    for extra, message in (
+        ("adaptive.group=1", "error: adaptive.group = 1 is invalid: must be an integer >= 2"),
+        ("adaptive.permutations=6", "error: adaptive.permutations = 6 is invalid: must be an integer > C(2 group, "
+                                    "group) = 6"),
+        ("report.matrix.shaping=[lyapunov]", "error: report.matrix.shaping = ['lyapunov'] is invalid: must hold "
+                                             "'none'"),
+    ):
+        proc = stage_cli("pipeline.adaptive", tmp_path, *_args(tmp_path, extra), timeout=300)
+        assert proc.returncode == 2, proc.stderr[-2000:]
+        errors = [line for line in proc.stderr.splitlines() if line.startswith("error:")]
+        assert len(errors) == 1 and errors[0].startswith(message), proc.stderr[-2000:]
+        assert not any(tmp_path.iterdir()), sorted(p.name for p in tmp_path.iterdir())
