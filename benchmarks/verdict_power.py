@@ -28,6 +28,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from pipeline.adaptive import adastop_alpha  # noqa: E402
 from pipeline.report import hypotheses  # noqa: E402
 from pipeline.report.measures import BASELINE, MEASURES  # noqa: E402
 
@@ -85,7 +86,8 @@ def sequential(pools: list[tuple[np.ndarray, np.ndarray]], cfg, measure, rng: np
     n, k_max = int(a.group), int(a.interims)
     pairs = [(2 * i, 2 * i + 1) for i in range(len(pools))]
     comp = MultipleAgentsComparator(n=n, K=k_max, B=int(a.permutations), comparisons=np.array(pairs),
-                                    alpha=float(cfg.report.verdict.alpha), beta=0, seed=int(rng.integers(2**31)))
+                                    alpha=adastop_alpha(float(cfg.report.verdict.alpha)), beta=0,
+                                    seed=int(rng.integers(2**31)))
     sign = 1.0 if measure.higher_is_better else -1.0
     values = {str(i): np.zeros(0) for i in range(2 * len(pools))}
     used = 0

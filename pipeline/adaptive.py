@@ -36,6 +36,14 @@ from pipeline.report.measures import BASELINE, MEASURES
 ADASTOP_VERDICTS = {"larger": "shaping better", "smaller": "shaping worse", "equal": "inconclusive"}
 
 
+def adastop_alpha(alpha: float) -> float:
+    """The level to give adastop 0.1.3 for family-wise error alpha. Its boundaries come from the permutation
+    distribution of the signed mean difference, but it rejects on the absolute one: a two-sided test at a one-sided
+    level, whose error under no effect is about 2 alpha (benchmarks/verdict_power.py measured ~10% at 0.05). Half
+    of alpha bounds it: P(max |D| > b) <= 2 P(max D > b)."""
+    return alpha / 2
+
+
 def comparisons(cfg: DictConfig) -> tuple[list[str], list[tuple[int, int]]]:
     """The variants (algo-shaping) and each primary question as (shaped index, baseline index) into them."""
     m = cfg.report.matrix
@@ -122,7 +130,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     agents, pairs = comparisons(cfg)
     comparator = MultipleAgentsComparator(
         n=int(a.group), K=int(a.interims), B=int(a.permutations), comparisons=np.array(pairs),
-        alpha=float(cfg.report.verdict.alpha), beta=0, seed=int(a.seed))
+        alpha=adastop_alpha(float(cfg.report.verdict.alpha)), beta=0, seed=int(a.seed))
     values = {name: np.zeros(0) for name in agents}
     used: dict[str, list[int]] = {name: [] for name in agents}
     interims = []

@@ -12,7 +12,7 @@ from typing import Any
 
 from omegaconf import DictConfig, ListConfig, OmegaConf
 
-from envs.config import require
+from envs.config import require, to_dict
 
 from pipeline.params import validate_matrix
 
@@ -69,7 +69,15 @@ def sources(cfg: DictConfig) -> list[tuple[str, list[int]]]:
 def variant_seeds(cfg: DictConfig, variant: str, seeds: list[int]) -> list[int]:
     """report.variant_seeds[variant] where set (experiment=adaptive: a decided comparison stops adding seeds, so
     its variants have fewer than the undecided ones), else `seeds`."""
-    own = OmegaConf.select(cfg, f"report.variant_seeds.{variant}")
+    table = OmegaConf.select(cfg, "report.variant_seeds") or {}
+    if table:
+        names = [f"{a}-{s}" for a in cfg.report.matrix.algo for s in cfg.report.matrix.shaping]
+        require(not OmegaConf.select(cfg, "report.sources"), "report.variant_seeds", to_dict(table),
+                "must be empty in a pooled report (report.sources gives each source's seeds)")
+        unknown = sorted(set(table) - set(names))
+        require(not unknown, "report.variant_seeds", to_dict(table), f"{unknown[0] if unknown else ''} is no "
+                "variant of report.matrix (" + ", ".join(names) + ")")
+    own = table.get(variant) if table else None
     if own is None:
         return seeds
     return list(validate_matrix({"algo": list(cfg.report.matrix.algo), "shaping": list(cfg.report.matrix.shaping),

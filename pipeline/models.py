@@ -80,39 +80,94 @@ def log_policy_model(uri: str, run_id: str, onnx_path: Path, example: np.ndarray
     return str(version.version)
 
 
-class PyfuncPolicy:
-    """A loaded MLflow model as the evaluator's policy: obs tensor [N, num_obs] -> actions tensor [N, 2]."""
+class OnnxPolicy:
+    """A registered lyapnav policy as the evaluator's policy: obs tensor [N, num_obs] -> actions tensor [N, 2], run
+    by onnxruntime from the model's .onnx graph (nothing in it executes Python)."""
 
-    def __init__(self, model: Any, run_id: str | None):
-        self.model, self.run_id = model, run_id
+    def __init__(self, session: Any, run_id: str | None):
+        self.session, self.run_id = session, run_id
+        self.input = session.get_inputs()[0].name
 
     def __call__(self, obs: torch.Tensor) -> torch.Tensor:
-        out = self.model.predict(obs.detach().cpu().numpy().astype(np.float32, copy=False))
-        actions = out["actions"] if isinstance(out, dict) else out
-        return torch.as_tensor(np.asarray(actions), dtype=torch.float32)
+        out = self.session.run(None, {self.input: obs.detach().cpu().numpy().astype(np.float32, copy=False)})
+        return torch.as_tensor(np.asarray(out[0]), dtype=torch.float32)
 
 
-def load_policy_model(uri: str, model_uri: str, num_obs: int, key: str = "evaluate.model_uri") -> PyfuncPolicy:
+# the only flavours a lyapnav policy model has (log_policy_model): the ONNX graph, and a pyfunc flavour whose
+# loader is mlflow.onnx. Anything else (a python_model's cloudpickle, a sklearn pickle) loads by unpickling,
+# which runs whatever code the pickle names: such a model is refused before any of it is read as a model.
+ONNX_FLAVOURS = {"onnx", "python_function"}
+ONNX_LOADER = "mlflow.onnx"
+
+
+def _onnx_graph(local: Path, mlmodel: dict[str, Any]) -> Path | None:
+    """The .onnx file of a lyapnav ONNX model (inside `local`), or None if the MLmodel is anything else."""
+    flavours = mlmodel.get("flavors") if isinstance(mlmodel, dict) else None
+    if not isinstance(flavours, dict) or set(flavours) != ONNX_FLAVOURS:
+        return None
+    pyfunc, onnx_flavour = flavours["python_function"], flavours["onnx"]
+    if not isinstance(pyfunc, dict) or pyfunc.get("loader_module") != ONNX_LOADER or not isinstance(onnx_flavour, dict):
+        return None
+    data = onnx_flavour.get("data")
+    path = (local / data).resolve() if isinstance(data, str) else None
+    if path is None or not path.is_relative_to(local.resolve()) or path.suffix != ".onnx" or not path.is_file():
+        return None
+    return path
+
+
+def _input_shape(mlmodel: dict[str, Any]) -> tuple | None:
+    """The first input's tensor shape in the MLmodel's signature (a JSON string), or None."""
+    import json
+
+    try:
+        inputs = json.loads(mlmodel["signature"]["inputs"])
+        return tuple(inputs[0]["tensor-spec"]["shape"])
+    except Exception:  # no signature, not a tensor spec
+        return None
+
+
+def load_policy_model(uri: str, model_uri: str, num_obs: int, key: str = "evaluate.model_uri") -> OnnxPolicy:
     """The model at `model_uri` (models:/<name>/<version|latest>, runs:/<run_id>/policy, ...) from store `uri`.
 
+    Its files are downloaded and its MLmodel read as data first: only lyapnav's ONNX policy flavour is accepted, and
+    its .onnx graph is run by onnxruntime; mlflow.pyfunc.load_model is never called, so no pickle is ever loaded.
+
     Raises:
-        ConfigError: One sentence naming `key`, if the model cannot be loaded or does not take [N, num_obs].
+        ConfigError: One sentence naming `key`, if the model cannot be fetched, is not an ONNX policy, or does not
+            take [N, num_obs].
     """
+    import tempfile
+
     import mlflow
+    import onnxruntime
+    import yaml
 
     shown = mask_uri(model_uri)
     hint = "name a model such as models:/lyapnav-ppo-lyapunov/latest or runs:/<run_id>/policy in tracking.uri"
     if not isinstance(model_uri, str) or not model_uri:
         raise ConfigError(f"{key} = {model_uri!r} is invalid: {hint}.")
-    try:
-        with on_store(uri):
-            model = mlflow.pyfunc.load_model(model_uri)
-    except Exception as err:  # MlflowException (unknown name, version, run), OSError, onnxruntime errors
-        first = mask_uri(" ".join(str(err).split()))[:240].rstrip(".")
-        raise ConfigError(f"{key} = {shown!r} is invalid: it cannot be loaded ({first}); {hint}.") from None
-    schema = model.metadata.get_input_schema()
-    shape = tuple(schema.inputs[0].shape) if schema is not None and schema.is_tensor_spec() else None
-    if shape is None or len(shape) != 2 or shape[1] != num_obs:
-        raise ConfigError(f"{key} = {shown!r} is invalid: its input is {shape}, not (-1, {num_obs}) as this "
-                          f"env's observations; name a lyapnav policy model.")
-    return PyfuncPolicy(model, model.metadata.run_id)
+    with tempfile.TemporaryDirectory(prefix="lyapnav-model-") as tmp:
+        try:
+            with on_store(uri):
+                local = Path(mlflow.artifacts.download_artifacts(artifact_uri=model_uri, dst_path=tmp))
+            mlmodel = yaml.safe_load((local / "MLmodel").read_text())
+        except Exception as err:  # MlflowException (unknown name, version, run), OSError, no MLmodel
+            first = mask_uri(" ".join(str(err).split()))[:240].rstrip(".")
+            raise ConfigError(f"{key} = {shown!r} is invalid: it cannot be loaded ({first}); {hint}.") from None
+        graph = _onnx_graph(local, mlmodel)
+        if graph is None:
+            flavours = sorted(mlmodel["flavors"]) if isinstance(mlmodel, dict) and isinstance(
+                mlmodel.get("flavors"), dict) else []
+            raise ConfigError(f"{key} = {shown!r} is invalid: its flavours are {flavours}, not a lyapnav ONNX "
+                              f"policy (onnx, with python_function by {ONNX_LOADER}); a model that loads by unpickling "
+                              "can run code, so it is not loaded.")
+        shape = _input_shape(mlmodel)
+        if shape is None or len(shape) != 2 or shape[1] != num_obs:
+            raise ConfigError(f"{key} = {shown!r} is invalid: its input is {shape}, not (-1, {num_obs}) as this "
+                              f"env's observations; name a lyapnav policy model.")
+        try:
+            session = onnxruntime.InferenceSession(str(graph), providers=["CPUExecutionProvider"])
+        except Exception as err:  # a corrupt graph
+            first = " ".join(str(err).split())[:240].rstrip(".")
+            raise ConfigError(f"{key} = {shown!r} is invalid: its ONNX graph does not load ({first}).") from None
+    return OnnxPolicy(session, mlmodel.get("run_id"))

@@ -55,6 +55,8 @@ def rank_pvalues(x: np.ndarray, y: np.ndarray) -> tuple[float, float]:
     """One-sided p-values of the Mann-Whitney test of x against y: (P(U >= u), P(U <= u)) under no difference,
     the first small where x tends to exceed y. Exact up to EXACT_MAX seeds in all."""
     x, y = np.asarray(x, float).ravel(), np.asarray(y, float).ravel()
+    if not (np.isfinite(x).all() and np.isfinite(y).all()):
+        raise ValueError(f"rank tests need finite per-seed values, got {x.tolist()} and {y.tolist()}")
     n, big_n = len(x), len(x) + len(y)
     if big_n > EXACT_MAX:
         g, l = normal_pvalues(x[None], y[None])
@@ -102,7 +104,9 @@ def tost_p(x: np.ndarray, y: np.ndarray, margin: float) -> float:
 def shift_ci(x: np.ndarray, y: np.ndarray, alpha: float) -> tuple[float, float]:
     """The Hodges-Lehmann interval of the shift x - y at level 1 - 2 alpha: the shifts d that neither one-sided
     rank test of x - d against y rejects at alpha. It changes only at the pairwise differences x_i - y_j, so the
-    tests are run between them; equivalence at alpha means this interval lies inside (-margin, margin)."""
+    tests are run between them. The ends are those differences (where a test stops rejecting; a tie at the end is
+    itself rejected), so equivalence at alpha means this interval lies inside [-margin, margin], its ends at most
+    touching the margin."""
     x, y = np.asarray(x, float).ravel(), np.asarray(y, float).ravel()
     cuts = np.unique(np.round(x[:, None] - y[None, :], ROUND))
     # one probe inside each open interval the cuts leave, the two unbounded ones included

@@ -161,24 +161,34 @@ def _run_config(cell: Cell) -> dict[str, Any]:
 
 
 def check_sources(cfg: DictConfig, cells: list[Cell]) -> None:
-    """A pooled report's sources must be one study on other seeds: per variant, every source's first run has the
-    first source's config (RUN_KEYS) and evaluation settings."""
+    """A pooled report's sources must be one study on other seeds: every run has the config (RUN_KEYS) and
+    evaluation settings of its variant's first run in the first source, and that run's reward is this report's
+    (the training-return normalisation reads it)."""
     names = list(dict.fromkeys(c.experiment for c in cells))
     if len(names) < 2:
         return
-    firsts: dict[tuple[str, str], Cell] = {}
+    refs: dict[str, tuple[Cell, dict[str, Any]]] = {}
     for c in cells:
-        firsts.setdefault((c.variant, c.experiment), c)
-    for (variant, experiment), c in firsts.items():
-        if experiment == names[0]:
-            continue
-        ref = firsts[(variant, names[0])]
-        diff = first_difference(_run_config(c), _run_config(ref))
+        if c.experiment == names[0] and c.variant not in refs:
+            refs[c.variant] = (c, _run_config(c))
+    sources = to_dict(cfg.report.sources)
+    for ref, conf in refs.values():
+        diff = first_difference(conf["env"].get("reward") if isinstance(conf["env"], dict) else None,
+                                to_dict(cfg.env.reward), "env.reward")
         if diff:
             key, got, want = diff
-            require(False, "report.sources", to_dict(cfg.report.sources),
-                    f"{experiment}'s {variant} runs differ from {names[0]}'s in {key} ({got!r} vs {want!r}); "
-                    "pooled sources may differ only in their seeds")
+            require(False, "report.sources", sources, f"{names[0]}'s {ref.variant} runs were trained with {key} = "
+                    f"{got!r}, this report's config has {want!r}; report them with their own env and reward")
+    for c in cells:
+        ref, conf = refs[c.variant]
+        if c is ref:
+            continue
+        diff = first_difference(_run_config(c), conf)
+        if diff:
+            key, got, want = diff
+            require(False, "report.sources", sources,
+                    f"{c.experiment}'s {c.variant} seed {c.seed} differs from {names[0]}'s in {key} ({got!r} vs "
+                    f"{want!r}); pooled sources may differ only in their seeds")
 
 
 def read_returns(run_dir: Path) -> np.ndarray:

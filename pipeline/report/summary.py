@@ -78,6 +78,8 @@ class Comparison:
     """Hodges-Lehmann shift shaped - unshaped (the median of the pairwise differences)."""
     shift_ci: tuple[float, float] = (0.0, 0.0)
     """The shifts neither one-sided test rejects at the family's first Holm step, alpha / questions."""
+    within_margin: bool = False
+    """Equivalence within the margin shown as well: a difference, but a smaller one than the margin."""
     seeds_needed: int | None = None
     """Inconclusive questions: seeds a side for report.verdict.power.target at the effect observed (None: more
     than the grid's largest); decided ones: None."""
@@ -142,6 +144,7 @@ def _family(cfg: DictConfig, comparisons: list[Comparison], values: dict, name: 
             needed = hypotheses.seeds_needed(x, y, c.measure.higher_is_better, c.margin, level, list(v.power.grid),
                                              float(v.power.target), int(v.power.sims), int(cfg.report.rliable.seed))
         out.append(replace(c, verdict=verdict, p_difference_adj=adj_d, p_equivalence_adj=adj_e,
+                           within_margin=verdict in (hypotheses.BETTER, hypotheses.WORSE) and adj_e <= alpha,
                            shift=float(np.median(pairs)), shift_ci=hypotheses.shift_ci(x, y, level),
                            seeds_needed=needed))
     return out

@@ -55,8 +55,11 @@ def _seeds(n: tuple[int, int]) -> str:
 def verdict_text(c) -> str:
     """A comparison's verdict as the report writes it: the margin of an equivalence, the seeds an inconclusive
     question would need."""
+    margin = c.measure.diff(c.margin).lstrip("+")
     if c.verdict == hypotheses.EQUIVALENT:
-        return f"equivalent within ±{c.measure.diff(c.margin).lstrip('+')}"
+        return f"equivalent within ±{margin}"
+    if c.within_margin:  # both tests rejected: a real difference, smaller than the margin
+        return f"{c.verdict}, by less than ±{margin}"
     if c.verdict == hypotheses.INCONCLUSIVE and math.isnan(c.p_difference_adj):
         return "inconclusive (AdaStop: undecided at its last interim)"
     if c.verdict == hypotheses.INCONCLUSIVE:
@@ -140,7 +143,8 @@ def verdict_table(summary: Summary, family: str, confidence: float) -> Table:
                          c.verdict, c.seeds_needed, *c.seeds])
     return Table(
         f"verdicts_{family}",
-        ["algorithm", "shaping", "measure", "mean shaped - unshaped", "shift [interval]",
+        ["algorithm", "shaping", "measure", "mean shaped - unshaped",
+         f"shift [{pct(1 - 2 * summary.alpha / max(len(rows), 1))} interval]",
          f"P(improvement) [{int(100 * confidence)}% CI]", "p difference (Holm)", "p equivalence (Holm, margin)",
          "verdict", "seeds"],
         rows,

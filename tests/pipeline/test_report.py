@@ -341,6 +341,14 @@ def test_pooled_sources_whose_configs_differ_are_refused_before_any_write(two_so
     with pytest.raises(ConfigError) as err:
         report.run(cfg)
     assert str(err.value).endswith(
-        f"is invalid: replication's {cell.variant} runs differ from paper's in train.episodes (500 vs 1000); "
-        "pooled sources may differ only in their seeds.")
+        f"is invalid: replication's {cell.variant} seed {cell.seed} differs from paper's in train.episodes "
+        "(500 vs 1000); pooled sources may differ only in their seeds.")
+    assert not (two_sources / "reports/pooled").exists()
+
+
+def test_per_variant_seeds_cannot_reenter_a_pooled_report(two_sources):
+    # report.variant_seeds would hand every source the same seeds: counted twice, and missing from one source
+    cfg = make_cfg(two_sources, "experiment=pooled", POOLED, "+report.variant_seeds.ppo-lyapunov=[0,1,2]")
+    with pytest.raises(ConfigError, match=r"^report.variant_seeds = .* is invalid: must be empty in a pooled report"):
+        report.run(cfg)
     assert not (two_sources / "reports/pooled").exists()

@@ -88,6 +88,11 @@ def test_four_verdicts_on_seeds_with_a_known_answer():
     ]
     verdicts = [v for v, _, _ in h.family(tests, 0.05)]
     assert verdicts == [h.BETTER, h.WORSE, h.EQUIVALENT, h.INCONCLUSIVE, h.WORSE]
+    # a precise small effect: every shaped seed 1.2 pp above, within a spread of 0.4 pp: different, and within the
+    # 3 pp margin too; the verdict is the difference (the report adds "by less than" the margin)
+    small = h.test(tight + 0.012, tight[::-1], True, 0.03)
+    (verdict, adj_d, adj_e), = h.family([small], 0.05)
+    assert verdict == h.BETTER and adj_d <= 0.05 and adj_e <= 0.05
     # one question alone in its family: its adjusted p-values are its raw ones
     (_, adj_d, adj_e), = h.family(tests[:1], 0.05)
     assert adj_d == pytest.approx(tests[0].p_difference) and adj_e == pytest.approx(tests[0].p_equivalence)
