@@ -33,10 +33,11 @@ from envs.config import CONF_DIR, choose, is_int, require
 from pipeline.cells import cells, with_values
 from pipeline.cli import hydra_main, run_stage
 
-# stage -> (module with validate/run, the file whose presence marks a finished cell, in the cell's output dir)
+# stage -> (module with run, the file whose presence marks a finished cell, in the cell's output dir, the module's
+# check of one cell: its config and its output dir, reading only)
 STAGES = {
-    "train": ("pipeline.train", "policy.pt"),
-    "evaluate": ("pipeline.evaluate", "eval.json"),
+    "train": ("pipeline.train", "policy.pt", "plan"),
+    "evaluate": ("pipeline.evaluate", "eval.json", "validate"),
 }
 DONE_WORD = {"train": "trained", "evaluate": "evaluated"}
 
@@ -61,7 +62,9 @@ def validate(cfg: DictConfig) -> tuple[str, int, list[int]]:
     for s in seeds:
         require(is_int(s) and s >= 0, "report.matrix.seed", seeds,
                 "must list integers >= 0")
-        module.validate(with_values(cfg, {"seed": s}))
+        # the cell's dir too (train.plan: a foreign folder, a previous run without resume), so no seed starts
+        # before a later one is refused
+        getattr(module, STAGES[stage][2])(with_values(cfg, {"seed": s}))
     return stage, min(jobs, len(seeds)), seeds
 
 

@@ -63,3 +63,18 @@ def test_bad_input_is_refused_before_anything_is_written(tmp_path, override, key
         variant.run(cfg)
     assert str(err.value).startswith(f"{key} = ")
     assert not (tmp_path / "artifacts").exists() and not (tmp_path / "mlflow.db").exists()
+
+
+def test_every_cells_dir_is_checked_before_any_cell_starts(tmp_path):
+    # issue 22, item 6: seed 2 comes first, a folder no train run created sits at s1; before, seed 2 trained and
+    # only then was s1 refused. Now the whole matrix is refused first, and s2 stays absent
+    cfg = smoke_cfg(tmp_path, "algo=ppo", "shaping=none", "report.matrix.seed=[2,1]")
+    foreign = tmp_path / "artifacts/runs/smoke/ppo-none/s1"
+    foreign.mkdir(parents=True)
+    (foreign / "notes.txt").write_text("mine")
+    with pytest.raises(ConfigError) as err:
+        variant.run(cfg)
+    assert str(err.value).startswith(f"train.run_dir = '{foreign}' is invalid: it is a non-empty folder that no "
+                                     "train run created")
+    assert not (foreign.parent / "s2").exists() and not (tmp_path / "mlflow.db").exists()
+    assert (foreign / "notes.txt").read_text() == "mine"
