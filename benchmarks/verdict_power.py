@@ -122,10 +122,11 @@ def main() -> None:
           + "; ".join(f"{k} {len(v)} seeds mean {v.mean():.3f}" for k, v in sorted(values.items()))
           + f"; family of {len(qs)} questions at alpha {alpha}, margin ±{margin}\n")
 
-    def rate(kind: str, n: int | None, sims: int) -> tuple[float, float, float, float]:
-        """(any false verdict, share of questions decided, share equivalent, mean seeds a side) over sims."""
+    def rate(kind: str, n: int | None, sims: int) -> tuple[float, np.ndarray, float, float]:
+        """(any false verdict, each question's share decided, share equivalent, mean seeds a side) over sims."""
         rng = np.random.default_rng([args.seed, n or 0, len(kind)])
-        false = decided = equiv = seeds = 0.0
+        false = equiv = seeds = 0.0
+        decided = np.zeros(len(qs))
         for _ in range(sims):
             pools = []
             for base, shaped in qs:
@@ -140,7 +141,7 @@ def main() -> None:
             wrong = {"null": (hypotheses.BETTER, hypotheses.WORSE), "power": (),
                      "margin": (hypotheses.EQUIVALENT,)}[kind]
             false += any(v in wrong for v in verdicts)
-            decided += np.mean([v != hypotheses.INCONCLUSIVE for v in verdicts])
+            decided += np.array([v != hypotheses.INCONCLUSIVE for v in verdicts], dtype=float)
             equiv += np.mean([v == hypotheses.EQUIVALENT for v in verdicts])
             seeds += used
         return false / sims, decided / sims, equiv / sims, seeds / sims
@@ -148,8 +149,9 @@ def main() -> None:
     a = cfg.adaptive
     designs = [(f"fixed, {n} seeds a side", n, args.sims) for n in args.seeds]
     designs.append((f"sequential (AdaStop, {a.group} per interim, <= {a.interims})", None, args.seq_sims))
-    print("| design | false verdicts, no effect (family-wise) | equivalent, no effect | decided, observed effects "
-          "| seeds a side, observed effects | false 'equivalent' at the margin | wall s |")
+    algos = " · ".join(base.split("-", 1)[0] + ("" if shaped else " (no shaped runs: no effect)") for base, shaped in qs)
+    print(f"| design | false verdicts, no effect (family-wise) | equivalent, no effect | decided, observed effects "
+          f"({algos}) | seeds a side, observed effects | false 'equivalent' at the margin | wall s |")
     print("|---|---:|---:|---:|---:|---:|---:|")
     for name, n, sims in designs:
         t0 = time.perf_counter()
@@ -158,10 +160,11 @@ def main() -> None:
         margin_false, _, _, _ = rate("margin", n, sims) if n is not None else (float("nan"),) * 4
         margin_cell = "n/a (no equivalence test)" if n is None else f"{margin_false:.1%}"
         equiv_cell = "n/a" if n is None else f"{null_equiv:.1%}"
-        print(f"| {name} | {null_false:.1%} | {equiv_cell} | {power:.1%} | {used:.1f} | {margin_cell} "
+        power_cell = " · ".join(f"{x:.0%}" for x in power)
+        print(f"| {name} | {null_false:.1%} | {equiv_cell} | {power_cell} | {used:.1f} | {margin_cell} "
               f"| {time.perf_counter() - t0:.0f} |", flush=True)
-    print(f"\n{args.sims} fixed / {args.seq_sims} sequential simulated studies per cell; 'decided': the share of the "
-          "family's questions with a verdict other than inconclusive.")
+    print(f"\n{args.sims} fixed / {args.seq_sims} sequential simulated studies per cell; 'decided': per question, the "
+          "share of studies with a verdict other than inconclusive.")
 
 
 if __name__ == "__main__":

@@ -254,7 +254,9 @@ def test_verdict_power_from_a_reports_seeds_csv(tmp_path):
     assert "ddpg-none 10 seeds mean" in proc.stdout and "family of 2 questions" in proc.stdout
     table = table_rows(proc.stdout, "design")
     assert [r[0] for r in table] == ["fixed, 10 seeds a side", "sequential (AdaStop, 5 per interim, <= 5)"]
-    # every cell a rate; the fixed design's power: DDPG's 15 pp against a 2 pp spread decides nearly always
+    # every cell a rate; the fixed design's power per question (ddpg, ppo): DDPG's 15 pp against a 2 pp spread
+    # decides nearly always
     fixed = table[0]
-    assert all(c.endswith("%") for c in (fixed[1], fixed[2], fixed[3], fixed[5]))
-    assert float(fixed[3].rstrip("%")) >= 50.0 and float(fixed[4]) == 10.0
+    assert all(c.endswith("%") for c in (fixed[1], fixed[2], fixed[5]))
+    ddpg, ppo = (float(x.rstrip("%")) for x in fixed[3].split(" · "))
+    assert ddpg >= 50.0 and 0.0 <= ppo <= 100.0 and float(fixed[4]) == 10.0
