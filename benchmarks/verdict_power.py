@@ -28,9 +28,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from pipeline.adaptive import adastop_alpha  # noqa: E402
+from pipeline.adaptive import ADASTOP_VERDICTS, comparator  # noqa: E402
 from pipeline.report import hypotheses  # noqa: E402
-from pipeline.report.measures import BASELINE, MEASURES  # noqa: E402
+from pipeline.report.measures import BASELINE, measure  # noqa: E402
 
 
 def observed(experiment: str, seeds_csv: Path | None) -> tuple[dict[str, np.ndarray], object, object]:
@@ -42,21 +42,21 @@ def observed(experiment: str, seeds_csv: Path | None) -> tuple[dict[str, np.ndar
 
     cfg = recompose([f"experiment={experiment}"])
     p = cfg.report.verdict.primary
-    measure = next(m for m in MEASURES if m.key == str(p.measure))
+    m = measure(str(p.measure))
     if seeds_csv is not None:
         with open(seeds_csv) as fh:
-            rows = [r for r in csv.DictReader(fh) if r["group"] == str(p.group) and r["measure"] == measure.key]
+            rows = [r for r in csv.DictReader(fh) if r["group"] == str(p.group) and r["measure"] == m.key]
         found: dict[str, list[float]] = {}
         for r in rows:
             found.setdefault(r["variant"], []).append(float(r["value"]))
-        return {k: np.array(v) for k, v in found.items()}, cfg, measure
+        return {k: np.array(v) for k, v in found.items()}, cfg, m
     done = [c for c in cells(cfg) if (c.eval_dir / "eval.json").is_file() and (c.run_dir / "episodes.csv").is_file()]
     if not done:
         sys.exit(f"error: experiment {experiment!r} has no evaluated runs; run its pipeline first (dvc repro)")
     values: dict[str, list[float]] = {}
     for run in load(cfg, done):
-        values.setdefault(run.cell.variant, []).append(measure.per_seed(run, str(p.group)))
-    return {k: np.array(v) for k, v in values.items()}, cfg, measure
+        values.setdefault(run.cell.variant, []).append(m.per_seed(run, str(p.group)))
+    return {k: np.array(v) for k, v in values.items()}, cfg, m
 
 
 def questions(values: dict[str, np.ndarray]) -> list[tuple[str, str | None]]:
@@ -71,24 +71,20 @@ def questions(values: dict[str, np.ndarray]) -> list[tuple[str, str | None]]:
     return out
 
 
-def fixed(draws: list[tuple[np.ndarray, np.ndarray]], measure, margin: float, alpha: float) -> list[str]:
+def fixed(draws: list[tuple[np.ndarray, np.ndarray]], primary, margin: float, alpha: float) -> list[str]:
     return [v for v, _, _ in hypotheses.family(
-        [hypotheses.test(x, y, measure.higher_is_better, margin) for x, y in draws], alpha)]
+        [hypotheses.test(x, y, primary.higher_is_better, margin) for x, y in draws], alpha)]
 
 
-def sequential(pools: list[tuple[np.ndarray, np.ndarray]], cfg, measure, rng: np.random.Generator
+def sequential(pools: list[tuple[np.ndarray, np.ndarray]], cfg, primary, rng: np.random.Generator
                ) -> tuple[list[str], int]:
     """AdaStop over the family's questions, seeds drawn from the pools group by group; (verdicts, seeds a side
     used by the longest-running question)."""
-    from adastop import MultipleAgentsComparator
-
     a = cfg.adaptive
     n, k_max = int(a.group), int(a.interims)
     pairs = [(2 * i, 2 * i + 1) for i in range(len(pools))]
-    comp = MultipleAgentsComparator(n=n, K=k_max, B=int(a.permutations), comparisons=np.array(pairs),
-                                    alpha=adastop_alpha(float(cfg.report.verdict.alpha)), beta=0,
-                                    seed=int(rng.integers(2**31)))
-    sign = 1.0 if measure.higher_is_better else -1.0
+    comp = comparator(cfg, pairs, int(rng.integers(2**31)))
+    sign = 1.0 if primary.higher_is_better else -1.0
     values = {str(i): np.zeros(0) for i in range(2 * len(pools))}
     used = 0
     for k in range(k_max):
@@ -99,8 +95,7 @@ def sequential(pools: list[tuple[np.ndarray, np.ndarray]], cfg, measure, rng: np
         comp.partial_compare(values, verbose=False)
         if comp.is_finished:
             break
-    words = {"larger": hypotheses.BETTER, "smaller": hypotheses.WORSE, "equal": hypotheses.INCONCLUSIVE}
-    return [words[comp.decisions[str(np.array(p))]] for p in pairs], used
+    return [ADASTOP_VERDICTS[comp.decisions[str(np.array(p))]] for p in pairs], used
 
 
 def main() -> None:
@@ -113,12 +108,12 @@ def main() -> None:
     ap.add_argument("--seeds-csv", type=Path, default=None,
                     help="a report's results/seeds.csv instead of the experiment's runs (e.g. reports/pooled/...)")
     args = ap.parse_args()
-    values, cfg, measure = observed(args.experiment, args.seeds_csv)
+    values, cfg, primary = observed(args.experiment, args.seeds_csv)
     alpha = float(cfg.report.verdict.alpha)
-    m = cfg.report.verdict.margins.get(measure.key)
+    m = cfg.report.verdict.margins.get(primary.key)
     margin = 0.0 if m is None else float(m.delta)
     qs = questions(values)
-    print(f"experiment {args.experiment}: primary {measure.key} ({cfg.report.verdict.primary.group}), observed "
+    print(f"experiment {args.experiment}: primary {primary.key} ({cfg.report.verdict.primary.group}), observed "
           + "; ".join(f"{k} {len(v)} seeds mean {v.mean():.3f}" for k, v in sorted(values.items()))
           + f"; family of {len(qs)} questions at alpha {alpha}, margin ±{margin}\n")
 
@@ -134,10 +129,10 @@ def main() -> None:
                 x = {"null": y, "power": values[shaped] if shaped else y, "margin": y + margin}[kind]
                 pools.append((x, y))
             if n is None:
-                verdicts, used = sequential(pools, cfg, measure, rng)
+                verdicts, used = sequential(pools, cfg, primary, rng)
             else:
                 draws = [(rng.choice(x, n), rng.choice(y, n)) for x, y in pools]
-                verdicts, used = fixed(draws, measure, margin, alpha), n
+                verdicts, used = fixed(draws, primary, margin, alpha), n
             wrong = {"null": (hypotheses.BETTER, hypotheses.WORSE), "power": (),
                      "margin": (hypotheses.EQUIVALENT,)}[kind]
             false += any(v in wrong for v in verdicts)

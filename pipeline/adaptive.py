@@ -30,10 +30,11 @@ from envs.config import CONF_DIR, is_int, require
 from pipeline.cells import cells, with_values
 from pipeline.cli import hydra_main, run_stage
 from pipeline.params import recompose
-from pipeline.report.measures import BASELINE, MEASURES
+from pipeline.report import hypotheses
+from pipeline.report.measures import BASELINE, measure
 
 # AdaStop's decisions for comparison (shaped, baseline) on values oriented so that higher is better
-ADASTOP_VERDICTS = {"larger": "shaping better", "smaller": "shaping worse", "equal": "inconclusive"}
+ADASTOP_VERDICTS = {"larger": hypotheses.BETTER, "smaller": hypotheses.WORSE, "equal": hypotheses.INCONCLUSIVE}
 
 
 def adastop_alpha(alpha: float) -> float:
@@ -42,6 +43,17 @@ def adastop_alpha(alpha: float) -> float:
     level, whose error under no effect is about 2 alpha (benchmarks/verdict_power.py measured ~10% at 0.05). Half
     of alpha bounds it: P(max |D| > b) <= 2 P(max D > b)."""
     return alpha / 2
+
+
+def comparator(cfg: DictConfig, pairs: list[tuple[int, int]], seed: int):
+    """AdaStop's comparator for `pairs` (shaped index, baseline index), as adaptive.* and report.verdict.alpha set
+    it (also benchmarks/verdict_power.py's sequential design)."""
+    from adastop import MultipleAgentsComparator
+
+    a = cfg.adaptive
+    return MultipleAgentsComparator(n=int(a.group), K=int(a.interims), B=int(a.permutations),
+                                    comparisons=np.array(pairs), alpha=adastop_alpha(float(cfg.report.verdict.alpha)),
+                                    beta=0, seed=seed)
 
 
 def comparisons(cfg: DictConfig) -> tuple[list[str], list[tuple[int, int]]]:
@@ -60,10 +72,9 @@ def validate(cfg: DictConfig) -> None:
     from pipeline import report, variant
 
     a = cfg.adaptive
-    for key in ("group", "interims"):
-        require(is_int(a[key]) and a[key] >= 1, f"adaptive.{key}", a[key], "must be an integer >= 1")
-    require(a.group >= 2, "adaptive.group", a.group, "must be an integer >= 2 (a permutation test needs seeds to "
-            "permute)")
+    require(is_int(a.interims) and a.interims >= 1, "adaptive.interims", a.interims, "must be an integer >= 1")
+    require(is_int(a.group) and a.group >= 2, "adaptive.group", a.group, "must be an integer >= 2 (a permutation "
+            "test needs seeds to permute)")
     require(is_int(a.first_seed) and a.first_seed >= 0, "adaptive.first_seed", a.first_seed,
             "must be an integer >= 0")
     least = math.comb(2 * a.group, a.group)
@@ -103,17 +114,16 @@ def _primary_values(cfg: DictConfig, name: str, seed_list: list[int]) -> np.ndar
     rcfg = with_values(cfg, {"report.matrix.algo": [algo], "report.matrix.shaping": [shaping],
                              "report.matrix.seed": seed_list})
     p = cfg.report.verdict.primary
-    measure = next(m for m in MEASURES if m.key == str(p.measure))
-    values = np.array([measure.per_seed(r, str(p.group)) for r in load(rcfg, cells(rcfg))])
-    return values if measure.higher_is_better else -values
+    m = measure(str(p.measure))
+    values = np.array([m.per_seed(r, str(p.group)) for r in load(rcfg, cells(rcfg))])
+    return values if m.higher_is_better else -values
 
 
 def _run_missing(vcfg: DictConfig, stage: str) -> int:
     """Run `stage` for this variant's cells that lack its marker; returns how many ran."""
     from pipeline import variant
 
-    marker = variant.STAGES[stage][1]
-    todo = [c.seed for c in cells(vcfg) if not ((c.run_dir if stage == "train" else c.eval_dir) / marker).is_file()]
+    todo = [c.seed for c in cells(vcfg) if not variant.marker(stage, c).is_file()]
     if todo:
         variant.run(with_values(vcfg, {"report.matrix.seed": todo}))
     return len(todo)
@@ -121,23 +131,19 @@ def _run_missing(vcfg: DictConfig, stage: str) -> int:
 
 def run(cfg: DictConfig) -> dict[str, Any]:
     """Interims until AdaStop decides every primary question (or the last one); then the report."""
-    from adastop import MultipleAgentsComparator
-
     from pipeline import report
 
     validate(cfg)
     a = cfg.adaptive
     agents, pairs = comparisons(cfg)
-    comparator = MultipleAgentsComparator(
-        n=int(a.group), K=int(a.interims), B=int(a.permutations), comparisons=np.array(pairs),
-        alpha=adastop_alpha(float(cfg.report.verdict.alpha)), beta=0, seed=int(a.seed))
+    study = comparator(cfg, pairs, int(a.seed))
     values = {name: np.zeros(0) for name in agents}
     used: dict[str, list[int]] = {name: [] for name in agents}
     interims = []
     for k in range(int(a.interims)):
         group = seeds(cfg, k)
         # the variants of the comparisons still open (all at the first interim) get this group
-        open_pairs = pairs if k == 0 else [tuple(int(i) for i in p) for p in comparator.current_comparisons]
+        open_pairs = pairs if k == 0 else [tuple(int(i) for i in p) for p in study.current_comparisons]
         active = [agents[i] for i in sorted({i for p in open_pairs for i in p})]
         ran = 0  # cells this interim trained (the rest were done by an earlier run of the study)
         for stage in ("train", "evaluate"):
@@ -148,16 +154,16 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         for name in active:
             values[name] = np.concatenate([values[name], _primary_values(cfg, name, group)])
             used[name] += group
-        comparator.partial_compare(values, verbose=False)
-        decisions = {agents[i]: comparator.decisions[str(np.array([i, j]))] for i, j in pairs}
+        study.partial_compare(values, verbose=False)
+        decisions = {agents[i]: study.decisions[str(np.array([i, j]))] for i, j in pairs}
         interims.append({"interim": k + 1, "seeds": group, "variants": active, "cells_run": ran,
                          "decisions": decisions})
         print(f"[adaptive] interim {k + 1}/{int(a.interims)}: seeds {group[0]}-{group[-1]} for "
               f"{', '.join(active)} · " + ", ".join(f"{n}: {d}" for n, d in decisions.items()),
               file=sys.stderr, flush=True)
-        if comparator.is_finished:
+        if study.is_finished:
             break
-    final = {agents[i]: comparator.decisions[str(np.array([i, j]))] for i, j in pairs}
+    final = {agents[i]: study.decisions[str(np.array([i, j]))] for i, j in pairs}
     rcfg = with_values(cfg, {"report.variant_seeds": used, "report.sequential": {
         "method": "AdaStop", "alpha": float(cfg.report.verdict.alpha), "group": int(a.group),
         "max_interims": int(a.interims), "permutations": int(a.permutations), "interims": interims,

@@ -42,6 +42,12 @@ def with_values(cfg: DictConfig, values: dict[str, Any]) -> DictConfig:
     return c
 
 
+def _seed_list(cfg: DictConfig, seeds: Any, key: str) -> list[int]:
+    """`seeds` checked as report.matrix.seed is (distinct integers >= 0), errors naming `key`."""
+    matrix = {"algo": list(cfg.report.matrix.algo), "shaping": list(cfg.report.matrix.shaping), "seed": seeds}
+    return list(validate_matrix(matrix, key)["seed"])
+
+
 def sources(cfg: DictConfig) -> list[tuple[str, list[int]]]:
     """(experiment, seeds) whose runs the matrix holds: report.sources where set (a pooled report over several
     experiments' run dirs), else this experiment's own report.matrix.seed. Pooled seeds must be distinct: the same
@@ -55,8 +61,7 @@ def sources(cfg: DictConfig) -> list[tuple[str, list[int]]]:
             "report.sources", listed, "must list {experiment: <name>, seed: [<int>, ...]} entries")
     out, seen = [], {}
     for s in listed:
-        seeds = validate_matrix({"algo": list(cfg.report.matrix.algo), "shaping": list(cfg.report.matrix.shaping),
-                                 "seed": s["seed"]}, "report.sources")["seed"]
+        seeds = _seed_list(cfg, s["seed"], "report.sources")
         both = sorted(set(seeds) & set(seen))
         if both:
             require(False, "report.sources", listed, f"seed {both[0]} is in both {seen[both[0]]} and "
@@ -80,8 +85,7 @@ def variant_seeds(cfg: DictConfig, variant: str, seeds: list[int]) -> list[int]:
     own = table.get(variant) if table else None
     if own is None:
         return seeds
-    return list(validate_matrix({"algo": list(cfg.report.matrix.algo), "shaping": list(cfg.report.matrix.shaping),
-                                 "seed": list(own)}, f"report.variant_seeds.{variant}")["seed"])
+    return _seed_list(cfg, list(own), f"report.variant_seeds.{variant}")
 
 
 def cells(cfg: DictConfig) -> list[Cell]:

@@ -30,7 +30,7 @@ import hydra
 from omegaconf import DictConfig, OmegaConf
 
 from envs.config import CONF_DIR, choose, is_int, require
-from pipeline.cells import cells, with_values
+from pipeline.cells import Cell, cells, with_values
 from pipeline.cli import hydra_main, run_stage
 
 # stage -> (module with run, the file whose presence marks a finished cell, in the cell's output dir, the module's
@@ -42,10 +42,14 @@ STAGES = {
 DONE_WORD = {"train": "trained", "evaluate": "evaluated"}
 
 
+def marker(stage: str, cell: Cell) -> Path:
+    """The file that marks `cell` as done by `stage`: in its run dir (train) or its eval dir (evaluate)."""
+    return (cell.run_dir if stage == "train" else cell.eval_dir) / STAGES[stage][1]
+
+
 def finished_markers(stage: str, cfg: DictConfig) -> list[Path]:
     """The file that marks each cell of the whole report.matrix as done by `stage` (the pipeline's progress)."""
-    marker = STAGES[stage][1]
-    return [(c.run_dir if stage == "train" else c.eval_dir) / marker for c in cells(cfg)]
+    return [marker(stage, c) for c in cells(cfg)]
 
 
 def validate(cfg: DictConfig) -> tuple[str, int, list[int]]:

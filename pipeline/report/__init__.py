@@ -27,7 +27,7 @@ from envs.config import to_dict
 from pipeline.report import figures, markdown, tables
 from pipeline.cells import cells, sources
 from pipeline.report.inputs import load, validate
-from pipeline.report.measures import MEASURES, PAPER_FIGURES, group_label, label
+from pipeline.report.measures import MEASURES, PAPER_FIGURES, group_label, label, margin_text, measure
 from pipeline.report.mlflow_log import log_report
 from pipeline.report.summary import PRIMARY, SECONDARY, Summary, summarise
 
@@ -143,11 +143,11 @@ def write_report(cfg: DictConfig, summary: Summary, runs, out: Path) -> dict[str
         "world": world.is_file(),
         "confidence_pct": int(100 * conf),
         "alpha_pct": tables.pct(summary.alpha),
-        "primary": {"measure": next(m.label for m in MEASURES if m.key == cfg.report.verdict.primary.measure),
+        "primary": {"measure": measure(str(cfg.report.verdict.primary.measure)).label,
                     "group": group_label(str(cfg.report.verdict.primary.group)),
                     "questions": sum(c.family == PRIMARY for c in summary.comparisons)},
         "secondaries": sum(c.family == SECONDARY for c in summary.comparisons),
-        "margins": [{"label": m.label, "delta": m.diff(float(cfg.report.verdict.margins[m.key].delta)).lstrip("+"),
+        "margins": [{"label": m.label, "delta": margin_text(m, float(cfg.report.verdict.margins[m.key].delta)),
                      "why": cfg.report.verdict.margins[m.key].why}
                     for m in MEASURES if m.key in cfg.report.verdict.margins],
         "power": cfg.report.verdict.power,

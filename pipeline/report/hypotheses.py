@@ -86,19 +86,24 @@ def normal_pvalues(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray
     return greater, less
 
 
-def two_sided(greater: float, less: float) -> float:
-    return min(1.0, 2.0 * min(greater, less))
+def two_sided(greater, less):
+    """The two-sided p-value from both one-sided ones: floats, or arrays of a batch."""
+    return np.minimum(1.0, 2.0 * np.minimum(greater, less))
+
+
+def _tost(pvalues, x: np.ndarray, y: np.ndarray, margin: float):
+    """The larger of the one-sided tests of shift > -margin (x + margin against y) and shift < +margin (x - margin
+    against y), by `pvalues` (rank_pvalues for one study, normal_pvalues for a batch)."""
+    y = np.round(np.asarray(y, float), ROUND)
+    return np.maximum(pvalues(np.round(x + margin, ROUND), y)[0], pvalues(np.round(x - margin, ROUND), y)[1])
 
 
 def tost_p(x: np.ndarray, y: np.ndarray, margin: float) -> float:
-    """p-value of "not equivalent": the larger of the one-sided rank tests of shift > -margin (x + margin against
-    y) and shift < +margin (x - margin against y). 1 where no margin is declared."""
+    """p-value of "not equivalent" (both one-sided rank tests at the margins, exact); 1 where no margin is
+    declared."""
     if not margin > 0:
         return 1.0
-    x, y = np.asarray(x, float), np.round(np.asarray(y, float), ROUND)
-    above_lower = rank_pvalues(np.round(x + margin, ROUND), y)[0]
-    below_upper = rank_pvalues(np.round(x - margin, ROUND), y)[1]
-    return max(above_lower, below_upper)
+    return float(_tost(rank_pvalues, np.asarray(x, float), y, margin))
 
 
 def shift_ci(x: np.ndarray, y: np.ndarray, alpha: float) -> tuple[float, float]:
@@ -175,7 +180,7 @@ def test(x: np.ndarray, y: np.ndarray, higher_is_better: bool, margin: float) ->
     sign = 1.0 if higher_is_better else -1.0
     sx, sy = sign * np.asarray(x, float), sign * np.asarray(y, float)
     g, l = rank_pvalues(sx, sy)
-    return Test(g, l, two_sided(g, l), tost_p(sx, sy, margin), float(np.mean(x) - np.mean(y)))
+    return Test(g, l, float(two_sided(g, l)), tost_p(sx, sy, margin), float(np.mean(x) - np.mean(y)))
 
 
 def decide(t: Test, adj_difference: float, adj_equivalence: float, alpha: float) -> str:
@@ -207,13 +212,11 @@ def power(x: np.ndarray, y: np.ndarray, higher_is_better: bool, margin: float, a
     bx = sx[rng.integers(0, len(sx), (sims, n))]
     by = np.round(sy[rng.integers(0, len(sy), (sims, n))], ROUND)
     g, l = normal_pvalues(bx, by)
-    diff = np.minimum(1.0, 2 * np.minimum(g, l)) <= alpha
+    diff = two_sided(g, l) <= alpha
     side = (g < l) if lean_better else (l < g)
     decided = diff & side
     if margin > 0:
-        eq = np.maximum(normal_pvalues(np.round(bx + margin, ROUND), by)[0],
-                        normal_pvalues(np.round(bx - margin, ROUND), by)[1]) <= alpha
-        decided |= eq & ~diff
+        decided |= (_tost(normal_pvalues, bx, by, margin) <= alpha) & ~diff
     return float(decided.mean())
 
 

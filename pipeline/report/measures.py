@@ -64,6 +64,16 @@ MEASURES: tuple[Measure, ...] = (
             _return_auc, "train"),
 )
 
+def measure(key: str) -> Measure:
+    """The MEASURES entry with this key (a config names measures by key: report.verdict.primary.measure)."""
+    return next(m for m in MEASURES if m.key == key)
+
+
+def margin_text(m: Measure, delta: float) -> str:
+    """An equivalence margin as the report writes it: 0.03 -> "3.0 pp" for a rate (the ± is the caller's)."""
+    return m.diff(delta).lstrip("+")
+
+
 # the shaping every other shaping is compared with
 BASELINE = "none"
 # display names; any other value is shown as itself (an algorithm's name in capitals: ppo -> PPO, td3 -> TD3)

@@ -173,15 +173,15 @@ def summarise(cfg: DictConfig, runs: list[SeedRun]) -> Summary:
             values.update({(group, m.key, v.algo, v.shaping): per[n] for n, v in variants.items()})
             aggs = {n: stats.aggregate(x, reps, conf, seed, n, group, m.key) for n, x in per.items()}
             scores.append(Scores(group, m, per, aggs))
+            delta = margin(cfg, m)
             for n, base in pairs:
                 v = variants[n]
                 imp = stats.improvement(per[n], per[base], m.higher_is_better, reps, conf, seed, n, base, group,
                                         m.key)
                 comparisons.append(Comparison(
                     v.algo, v.shaping, group, m, imp, (len(per[n]), len(per[base])),
-                    aggs[n].iqm - aggs[base].iqm, hypotheses.test(per[n], per[base], m.higher_is_better,
-                                                                  margin(cfg, m)),
-                    PRIMARY if is_primary(cfg, group, m) else SECONDARY, margin(cfg, m),
+                    aggs[n].iqm - aggs[base].iqm, hypotheses.test(per[n], per[base], m.higher_is_better, delta),
+                    PRIMARY if is_primary(cfg, group, m) else SECONDARY, delta,
                 ))
     decided = {(c.algo, c.shaping, c.group, c.measure.key): c
                for name in (PRIMARY, SECONDARY) for c in _family(cfg, comparisons, values, name)}

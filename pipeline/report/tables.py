@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from pipeline.report.measures import GROUP_LABELS, PAPER_TABLE2, algo_label, group_label, label, split_group
+from pipeline.report.measures import GROUP_LABELS, PAPER_TABLE2, algo_label, group_label, label, margin_text, split_group
 from pipeline.report import hypotheses
 from pipeline.report.stats import Aggregate
 from pipeline.report.summary import Summary
@@ -55,7 +55,7 @@ def _seeds(n: tuple[int, int]) -> str:
 def verdict_text(c) -> str:
     """A comparison's verdict as the report writes it: the margin of an equivalence, the seeds an inconclusive
     question would need."""
-    margin = c.measure.diff(c.margin).lstrip("+")
+    margin = margin_text(c.measure, c.margin)
     if c.verdict == hypotheses.EQUIVALENT:
         return f"equivalent within ±{margin}"
     if c.within_margin:  # both tests rejected: a real difference, smaller than the margin
@@ -132,7 +132,7 @@ def verdict_table(summary: Summary, family: str, confidence: float) -> Table:
     for c in (c for c in summary.comparisons if c.family == family):
         imp, m, t = c.improvement, c.measure, c.test
         lo, hi = c.shift_ci
-        margin = f"±{m.diff(c.margin).lstrip('+')}" if c.margin > 0 else "none"
+        margin = f"±{margin_text(m, c.margin)}" if c.margin > 0 else "none"
         rows.append([algo_label(c.algo), f"{c.shaping} vs none", f"{m.label} {group_label(c.group)}",
                      f"{m.diff(t.mean_diff)}", f"{m.diff(c.shift)} [{_bound(lo, m.diff)}, {_bound(hi, m.diff)}]",
                      f"{imp.p:.2f} {fmt_ci(imp.ci, '{:.2f}'.format)}", _p(c.p_difference_adj),
