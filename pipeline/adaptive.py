@@ -82,6 +82,11 @@ def validate(cfg: DictConfig) -> None:
             f"must be an integer > C(2 group, group) = {least} (AdaStop normalises wrongly with fewer)")
     require(is_int(a.seed) and 0 <= a.seed < 2**32, "adaptive.seed", a.seed, "must be an integer in [0, 2^32)")
     report.inputs.validate_verdict(cfg.report.verdict)
+    # the primary's group must be one the evaluations will have, before any cell trains: the groups eval.json gets
+    # (evaluate.starts, each also in every evaluate.worlds world) and the training return
+    starts = [str(s) for s in cfg.evaluate.starts]
+    worlds = [str(w) for w in (cfg.evaluate.get("worlds") or [])]
+    report.inputs.check_primary(cfg, starts + [f"{s}.{w}" for s in starts for w in worlds] + ["train"])
     require(not cfg.report.sources, "report.sources", cfg.report.sources, "must be null: a sequential study "
             "trains its own seeds")
     comparisons(cfg)

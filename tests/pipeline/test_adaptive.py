@@ -58,6 +58,9 @@ def test_adaptive_bad_input_is_one_sentence_and_writes_nothing(tmp_path):
                                     "group) = 6"),
         ("report.matrix.shaping=[lyapunov]", "error: report.matrix.shaping = ['lyapunov'] is invalid: must hold "
                                              "'none'"),
+        # a typo in the primary's group is refused before the first interim trains anything
+        ("report.verdict.primary.group=randon", "error: report.verdict.primary.group = 'randon' is invalid: must be "
+                                                "one of the groups these runs have: origin, random, train"),
     ):
         proc = stage_cli("pipeline.adaptive", tmp_path, *_args(tmp_path, extra), timeout=300)
         assert proc.returncode == 2, proc.stderr[-2000:]

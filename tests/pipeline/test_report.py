@@ -352,3 +352,11 @@ def test_per_variant_seeds_cannot_reenter_a_pooled_report(two_sources):
     with pytest.raises(ConfigError, match=r"^report.variant_seeds = .* is invalid: must be empty in a pooled report"):
         report.run(cfg)
     assert not (two_sources / "reports/pooled").exists()
+
+
+def test_a_sequential_block_without_every_verdict_is_refused_before_any_write(runs, tmp_path):
+    runs.report.sequential = {"method": "AdaStop", "decisions": {"ppo-lyapunov": "shaping better"}}
+    with pytest.raises(ConfigError, match=r"^report.sequential = .* is invalid: must hold decisions .* for "
+                                          r"ddpg-lyapunov, ppo-lyapunov"):
+        report.run(runs)
+    assert not (tmp_path / "reports").exists()
