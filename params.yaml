@@ -110,7 +110,6 @@ algo:
     class_name: pipeline.runners.on_policy:OnPolicyRunner
   num_steps_per_env: 257
   mini_batch_size: null
-  save_interval: 50
   check_for_nan: true
   obs_groups:
     actor:

@@ -50,21 +50,26 @@ def write(path: Path = PARAMS, overrides: list[str] | None = None) -> None:
     compose_and_dump(path, str(CONF_DIR), None, CONFIG_NAME, str(ROOT), list(overrides or []))
 
 
-def compose(overrides: list[str]) -> dict[str, Any]:
-    """conf/ composed with `overrides` and resolved, as a plain dict (what params.yaml must hold)."""
+def config(overrides: list[str]) -> DictConfig:
+    """conf/ composed with `overrides`, as a stage's command line composes it (benchmarks and scripts build runs
+    from this one composition)."""
     from hydra import compose as hydra_compose
     from hydra import initialize_config_dir
     from hydra.errors import HydraException
 
     try:
         with initialize_config_dir(str(CONF_DIR), version_base=None):
-            cfg = hydra_compose(config_name=CONFIG_NAME, overrides=overrides)
+            return hydra_compose(config_name=CONFIG_NAME, overrides=list(overrides))
     except HydraException as err:
         first = str(err).strip().splitlines()[0]
         raise ConfigError(
             f"overrides = {overrides!r} are invalid: conf/ cannot be composed with them ({first})."
         ) from None
-    return OmegaConf.to_container(cfg, resolve=True)  # type: ignore[return-value]
+
+
+def compose(overrides: list[str]) -> dict[str, Any]:
+    """conf/ composed with `overrides` and resolved, as a plain dict (what params.yaml must hold)."""
+    return OmegaConf.to_container(config(overrides), resolve=True)  # type: ignore[return-value]
 
 
 def recompose(extra: list[str]) -> DictConfig:

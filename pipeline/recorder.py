@@ -40,18 +40,13 @@ def final_figures(rows: list[tuple], window: int = 100) -> dict[str, float]:
             f"final_collision_rate{window}": mean("collision")}
 
 
-class EpisodeRecorder(VecEnv):
-    """Passes everything through to `env`; appends one row per finished episode to `log`.
+class PassThrough(VecEnv):
+    """A VecEnv wrapper that passes everything through to `env` (subclasses add to `step`)."""
 
-    The raw (unshaped) environment return is recorded: shaping changes what the learner sees, not
-    what the task pays, so curves of every shaping variant compare on one scale.
-    """
-
-    def __init__(self, env: VecEnv, log: EpisodeLog):
-        self.env, self.log = env, log
+    def __init__(self, env: VecEnv):
+        self.env = env
         self.num_envs, self.num_actions, self.device, self.cfg = env.num_envs, env.num_actions, env.device, env.cfg
         self.max_episode_length = env.max_episode_length
-        self._t0 = time.perf_counter()
 
     @property
     def episode_length_buf(self) -> torch.Tensor:
@@ -63,6 +58,22 @@ class EpisodeRecorder(VecEnv):
 
     def get_observations(self) -> TensorDict:
         return self.env.get_observations()
+
+    def step(self, actions: torch.Tensor):
+        return self.env.step(actions)
+
+
+class EpisodeRecorder(PassThrough):
+    """Passes everything through to `env`; appends one row per finished episode to `log`.
+
+    The raw (unshaped) environment return is recorded: shaping changes what the learner sees, not
+    what the task pays, so curves of every shaping variant compare on one scale.
+    """
+
+    def __init__(self, env: VecEnv, log: EpisodeLog):
+        super().__init__(env)
+        self.log = log
+        self._t0 = time.perf_counter()
 
     def step(self, actions: torch.Tensor):
         obs, rewards, dones, extras = self.env.step(actions)

@@ -1,9 +1,12 @@
 """Reward and value shaping, chosen by name (``conf/shaping/*.yaml``).
 
 Every shaping sees one step of look-ahead: its inputs hold T + 1 consecutive steps per env and it
-returns T shaped steps. The algorithms hold each step back until its successor is known (DDPG stores
-transitions one env step late; PPO uses the last env step of a rollout as look-ahead only), so the
-last step of a rollout or transition is never estimated: every shaped number is exact.
+returns T shaped steps. The runners hold each step back until its successor is known
+(``pipeline.runners.holdback``; the on-policy runner uses the last env step of a rollout as look-ahead
+only), so no shaped number is estimated: every one is exact, for every algorithm. A shaping's reward
+term is the runner's; its value term needs the algorithm's critic (a critic hook, ``value_shaping``).
+
+Adding a shaping is one entry of ``SHAPINGS`` and one ``conf/shaping/<name>.yaml``.
 
 Shapings, with r_t the env reward, d_t = 1 where the episode ended at step t (collision or time-out):
 
@@ -152,6 +155,11 @@ SHAPINGS: dict[str, tuple[RewardFn, ValueFn, tuple[str, ...]]] = {
     "potential": (_potential_rewards, _no_values, ("scale", "distance_index")),
 }
 """Shapings by name: the reward term, the value term and the parameter keys each one takes."""
+
+def reward_level() -> list[str]:
+    """The shapings that leave the critic's estimates alone (any algorithm takes them)."""
+    return [name for name, (_, value_fn, _) in SHAPINGS.items() if value_fn is _no_values]
+
 
 STRENGTHS = {"eta": 0.0, "scale": 0.0}
 """Each strength parameter and its value that shapes nothing: ``none`` is ``lyapunov`` at eta = 0 and

@@ -35,6 +35,7 @@ from tqdm import tqdm
 
 import envs
 from envs.config import CONF_DIR, ConfigError, _load_group_file, choose, is_int, require, to_dict
+from pipeline import checkpoint
 from pipeline.cli import hydra_main, run_stage
 from pipeline.errors import NaNError
 from pipeline.paths import check_writable, confine
@@ -193,7 +194,7 @@ def _write_marker(out: Path, run_id: str | None, uri: str) -> None:
 def load_checkpoint(path: Path) -> dict[str, Any]:
     """A checkpoint of tensors, numbers, strings and plain containers; anything else is refused unread."""
     try:
-        state = torch.load(path, weights_only=True)
+        state = checkpoint.read(path)
     except Exception:  # truncated (EOF, zip) or holding other objects (UnpicklingError): never executed
         raise ConfigError(f"resume = True is invalid: {path} cannot be loaded safely (it is truncated or holds "
                           "objects other than tensors, numbers, strings and plain containers); delete it, "
@@ -227,16 +228,6 @@ def plan(cfg: DictConfig) -> Plan:
     return Plan(out, None, None, False, (marker.get("run_id") or "") if nonempty else None)
 
 
-def _atomic_save(obj: Any, path: Path) -> None:
-    # write beside, fsync, then rename: a kill mid-write leaves the previous checkpoint intact
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as fh:
-        torch.save(obj, fh)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
-
-
 def _finite(trainer, losses: dict[str, float]) -> bool:
     if not all(math.isfinite(v) for v in losses.values()):
         return False
@@ -263,6 +254,9 @@ def episode_metrics(rows: list[tuple], i: int) -> dict[str, float]:
 Callback = Callable[[int, Callable[[], torch.nn.Module], Tracker], None]
 """on_checkpoint(episodes, policy, tracker): called after each checkpoint; may raise to stop the run
 (e.g. optuna.TrialPruned, which ends the MLflow run as KILLED and is re-raised)."""
+AdvanceHook = Callable[[StageRunner], None]
+"""on_advance(trainer): called once before the first advance and after every one (a benchmark's clock and
+its stop); may raise to stop the run, as on_checkpoint may."""
 
 
 class Session:
@@ -341,14 +335,14 @@ class Session:
                  "wall_time": log.wall_time + time.perf_counter() - t0, "torch_rng": torch.get_rng_state(),
                  "env_rng": self.env.gen.get_state(), "run_id": tracker.run_id, "algo": self.cfg.algo.name,
                  "learning_rate": self.lr}
-        _atomic_save(state, self.ckpt_path)
+        checkpoint.write(state, self.ckpt_path)
         for i in range(self.logged, len(log.rows)):
             tracker.metrics(episode_metrics(log.rows, i), step=log.rows[i][0])
         self.logged = len(log.rows)
         tracker.flush()
         self.trainer.logger.flush()
 
-    def train(self, on_checkpoint: Callback | None = None) -> dict[str, Any]:
+    def train(self, on_checkpoint: Callback | None = None, on_advance: AdvanceHook | None = None) -> dict[str, Any]:
         """Create the run dir and the MLflow run (or continue them), train to the budget, write the outputs."""
         cfg, out, log, trainer = self.cfg, self.plan.out, self.log, self.trainer
         tracker = Tracker(cfg.tracking.uri, cfg.tracking.experiment)
@@ -374,6 +368,8 @@ class Session:
                    disable=not cfg.train.progress)
         steps_at_start = log.env_steps
         try:
+            if on_advance is not None:
+                on_advance(trainer)
             while done_so_far() < budget:
                 before = done_so_far()
                 try:
@@ -381,6 +377,8 @@ class Session:
                     losses = trainer.losses
                 except envs.NaNActionError:
                     losses = {"nan": math.nan}  # diverged between two checks: its actions are NaN
+                if on_advance is not None:
+                    on_advance(trainer)
                 if not _finite(trainer, losses):
                     raise NaNError(
                         f"training stopped at episode {log.episodes}: a loss or parameter became NaN; the last "
@@ -434,17 +432,20 @@ class Session:
                                 int(self.env.num_actions), name, tags)
 
 
-def run(cfg: DictConfig, on_checkpoint: Callback | None = None) -> dict[str, Any]:
+def run(
+    cfg: DictConfig, on_checkpoint: Callback | None = None, on_advance: AdvanceHook | None = None
+) -> dict[str, Any]:
     """Train one (algo, shaping, seed) run; returns its final figures.
 
     Every check (config, run dir, checkpoint, tracking store) passes before anything is written.
-    `on_checkpoint` lets a caller (the tune stage) evaluate the policy at intermediate points.
+    `on_checkpoint` lets a caller (the tune stage) evaluate the policy at intermediate points; `on_advance` lets
+    one (a benchmark) time the training loop and stop it.
 
     Raises:
         ConfigError: Bad input (nothing was written).
         NaNError: Training diverged (the MLflow run is FAILED, the last good checkpoint kept).
     """
-    return Session(cfg, plan(cfg)).train(on_checkpoint)
+    return Session(cfg, plan(cfg)).train(on_checkpoint, on_advance)
 
 
 def _write_outputs(cfg: DictConfig, out: Path, log: EpisodeLog, trainer, num_obs: int) -> None:

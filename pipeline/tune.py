@@ -204,7 +204,7 @@ def _check_counts(t: DictConfig) -> None:
     positive_int("tune.heartbeat.interval_s", t.heartbeat.interval_s)
     require(t.heartbeat.grace_s > t.heartbeat.interval_s, "tune.heartbeat.grace_s", t.heartbeat.grace_s,
             f"must exceed tune.heartbeat.interval_s = {t.heartbeat.interval_s}")
-    require(isinstance(t.heartbeat.max_retry, int) and t.heartbeat.max_retry >= 0, "tune.heartbeat.max_retry",
+    require(is_int(t.heartbeat.max_retry) and t.heartbeat.max_retry >= 0, "tune.heartbeat.max_retry",
             t.heartbeat.max_retry, "must be an integer >= 0")
 
 

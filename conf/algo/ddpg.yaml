@@ -1,13 +1,13 @@
 # DDPG (pipeline.algorithms.ddpg:DDPG + pipeline.runners.OffPolicyRunner). Paper, Table 1 and poster:
 # Adam lr 3e-4, betas (0.9, 0.999), batch 32, actor 26-512-256-2 tanh, critic (26+2)-512-256-1.
-# Everything but `name` is the OffPolicyRunner train cfg (build_ddpg_train_cfg adds the shaping).
+# Everything but `name` and `runner` is the OffPolicyRunner train cfg (pipeline.algorithms.build_train_cfg adds
+# the shaping, which the runner applies: pipeline.runners.holdback).
 name: ddpg
 runner:                  # what the train stage drives (rollouts + updates, or replay chunks)
   class_name: pipeline.runners.off_policy_runner:OffPolicyRunner
 
 num_warmup_steps: 1000   # env steps of uniform random actions before the policy acts and updates start
 updates_per_step: 1      # gradient updates per vector env step
-save_interval: 50        # episodes between model_<episodes>.pt (the runner saves only with a log_dir)
 check_for_nan: true
 obs_groups:
   actor: [policy]

@@ -1,13 +1,13 @@
 # PPO (rsl-rl-lib 5.5 OnPolicyRunner + pipeline.algorithms.ppo:ShapedPPO). Paper, Table 1 and poster:
 # Adam lr 3e-4, betas (0.9, 0.999), clip 0.2, mini-batch 32, actor 26-512-256-2 tanh, critic 26-512-256-1.
-# Everything but `name` is rsl_rl's train cfg (pipeline.algorithms.ppo.build_ppo_train_cfg adds the shaping).
+# Everything but `name` and `runner` is rsl_rl's train cfg (pipeline.algorithms.build_train_cfg adds the shaping,
+# which the runner applies: pipeline.runners.holdback).
 name: ppo
 runner:                  # what the train stage drives (rollouts + updates, or replay chunks)
   class_name: pipeline.runners.on_policy:OnPolicyRunner
 
 num_steps_per_env: 257   # env steps per rollout and env; the last is look-ahead only: 256 are trained on
 mini_batch_size: null     # set (e.g. 32, the paper's batch) to derive num_mini_batches from num_envs
-save_interval: 50        # iterations between model_<it>.pt (the runner saves only with a log_dir)
 check_for_nan: true
 obs_groups:
   actor: [policy]

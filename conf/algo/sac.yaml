@@ -4,14 +4,14 @@
 # Squashed Gaussian policy, twin soft critics with Polyak targets (no target policy); everything else
 # is the DDPG paper's setup (conf/algo/ddpg.yaml): Adam lr 3e-4, betas (0.9, 0.999), batch 32,
 # actor 26-512-256-(2 means + 2 log-stds) tanh, each critic (26+2)-512-256-1 tanh.
-# Everything but `name` and `runner` is the OffPolicyRunner train cfg (build_sac_train_cfg adds the shaping).
+# Everything but `name` and `runner` is the OffPolicyRunner train cfg (pipeline.algorithms.build_train_cfg adds
+# the shaping, which the runner applies: pipeline.runners.holdback).
 name: sac
 runner:
   class_name: pipeline.runners.off_policy_runner:OffPolicyRunner
 
 num_warmup_steps: 1000   # env steps of uniform random actions before the policy acts and updates start
 updates_per_step: 1      # gradient updates per vector env step
-save_interval: 50        # episodes between model_<episodes>.pt (the runner saves only with a log_dir)
 check_for_nan: true
 obs_groups:
   actor: [policy]

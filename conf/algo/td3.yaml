@@ -3,7 +3,8 @@
 # clipped double-Q target, target policy smoothing and delayed actor/target updates; everything else is
 # the DDPG paper's setup (conf/algo/ddpg.yaml): Adam lr 3e-4, betas (0.9, 0.999), batch 32,
 # actor 26-512-256-2 tanh, each critic (26+2)-512-256-1 tanh.
-# Everything but `name` and `runner` is the OffPolicyRunner train cfg (build_td3_train_cfg adds the shaping).
+# Everything but `name` and `runner` is the OffPolicyRunner train cfg (pipeline.algorithms.build_train_cfg adds
+# the shaping, which the runner applies: pipeline.runners.holdback).
 # These are the paper's DDPG budget (one critic step per vector step) and the TD3 paper's N(0, 0.1) exploration,
 # as experiment=four_algos compares them; within 1000 episodes they leave many seeds turning on the spot.
 # experiment=td3_tuned (conf/experiment/td3_tuned.yaml) doubles both and says why.
@@ -13,7 +14,6 @@ runner:
 
 num_warmup_steps: 1000   # env steps of uniform random actions before the policy acts and updates start
 updates_per_step: 1      # gradient updates (critic steps) per vector env step
-save_interval: 50        # episodes between model_<episodes>.pt (the runner saves only with a log_dir)
 check_for_nan: true
 obs_groups:
   actor: [policy]

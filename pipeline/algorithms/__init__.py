@@ -10,11 +10,14 @@ from pipeline.shaping import Shaping
 
 
 def build_train_cfg(algo_cfg: Any, shaping_cfg: Any | None, algo: str | None = None) -> dict:
-    """The runner's train cfg: ``conf/algo/<algo>.yaml`` with ``conf/shaping/*.yaml`` as ``algorithm.shaping``.
+    """The runner's train cfg: ``conf/algo/<algo>.yaml`` with ``conf/shaping/*.yaml`` as its ``shaping`` key.
+
+    The shaping is the runner's (``pipeline.runners.holdback``); the runner hands it to an algorithm only as a
+    critic hook, where the algorithm declares one (``value_shaping = True``).
 
     Args:
         algo_cfg: The algo group (plain dict or OmegaConf); its ``name`` key is dropped.
-        shaping_cfg: The shaping group (``None``: no shaping), passed to the algorithm.
+        shaping_cfg: The shaping group (``None``: no shaping).
         algo: The algo this cfg must be (e.g. ``"ddpg"``); None: any.
 
     Returns:
@@ -31,7 +34,7 @@ def build_train_cfg(algo_cfg: Any, shaping_cfg: Any | None, algo: str | None = N
     shaping = to_dict(shaping_cfg) if shaping_cfg is not None else {"name": "none"}
     # Fail on a bad shaping now rather than inside the runner
     Shaping(shaping, cfg["algorithm"].get("gamma", 0.99))
-    cfg["algorithm"]["shaping"] = shaping
+    cfg["shaping"] = shaping
     return cfg
 
 

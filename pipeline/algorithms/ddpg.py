@@ -3,9 +3,10 @@
 Run it through ``pipeline.runners.OffPolicyRunner``, which builds it from the ``class_name`` string
 ``"pipeline.algorithms.ddpg:DDPG"`` like rsl_rl's OnPolicyRunner builds PPO.
 
-Shaping: transitions reach the replay buffer one env step late, when the next step of the same env
-is known, so every shaping sees its one step of look-ahead and is exact (``pipeline.shaping``). The
-TD target is
+Shaping: the runner holds each env step back until the next one is known and stores it shaped
+(``pipeline.runners.holdback``), so every shaping sees its one step of look-ahead and is exact. DDPG
+declares a critic hook (``value_shaping = True``): for a shaping of the critic's estimates it gets the
+shaping as its ``shaping`` argument, and its buffer keeps s'_{t+1}. The TD target is
 
     y = r~_t + gamma * (1 - terminated_t) * L_{t+1},   critic loss (L_t - y)^2,
 
@@ -29,11 +30,10 @@ import math
 import torch
 import torch.nn as nn
 from rsl_rl.modules import MLP
-from rsl_rl.utils import resolve_callable, resolve_class, resolve_obs_groups
+from rsl_rl.utils import resolve_callable, resolve_class
 from tensordict import TensorDict
 
-from pipeline.algorithms import build_train_cfg
-from pipeline.shaping import Shaping, Steps
+from pipeline.shaping import Shaping
 
 
 class Actor(nn.Module):
@@ -237,6 +237,9 @@ class DDPG:
     critic: Critic
     """The action value Q(s, a)."""
 
+    value_shaping = True
+    """The critic hook: the runner passes a shaping of the critic's estimates (``lyapunov_value``) as ``shaping``."""
+
     actor_class: type[nn.Module] = Actor
     critic_class: type[nn.Module] = Critic
     """The networks ``construct_algorithm`` builds unless the cfg's actor/critic ``class_name`` says otherwise
@@ -255,7 +258,6 @@ class DDPG:
         betas: tuple[float, float] | list[float] = (0.9, 0.999),
         noise: dict | None = None,
         shaping: dict | None = None,
-        terminal_obs_group: str = "policy",
         device: str = "cpu",
     ) -> None:
         """Set up targets, optimizers, noise and shaping.
@@ -271,8 +273,8 @@ class DDPG:
             learning_rate: Adam learning rate of actor and critic.
             betas: Adam's (beta1, beta2).
             noise: Exploration noise config ``{"type": "gaussian" | "ou", <params>}``.
-            shaping: Shaping config ``{"name": ..., <params>}`` (see ``pipeline.shaping``).
-            terminal_obs_group: Observation group that ``extras["terminal_obs"]`` holds.
+            shaping: Shaping config ``{"name": ..., <params>}`` (see ``pipeline.shaping``): read only for its
+                value term (the critic hook); the runner applies its reward term before ``store``.
             device: Torch device.
         """
         self.device = device
@@ -282,7 +284,6 @@ class DDPG:
         self.buffer = buffer
         self.num_envs = num_envs
         self.obs_groups = list(obs_groups)
-        self.terminal_obs_group = terminal_obs_group
         self.gamma, self.tau, self.learning_rate = gamma, tau, learning_rate
         self.batch_size = buffer.batch_size
         self.shaping = Shaping(shaping, gamma)
@@ -298,10 +299,6 @@ class DDPG:
         # Parameter lists for the one-call Polyak update
         self._online_params = [*self.actor.parameters(), *self.critic.parameters()]
         self._target_params = [*self.target_actor.parameters(), *self.target_critic.parameters()]
-        # The current step's s_t, a_t (from act) and the step held back for its look-ahead
-        self._obs: torch.Tensor | None = None
-        self._actions: torch.Tensor | None = None
-        self._pending: dict[str, torch.Tensor] | None = None
 
     @staticmethod
     def _adam(module: nn.Module, lr: float, betas: tuple[float, float] | list[float]) -> torch.optim.Adam:
@@ -317,83 +314,41 @@ class DDPG:
         return torch.cat([obs[group] for group in self.obs_groups], dim=-1).to(self.device)
 
     def act(self, obs: TensorDict) -> torch.Tensor:
-        """Exploration actions clip(mu(s) + scale * eps, low, high); records s_t and a_t."""
-        self._obs = self._flat_obs(obs)
+        """Exploration actions clip(mu(s) + scale * eps, low, high)."""
         with torch.no_grad():
             # a = clip(mu(s) + action_scale * eps, bias - scale, bias + scale)
-            actions = self.actor(self._obs) + self.actor.action_scale * self.noise.sample()
-            self._actions = actions.clamp(self._action_low, self._action_high)
-        return self._actions
+            actions = self.actor(self._flat_obs(obs)) + self.actor.action_scale * self.noise.sample()
+            return actions.clamp(self._action_low, self._action_high)
 
     def act_random(self, obs: TensorDict) -> torch.Tensor:
-        """Uniform random actions in the action bounds (warm-up); records s_t and a_t."""
-        self._obs = self._flat_obs(obs)
+        """Uniform random actions in the action bounds (warm-up)."""
         # a ~ U(bias - scale, bias + scale)
-        uniform = (
-            2.0 * torch.rand(self._obs.shape[0], self.actor.action_scale.numel(), device=self.device) - 1.0
-        )
-        self._actions = uniform * self.actor.action_scale + self.actor.action_bias
-        return self._actions
+        num_envs = obs.batch_size[0]
+        uniform = 2.0 * torch.rand(num_envs, self.actor.action_scale.numel(), device=self.device) - 1.0
+        return uniform * self.actor.action_scale + self.actor.action_bias
 
     def act_inference(self, obs: TensorDict) -> torch.Tensor:
         """Deterministic actions mu(s)."""
         with torch.no_grad():
             return self.actor(self._flat_obs(obs))
 
-    def process_env_step(
-        self, obs: TensorDict, rewards: torch.Tensor, dones: torch.Tensor, extras: dict[str, torch.Tensor]
-    ) -> None:
-        """Record one env step; store the previous step, now that its look-ahead is known."""
-        if self._obs is None:
-            raise RuntimeError(
-                "DDPG.process_env_step() was called before act() or act_random() for this step."
-            )
-        no_flags = torch.zeros_like(dones, dtype=torch.bool, device=self.device)
-        dones = dones.to(self.device).bool()
-        time_outs = extras.get("time_outs", no_flags).to(self.device).bool()
-        goal_reached = extras.get("goal_reached", no_flags).to(self.device).bool()
-        # Terminated: the episode ended and not by its time limit (collision)
-        terminated = dones & ~time_outs
-        # s'_t: the pre-reset observation where the episode ended, the returned one elsewhere (after a
-        # goal respawn the episode goes on from the new goal)
-        returned_obs = obs[self.terminal_obs_group].to(self.device)
-        terminal_obs = extras.get("terminal_obs", returned_obs).to(self.device)
-        next_obs = torch.where(dones.unsqueeze(-1), terminal_obs, returned_obs)
-        step = {
-            "obs": self._obs,
-            "actions": self._actions,
-            "rewards": rewards.to(self.device, torch.float32, copy=True),
-            "dones": dones.float(),
-            "terminated": terminated.float(),
-            "absorbing": (terminated | goal_reached).float(),
-            "next_obs": next_obs,
-        }
-        if self._pending is not None:
-            self._store(self._pending, step)
-        self._pending = step
-        self._obs = self._actions = None
-        self.noise.reset(dones)
-
-    def _store(self, prev: dict[str, torch.Tensor], cur: dict[str, torch.Tensor]) -> None:
-        """Shape step t with step t + 1 as look-ahead and add it to the replay buffer."""
-        steps = Steps(
-            **{
-                k: torch.stack((prev[k], cur[k]))
-                for k in ("rewards", "dones", "absorbing", "obs", "next_obs")
-            }
-        )
-        transition = {
-            "obs": prev["obs"],
-            "actions": prev["actions"],
-            "rewards": self.shaping.rewards(steps)[0],
-            "next_obs": prev["next_obs"],
-            "terminated": prev["terminated"],
+    def store(self, transition: dict[str, torch.Tensor]) -> None:
+        """Add one shaped transition per env (the runner's, ``pipeline.runners.holdback``) to the replay buffer."""
+        self.buffer.add(
+            obs=transition["obs"],
+            actions=transition["actions"],
+            rewards=transition["rewards"],
+            next_obs=transition["next_obs"],
+            terminated=transition["terminated"],
             # Masks of L_t and L_{t+1}: d_t, and d_t or d_{t+1} (s'_{t+1} is in a new episode after d_t)
-            "dones": torch.stack((prev["dones"], torch.maximum(prev["dones"], cur["dones"])), dim=-1),
-        }
-        if "next_next_obs" in self.buffer.data:
-            transition["next_next_obs"] = cur["next_obs"]
-        self.buffer.add(**transition)
+            dones=torch.stack((transition["dones"], torch.maximum(transition["dones"], transition["next_dones"])),
+                              dim=-1),
+            **({"next_next_obs": transition["next_next_obs"]} if "next_next_obs" in self.buffer.data else {}),
+        )
+
+    def reset(self, dones: torch.Tensor) -> None:
+        """Restart the exploration noise of the envs whose episode ended."""
+        self.noise.reset(dones.bool())
 
     @property
     def can_update(self) -> bool:
@@ -490,9 +445,9 @@ class DDPG:
     @staticmethod
     def construct_algorithm(obs: TensorDict, env, cfg: dict, device: str) -> DDPG:
         """Build the algorithm ``algorithm.class_name`` names (DDPG or a subclass), its networks (``actor_class``,
-        ``critic_class`` by default) and replay buffer from a train cfg (see ``build_ddpg_train_cfg``)."""
+        ``critic_class`` by default) and replay buffer from a train cfg (see ``pipeline.algorithms.build_train_cfg``)."""
         alg_class, alg_cfg = resolve_class(cfg["algorithm"])
-        cfg["obs_groups"] = resolve_obs_groups(obs, cfg["obs_groups"], ["actor", "critic"])
+        # the runner resolved cfg["obs_groups"] (rsl_rl's resolve_obs_groups) before building the algorithm
         groups = cfg["obs_groups"]["actor"]
         if cfg["obs_groups"]["critic"] != groups:
             raise ValueError(
@@ -515,8 +470,3 @@ class DDPG:
             device=device,
         )
         return alg_class(actor, critic, buffer, env.num_envs, obs_groups=groups, device=device, **alg_cfg)
-
-
-def build_ddpg_train_cfg(algo_cfg: dict, shaping_cfg: dict | None) -> dict:
-    """OffPolicyRunner train cfg from ``conf/algo/ddpg.yaml`` and ``conf/shaping/*.yaml`` (see build_train_cfg)."""
-    return build_train_cfg(algo_cfg, shaping_cfg, "ddpg")

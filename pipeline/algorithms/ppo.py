@@ -1,41 +1,43 @@
-"""PPO from rsl-rl-lib 5.5 with the configured shaping applied to the rewards and values that feed GAE.
+"""PPO from rsl-rl-lib 5.5 for the paper: Adam's betas, time-outs bootstrapped from the pre-reset observation, and a
+critic hook for value shaping.
 
-``ShapedPPO`` subclasses ``rsl_rl.algorithms.PPO``; rsl_rl's ``OnPolicyRunner`` builds it from the
+``ShapedPPO`` subclasses ``rsl_rl.algorithms.PPO``; the train stage's runner
+(``pipeline.runners.on_policy:OnPolicyRunner``, rsl_rl's with the shaping hold-back) builds it from the
 ``class_name`` string ``"pipeline.algorithms.ppo:ShapedPPO"`` (rsl_rl resolves ``"module:Attr"``
 strings with importlib, see ``rsl_rl.utils.resolve_callable``).
 
 Building and running it for our env::
 
-    from rsl_rl.runners import OnPolicyRunner
     import envs
-    from pipeline.algorithms.ppo import build_ppo_train_cfg
+    from pipeline.algorithms import build_train_cfg
+    from pipeline.runners.on_policy import OnPolicyRunner
 
     env = envs.make(env_cfg, num_envs=1, seed=0)
-    train_cfg = build_ppo_train_cfg(algo_cfg, shaping_cfg)  # conf/algo/ppo.yaml + conf/shaping/*.yaml
-    runner = OnPolicyRunner(env, train_cfg, log_dir=None, device="cpu")  # log_dir=None: no writer, no saves
-    runner.learn(num_learning_iterations=100)
-    runner.save("model.pt")  # actor/critic/optimizer state dicts, "iter", "infos"
+    train_cfg = build_train_cfg(algo_cfg, shaping_cfg, "ppo")  # conf/algo/ppo.yaml + conf/shaping/*.yaml
+    runner = OnPolicyRunner(env, train_cfg, device="cpu")
+    for _ in range(100):
+        runner.advance()  # one rollout, shaped by the runner, and one update
 
 The train cfg is rsl_rl's nested dict:
 
 - ``num_steps_per_env``: env steps per rollout. The last one is look-ahead only (see below), so each
   update trains on ``(num_steps_per_env - 1) * num_envs`` transitions, in ``num_mini_batches``
   mini-batches (paper: 32 per mini-batch, e.g. 257 steps x 1 env / 8).
-- ``save_interval``: iterations between ``model_<it>.pt`` files; the runner only saves with a log_dir.
 - ``obs_groups``: ``{"actor": ["policy"], "critic": ["policy"]}``; our env has the single group "policy".
 - ``algorithm``: ``class_name`` plus the keyword arguments of ``ShapedPPO`` (rsl_rl's PPO names:
   clip_param, gamma, lam, num_learning_epochs, num_mini_batches, learning_rate, ... and ours:
-  ``betas``, ``shaping``).
+  ``betas``; ``shaping`` is set by the runner, the critic hook).
 - ``actor`` / ``critic``: ``class_name`` plus the keyword arguments of the model (``PaperMLPModel``).
 - optional: ``logger`` (a ``{"class_name": ...}`` LogWriter dict, default tensorboard), ``check_for_nan``,
   ``torch_compile_mode``, ``run_name``. ``multi_gpu`` is written by the runner itself.
 
-Rollout boundary: the shaping of step t needs step t + 1 (Lyapunov: r_{t+1}; lyapunov_value: V_{t+1}
-and V_{t+2}). ``ShapedPPO`` keeps the last env step of each rollout out of the storage and uses it as
-look-ahead only: its reward, done and value complete the shaping of step T - 1, and its value
-V(s_T) is the GAE bootstrap. Every shaped reward is exact and every stored transition is on-policy;
-the price is one env step in ``num_steps_per_env`` that is not trained on. All shapings, ``none``
-included, go through this same path, so the variants differ only in their rewards.
+Shaping is the runner's (``pipeline.runners.on_policy``): it holds each env step back until the next one
+is known and hands it over shaped, through rsl_rl's own ``process_env_step``, so any rsl_rl on-policy
+algorithm trains on shaped rewards. The last env step of each rollout is look-ahead only: its reward and
+done complete the shaping of step T - 1, and the value of its observation bootstraps GAE. Every shaped
+reward is exact and every stored transition on-policy; the price is one env step in
+``num_steps_per_env`` that is not trained on. ``ShapedPPO`` adds the critic hook (``value_shaping``):
+for ``lyapunov_value`` the critic's estimates in GAE are Lyapunov-shaped.
 
 Time-outs: where ``extras["terminal_obs"]`` is given, the truncated step is bootstrapped with
 gamma * V(s'_t) of the pre-reset observation (rsl_rl uses V(s_t)); the shaping itself treats a
@@ -54,8 +56,7 @@ from rsl_rl.storage import RolloutStorage
 from rsl_rl.utils import resolve_nn_activation
 from tensordict import TensorDict
 
-from pipeline.algorithms import build_train_cfg
-from pipeline.shaping import Shaping, Steps
+from pipeline.shaping import Shaping
 
 
 class PaperMLPModel(MLPModel):
@@ -111,7 +112,11 @@ def gae(
 
 
 class ShapedPPO(PPO):
-    """rsl_rl PPO whose GAE sees shaped rewards and (for ``lyapunov_value``) shaped critic estimates."""
+    """rsl_rl PPO with Adam's betas, time-outs bootstrapped from the pre-reset observation, and a critic hook:
+    GAE over Lyapunov-shaped critic estimates for ``lyapunov_value``."""
+
+    value_shaping = True
+    """The critic hook: the runner passes a shaping of the critic's estimates as ``shaping``."""
 
     def __init__(
         self,
@@ -123,39 +128,25 @@ class ShapedPPO(PPO):
         obs_group: str = "policy",
         **kwargs,
     ) -> None:
-        """Build rsl_rl's PPO over a storage one step shorter than the rollout, then bind the shaping.
+        """Build rsl_rl's PPO, then set Adam's betas and bind the shaping's value term.
 
         Args:
             actor: Actor model.
             critic: Critic model.
-            storage: Storage sized by the runner to ``num_steps_per_env``; replaced by one of
-                ``num_steps_per_env - 1`` steps (the last env step is look-ahead).
-            shaping: Shaping config, ``{"name": ..., <params>}`` (see ``pipeline.shaping``).
+            storage: Rollout storage (the runner sizes it to the stored steps, ``num_steps_per_env - 1``).
+            shaping: Shaping config, ``{"name": ..., <params>}`` (see ``pipeline.shaping``): read only for its
+                value term; the runner applies its reward term before ``process_env_step``.
             betas: Adam's (beta1, beta2); rsl_rl's PPO builds Adam with torch's defaults, no way to pass them.
-            obs_group: Observation group that ``extras["terminal_obs"]`` and the shaping's obs refer to.
+            obs_group: Observation group that ``extras["terminal_obs"]`` refers to.
             **kwargs: rsl_rl ``PPO`` arguments (clip_param, gamma, lam, learning_rate, ...).
 
         Raises:
-            ValueError: For num_steps_per_env < 2, an RND config, or a bad shaping config.
+            ValueError: For an RND config or a bad shaping config.
         """
         if kwargs.get("rnd_cfg"):
             raise ValueError(
                 "algorithm.rnd_cfg is set; allowed: null (ShapedPPO does not shape intrinsic rewards)."
             )
-        num_steps = storage.num_transitions_per_env
-        if num_steps < 2:
-            raise ValueError(
-                f"num_steps_per_env is {num_steps};"
-                " allowed: 2 or more (the last env step of a rollout is look-ahead)."
-            )
-        storage = RolloutStorage(
-            "rl",
-            storage.num_envs,
-            num_steps - 1,
-            storage.observations[0],
-            storage.actions_shape,
-            storage.device,
-        )
         super().__init__(actor, critic, storage, **kwargs)
         betas = tuple(float(b) for b in betas)
         if type(self.optimizer) is torch.optim.Adam:
@@ -171,98 +162,48 @@ class ShapedPPO(PPO):
         self.shaping = Shaping(shaping, self.gamma)
         self.obs_group = obs_group
 
-        # Per-rollout record of all num_steps env steps (the stored T = num_steps - 1 plus the look-ahead)
-        num_envs, obs_dim = storage.num_envs, storage.observations[obs_group].shape[-1]
-        self.num_env_steps_per_rollout = num_steps
-        self._step = 0
-        self._rewards = torch.zeros(num_steps, num_envs, device=self.device)
-        self._dones = torch.zeros(num_steps, num_envs, device=self.device)
-        self._absorbing = torch.zeros(num_steps, num_envs, device=self.device)
-        self._obs = torch.zeros(num_steps, num_envs, obs_dim, device=self.device)
-        self._next_obs = torch.zeros(num_steps, num_envs, obs_dim, device=self.device)
-        self._timeout_bootstrap = torch.zeros(num_steps, num_envs, device=self.device)
-        # V(s_0) .. V(s_num_steps): one more than the steps, the last from compute_returns(obs)
-        self._values = torch.zeros(num_steps + 1, num_envs, device=self.device)
-
     def process_env_step(
         self, obs: TensorDict, rewards: torch.Tensor, dones: torch.Tensor, extras: dict[str, torch.Tensor]
     ) -> None:
-        """Record one env step; store its transition unless it is the rollout's look-ahead step."""
-        t = self._step
-        if t >= self.num_env_steps_per_rollout:
-            raise RuntimeError(
-                f"ShapedPPO got env step {t + 1} of a rollout of"
-                f" num_steps_per_env = {self.num_env_steps_per_rollout};"
-                " call compute_returns() after each rollout."
-            )
-        no_flags = torch.zeros_like(dones, dtype=torch.bool)
-        time_outs = extras.get("time_outs", no_flags).to(self.device).bool()
-        goal_reached = extras.get("goal_reached", no_flags).to(self.device).bool()
-        # s'_t: the pre-reset observation where the episode ended, the returned one elsewhere
-        returned_obs = obs[self.obs_group].to(self.device)
-        terminal_obs = extras.get("terminal_obs", returned_obs).to(self.device)
-        next_obs = torch.where(dones.to(self.device).bool().unsqueeze(-1), terminal_obs, returned_obs)
-
-        # Raw step record: r_t, d_t, b_t = terminated or goal reached, s_t, s'_t, V(s_t)
-        self._rewards[t] = rewards
-        self._dones[t] = dones.float()
-        self._absorbing[t] = ((dones.bool() & ~time_outs) | goal_reached).float()
-        self._obs[t] = self.transition.observations[self.obs_group]
-        self._next_obs[t] = next_obs
-        self._values[t] = self.transition.values.squeeze(-1)
-
-        # Time-out bootstrap: gamma * V(s'_t) on truncated steps (V(s_t), as rsl_rl, without terminal_obs)
-        self._timeout_bootstrap[t] = 0.0
-        if time_outs.any():
-            next_values = self._values[t]
+        """Store one step (rewards already shaped by the runner); a time-out adds gamma * V(s'_t)."""
+        self.transition.rewards = rewards.clone()
+        self.transition.dones = dones
+        time_outs = extras.get("time_outs")
+        if time_outs is not None and bool(time_outs.any()):
+            # Time-out bootstrap: gamma * V(s'_t) of the pre-reset observation (V(s_t), as rsl_rl, without it)
+            next_values = self.transition.values.squeeze(-1)
             if "terminal_obs" in extras:
-                next_values = self.critic(
-                    TensorDict({self.obs_group: next_obs}, batch_size=[next_obs.shape[0]])
-                )
+                returned_obs = obs[self.obs_group].to(self.device)
+                next_obs = torch.where(dones.to(self.device).bool().unsqueeze(-1),
+                                       extras["terminal_obs"].to(self.device), returned_obs)
+                next_values = self.critic(TensorDict({self.obs_group: next_obs}, batch_size=[next_obs.shape[0]]))
                 next_values = next_values.detach().squeeze(-1)
-            self._timeout_bootstrap[t] = self.gamma * time_outs.float() * next_values
-
-        # Store the transition (its reward is replaced by the shaped one in compute_returns)
-        if t < self.num_env_steps_per_rollout - 1:
-            self.transition.rewards = rewards.clone()
-            self.transition.dones = dones
-            self.storage.add_transition(self.transition)
+            self.transition.rewards = rewards + self.gamma * time_outs.to(self.device).float() * next_values
+        self.storage.add_transition(self.transition)
         self.transition.clear()
-        self.actor.reset(dones)
-        self.critic.reset(dones)
-        self._step += 1
 
-    def compute_returns(self, obs: TensorDict) -> None:
-        """Shape the rollout's rewards and values, then fill the storage's returns and advantages by GAE."""
-        if self._step != self.num_env_steps_per_rollout:
-            raise RuntimeError(
-                f"ShapedPPO saw {self._step} env steps in this rollout; compute_returns() needs"
-                f" num_steps_per_env = {self.num_env_steps_per_rollout}."
-            )
+    def compute_returns(self, obs: TensorDict, lookahead: dict[str, torch.Tensor] | None = None) -> None:
+        """Fill the storage's returns and advantages by GAE over its (shaped) rewards.
+
+        Args:
+            obs: s_T, where the rollout's look-ahead step acted: V(s_T) bootstraps the last stored step.
+            lookahead: For a value shaping, the look-ahead step's ``dones`` (d_T) and ``next_obs`` (the
+                observation it returned, whose value V_{T+1} completes L_T).
+        """
         st = self.storage
-        num_stored = st.num_transitions_per_env
-        # V(s_{T+1}) after the look-ahead step; keep a recurrent critic's hidden state as rsl_rl does
-        hidden_state = self.critic.get_hidden_state()
-        self._values[-1] = self.critic(obs).detach().squeeze(-1)
-        self.critic.reset(hidden_state=hidden_state)
-
-        # Shaped rewards r~_t for t < T, plus gamma * V(s'_t) on time-outs
-        steps = Steps(self._rewards, self._dones, self._absorbing, self._obs, self._next_obs)
-        rewards = self.shaping.rewards(steps) + self._timeout_bootstrap[:num_stored]
-        # Critic estimates L_0..L_T (baselines and bootstrap): V_t, or Lyapunov-shaped V_t
-        values = self.shaping.values(self._values, self._dones)
-        advantages, returns = gae(rewards, values, self._dones[:num_stored], self.gamma, self.lam)
-
-        # Write the storage as rsl_rl's compute_returns would
-        st.rewards.copy_(rewards.unsqueeze(-1))
+        # V_0 .. V_T: the stored steps' estimates and the bootstrap
+        values = torch.cat((st.values.squeeze(-1), self.critic(obs).detach().squeeze(-1)[None]))
+        dones = st.dones.squeeze(-1).float()
+        if self.shaping.shapes_values:
+            if lookahead is None:
+                raise RuntimeError(f"shaping {self.shaping.name!r} needs compute_returns(obs, lookahead).")
+            # L_0 .. L_T from V_0 .. V_{T+1} and d_0 .. d_T
+            next_value = self.critic(TensorDict({self.obs_group: lookahead["next_obs"]}, batch_size=[len(dones[0])]))
+            values = self.shaping.values(torch.cat((values, next_value.detach().squeeze(-1)[None])),
+                                         torch.cat((dones, lookahead["dones"][None])))
+        advantages, returns = gae(st.rewards.squeeze(-1), values, dones, self.gamma, self.lam)
         st.returns.copy_(returns.unsqueeze(-1))
         st.advantages = advantages.unsqueeze(-1)
         # Normalised advantages: (A - mean(A)) / (std(A) + 1e-8), unless done per mini-batch
         if not self.normalize_advantage_per_mini_batch:
             st.advantages = (st.advantages - st.advantages.mean()) / (st.advantages.std() + 1e-8)
-        self._step = 0
-
-
-def build_ppo_train_cfg(algo_cfg: dict, shaping_cfg: dict | None) -> dict:
-    """OnPolicyRunner train cfg from ``conf/algo/ppo.yaml`` and ``conf/shaping/*.yaml`` (see build_train_cfg)."""
-    return build_train_cfg(algo_cfg, shaping_cfg, "ppo")

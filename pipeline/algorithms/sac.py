@@ -1,8 +1,8 @@
 """SAC (Haarnoja et al. 2018) beside DDPG: squashed Gaussian policy, twin soft critics, learned temperature.
 
 Run it through ``pipeline.runners.OffPolicyRunner`` with ``class_name: pipeline.algorithms.sac:SAC``
-(``conf/algo/sac.yaml``). It is a ``DDPG`` subclass and keeps DDPG's replay buffer, its one-step-late
-storage (so every shaping is exact), its uniform warm-up and its speed habits. It explores by sampling
+(``conf/algo/sac.yaml``). It is a ``DDPG`` subclass and keeps DDPG's replay buffer, its replay of the
+runner's held-back, shaped transitions, its uniform warm-up and its speed habits. It explores by sampling
 its own policy (no added noise) and has no target policy. The update, per sampled batch:
 
     a' ~ pi(.|s'),  V_{t+1} = min(Q1', Q2')(s', a') - alpha * log pi(a'|s')        (soft value)
@@ -31,7 +31,6 @@ import torch.nn as nn
 from rsl_rl.modules import MLP
 from tensordict import TensorDict
 
-from pipeline.algorithms import build_train_cfg
 from pipeline.algorithms.ddpg import DDPG, ReplayBuffer
 from pipeline.algorithms.td3 import (
     TwinCritic,
@@ -221,8 +220,7 @@ class SAC(DDPG):
             learning_rate: Adam learning rate of actor, critics and temperature.
             betas: Adam's (beta1, beta2).
             noise: Must be None: SAC explores by sampling its policy.
-            **kwargs: DDPG's other keyword arguments (obs_groups, gamma, tau, shaping,
-                terminal_obs_group, device).
+            **kwargs: DDPG's other keyword arguments (obs_groups, gamma, tau, shaping, device).
 
         Raises:
             ValueError: For a noise config, a non-positive init_alpha, or an actor without ``sample``.
@@ -259,11 +257,10 @@ class SAC(DDPG):
         return self.log_alpha.detach().exp()
 
     def act(self, obs: TensorDict) -> torch.Tensor:
-        """Exploration actions a ~ pi(.|s) (in the action bounds by the squashing); records s_t and a_t."""
-        self._obs = self._flat_obs(obs)
+        """Exploration actions a ~ pi(.|s) (in the action bounds by the squashing)."""
         with torch.no_grad():
-            self._actions, _ = self.actor.sample(self._obs)
-        return self._actions
+            actions, _ = self.actor.sample(self._flat_obs(obs))
+        return actions
 
     # act_inference is DDPG's: self.actor(obs), which is the deterministic tanh(mean(s)) * scale + bias
 
@@ -341,23 +338,3 @@ class SAC(DDPG):
         "temperature": ("temperature",),
         "optimizer": ("actor_optimizer", "critic_optimizer", "temperature_optimizer"),
     }
-
-
-def build_sac_train_cfg(algo_cfg: dict, shaping_cfg: dict | None) -> dict:
-    """OffPolicyRunner train cfg from ``conf/algo/sac.yaml`` and ``conf/shaping/*.yaml`` (build_train_cfg)."""
-    return build_train_cfg(algo_cfg, shaping_cfg, "sac")
-
-
-__all__ = [
-    "LOG_STD_MAX",
-    "LOG_STD_MIN",
-    "NoNoise",
-    "SAC",
-    "SquashedGaussianActor",
-    "Temperature",
-    "build_sac_train_cfg",
-    "soft_target",
-    "soft_value",
-    "squashed_log_prob",
-    "temperature_loss",
-]

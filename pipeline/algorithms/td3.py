@@ -1,8 +1,8 @@
 """TD3 (Fujimoto et al. 2018) beside DDPG: twin critics, target policy smoothing, delayed policy updates.
 
 Run it through ``pipeline.runners.OffPolicyRunner`` with ``class_name: pipeline.algorithms.td3:TD3``
-(``conf/algo/td3.yaml``). It is a ``DDPG`` subclass and keeps DDPG's replay buffer, its one-step-late
-storage (so every shaping is exact), its warm-up, its Gaussian exploration noise and its speed habits;
+(``conf/algo/td3.yaml``). It is a ``DDPG`` subclass and keeps DDPG's replay buffer, its replay of the
+runner's held-back, shaped transitions, its warm-up, its Gaussian exploration noise and its speed habits;
 only the critic and the update differ. The update, per sampled batch:
 
     a~' = clip(mu'(s') + action_scale * clip(eps, -c, c), low, high),  eps ~ N(0, sigma^2)
@@ -24,7 +24,6 @@ from __future__ import annotations
 import torch
 import torch.nn as nn
 
-from pipeline.algorithms import build_train_cfg
 from pipeline.algorithms.ddpg import DDPG, Actor, Critic, ReplayBuffer
 from pipeline.shaping import Shaping
 
@@ -189,7 +188,7 @@ class TD3(DDPG):
             target_noise: sigma of the target policy smoothing noise, in units of action_scale (paper: 0.2).
             noise_clip: c, the bound of that noise, in units of action_scale (paper: 0.5).
             **kwargs: DDPG's keyword arguments (obs_groups, gamma, tau, learning_rate, betas, noise,
-                shaping, terminal_obs_group, device).
+                shaping, device).
 
         Raises:
             ValueError: For a policy_delay below 1 or a negative target_noise or noise_clip.
@@ -263,20 +262,3 @@ class TD3(DDPG):
 
     # modules() and optimizers() are DDPG's: [actor, critic] and their two optimizers; the twin critic
     # (both Q networks) is ``self.critic``.
-
-
-def build_td3_train_cfg(algo_cfg: dict, shaping_cfg: dict | None) -> dict:
-    """OffPolicyRunner train cfg from ``conf/algo/td3.yaml`` and ``conf/shaping/*.yaml`` (build_train_cfg)."""
-    return build_train_cfg(algo_cfg, shaping_cfg, "td3")
-
-
-__all__ = [
-    "TD3",
-    "TwinCritic",
-    "build_td3_train_cfg",
-    "clipped_double_q",
-    "clipped_double_q_target",
-    "smoothed_target_actions",
-    "td_target",
-    "twin_critic_loss",
-]

@@ -1,20 +1,29 @@
 """The train stage's on-policy runner: rsl-rl-lib's OnPolicyRunner, advanced one rollout + update at a time.
 
 conf/algo/ppo.yaml names it (``runner.class_name: pipeline.runners.on_policy:OnPolicyRunner``); any on-policy
-algorithm rsl_rl can run (``algorithm.class_name``) runs through it unchanged.
+algorithm rsl_rl can run (``algorithm.class_name``) runs through it unchanged, and trains on shaped rewards:
+the rollout is rsl_rl's (act, env step, ``process_env_step``, ``compute_returns``, ``update``) with each env step
+held back until the next is known (``pipeline.runners.holdback``), so ``process_env_step`` gets step t with
+its shaped reward r~_t. A rollout is ``num_steps_per_env`` env steps; the last is look-ahead only, so the
+algorithm's storage holds ``num_steps_per_env - 1`` steps.
 """
 
 from __future__ import annotations
 
+import time
 from typing import Any
 
 import torch
 from omegaconf import DictConfig
 from rsl_rl.runners import OnPolicyRunner as RslOnPolicyRunner
+from rsl_rl.storage import RolloutStorage
+from rsl_rl.utils import check_nan, resolve_callable
 
-from envs.config import to_dict
+from envs.config import is_int, require, to_dict
 from pipeline.algorithms import build_train_cfg
+from pipeline.runners.holdback import TERMINAL_OBS_GROUP, HoldBack, check_support, env_step
 from pipeline.runners.stage_logger import StageLogger
+from pipeline.shaping import Shaping
 
 
 class OnPolicyRunner(RslOnPolicyRunner):
@@ -24,12 +33,11 @@ class OnPolicyRunner(RslOnPolicyRunner):
     def for_stage(cls, env, cfg: DictConfig, device: str) -> OnPolicyRunner:
         """The runner for the composed config `cfg` (algo + shaping), logging through a StageLogger.
 
-        rsl_rl's runner makes its Logger in __init__; the stage's replaces it before the first ``learn()``:
-        rsl_rl's loop calls it as it would its own, and it writes through the writer `log_into` names.
+        rsl_rl's runner makes its Logger in __init__; a StageLogger replaces it there, and writes through the writer
+        the stage names (`log_into`).
         """
-        runner = cls(env, cls.train_cfg(cfg.algo, cfg.shaping, int(cfg.train.num_envs)), log_dir=None, device=device)
-        runner.logger = StageLogger(runner.cfg, env.num_envs, device, log_dir=str(cfg.train.run_dir))
-        return runner
+        return cls(env, cls.train_cfg(cfg.algo, cfg.shaping, int(cfg.train.num_envs)), log_dir=str(cfg.train.run_dir),
+                   device=device)
 
     @property
     def losses(self) -> dict[str, float]:
@@ -40,15 +48,79 @@ class OnPolicyRunner(RslOnPolicyRunner):
     def train_cfg(algo_cfg: Any, shaping_cfg: Any, num_envs: int) -> dict[str, Any]:
         """rsl_rl's train cfg; `mini_batch_size` (the paper's batch of 32) sets num_mini_batches per rollout."""
         algo = to_dict(algo_cfg)
+        steps = algo.get("num_steps_per_env")
+        require(is_int(steps) and steps >= 2, "algo.num_steps_per_env", steps,
+                "must be an integer >= 2 (the last env step of a rollout is look-ahead)")
         size = algo.pop("mini_batch_size", None)
         if size:
-            per_rollout = num_envs * (algo["num_steps_per_env"] - 1)
+            per_rollout = num_envs * (steps - 1)
             algo["algorithm"]["num_mini_batches"] = max(1, per_rollout // int(size))
-        return build_train_cfg(algo, shaping_cfg)
+        cfg = build_train_cfg(algo, shaping_cfg)
+        alg_class = resolve_callable(cfg["algorithm"]["class_name"])
+        check_support(alg_class, Shaping(cfg["shaping"], cfg["algorithm"].get("gamma", 0.99)))
+        for part in ("actor", "critic"):
+            model = resolve_callable(cfg.get(part, {}).get("class_name", "rsl_rl.models:MLPModel"))
+            # a recurrent model's hidden state would be reset one step late under the hold-back
+            require(not getattr(model, "is_recurrent", False), f"algo.{part}.class_name",
+                    cfg[part]["class_name"], "must name a feed-forward model (recurrent ones are not supported)")
+        return cfg
+
+    def __init__(self, env, train_cfg: dict, log_dir: str | None = None, device: str = "cpu") -> None:
+        """rsl_rl's runner over a storage of ``num_steps_per_env - 1`` steps, the algorithm given the shaping
+        only as a critic hook (``value_shaping = True``)."""
+        self.rollout_steps = int(train_cfg["num_steps_per_env"])
+        alg_class = resolve_callable(train_cfg["algorithm"]["class_name"])
+        self.shaping = Shaping(train_cfg["shaping"], train_cfg["algorithm"].get("gamma", 0.99))
+        check_support(alg_class, self.shaping)
+        algorithm = dict(train_cfg["algorithm"])
+        if getattr(alg_class, "value_shaping", False):
+            algorithm["shaping"] = train_cfg["shaping"]
+        cfg = {k: v for k, v in train_cfg.items() if k != "shaping"}
+        # log_dir=None: rsl_rl's own Logger, replaced below, must not touch the run dir
+        super().__init__(env, {**cfg, "algorithm": algorithm, "num_steps_per_env": self.rollout_steps - 1},
+                         log_dir=None, device=device)
+        self.holdback = HoldBack(self.shaping)
+        # the one logging path (rsl_rl's Logger seam); for_stage names its folder and the stage its writer
+        self.logger = StageLogger(self.cfg, env.num_envs, device, log_dir=log_dir)
 
     def advance(self) -> None:
-        """One rollout and one update."""
-        self.learn(num_learning_iterations=1)
+        """One rollout of num_steps_per_env env steps (held back, shaped, stored), then one update."""
+        obs = self.env.get_observations().to(self.device)
+        self.alg.train_mode()
+        start = time.time()
+        with torch.inference_mode():
+            for _ in range(self.rollout_steps):
+                actions = self.alg.act(obs)
+                # the algorithm's record of this step (s_t, a_t, V(s_t), log-prob) waits with the step
+                held, self.alg.transition = self.alg.transition, RolloutStorage.Transition()
+                state = obs[TERMINAL_OBS_GROUP]
+                obs, rewards, dones, extras = self.env.step(actions.to(self.env.device))
+                if self.cfg.get("check_for_nan", True):
+                    check_nan(obs, rewards, dones)
+                obs, rewards, dones = obs.to(self.device), rewards.to(self.device), dones.to(self.device)
+                step = env_step(state, actions, obs[TERMINAL_OBS_GROUP], rewards, dones, extras)
+                out = self.holdback.push(step, (held, obs, dones, extras))
+                if out is not None:
+                    shaped, (transition, returned, step_dones, step_extras) = out
+                    self.alg.transition = transition
+                    self.alg.process_env_step(returned, shaped["rewards"], step_dones, step_extras)
+                self.logger.process_env_step(rewards, dones, extras)
+            # the last step is look-ahead only: its observation s_T bootstraps, its done and returned
+            # observation complete a value shaping's L_T
+            lookahead, (held, returned, _, _) = self.holdback.drop()
+            collect_time = time.time() - start
+            start = time.time()
+            if self.shaping.shapes_values:
+                self.alg.compute_returns(held.observations, {"dones": lookahead["dones"],
+                                                             "next_obs": returned[TERMINAL_OBS_GROUP]})
+            else:
+                self.alg.compute_returns(held.observations)
+        loss_dict = self.alg.update()
+        learn_time = time.time() - start
+        self.logger.log(it=self.current_learning_iteration, collect_time=collect_time, learn_time=learn_time,
+                        loss_dict=loss_dict, learning_rate=self.alg.learning_rate,
+                        action_std=self.alg.get_policy().output_std,
+                        steps=self.rollout_steps * self.env.num_envs)
         self.current_learning_iteration += 1
 
     def modules(self) -> list[torch.nn.Module]:

@@ -6,6 +6,8 @@ import torch
 from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
+from pipeline.recorder import PassThrough
+
 
 class DummyVecEnv(VecEnv):
     """Deterministic env: obs and rewards are fixed functions of the episode step and the action.
@@ -98,3 +100,26 @@ class DummyVecEnv(VecEnv):
         if len(ended):
             extras["episode"] = episode
         return self.get_observations(), rewards, dones, extras
+
+
+class Taped(PassThrough):
+    """Passes a VecEnv through and keeps every step it returned: what a runner was given, to check what it stored."""
+
+    def __init__(self, env: VecEnv) -> None:
+        super().__init__(env)
+        self.steps = []
+
+    def step(self, actions: torch.Tensor):
+        out = self.env.step(actions)
+        self.steps.append(out)
+        return out
+
+    def record(self) -> dict[str, torch.Tensor]:
+        """The steps so far, stacked [T, N, ...]: returned obs, rewards, dones, time-outs and terminal obs."""
+        return {
+            "obs": torch.stack([obs["policy"] for obs, _, _, _ in self.steps]),
+            "rewards": torch.stack([r for _, r, _, _ in self.steps]),
+            "dones": torch.stack([d.float() for _, _, d, _ in self.steps]),
+            "time_outs": torch.stack([x["time_outs"].float() for _, _, _, x in self.steps]),
+            "terminal_obs": torch.stack([x["terminal_obs"] for _, _, _, x in self.steps]),
+        }

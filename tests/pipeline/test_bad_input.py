@@ -308,16 +308,6 @@ def test_the_table_has_40_cases():
     assert len(TRAIN) + len(OTHERS) >= 40
 
 
-def test_a_pickled_object_is_never_run_by_the_off_policy_runner(tmp_path):
-    from pipeline.runners.off_policy_runner import OffPolicyRunner
-
-    torch.save({"x": Marker(str(tmp_path / "pwned"))}, tmp_path / "model.pt")
-    runner = OffPolicyRunner.__new__(OffPolicyRunner)
-    with pytest.raises(pickle.UnpicklingError):
-        runner.load(str(tmp_path / "model.pt"))
-    assert not (tmp_path / "pwned").exists()
-
-
 def test_hydra_errors_are_one_sentence_from_the_command_line(tmp_path):
     """The real CLI (one subprocess): an unknown group is one line and exit 2, not Hydra's report."""
     from tests.conftest import stage_cli

@@ -1,4 +1,5 @@
-"""DDPG and OffPolicyRunner: TD target and Polyak by hand, held-back shaping, save/load, determinism."""
+"""DDPG and OffPolicyRunner: TD target and Polyak by hand, the runner's held-back shaping, checkpoint state,
+determinism."""
 
 from __future__ import annotations
 
@@ -6,10 +7,13 @@ import pathlib
 
 import pytest
 import torch
-from dummy_env import DummyVecEnv
+from dummy_env import DummyVecEnv, Taped
 from omegaconf import OmegaConf
 
-from pipeline.algorithms.ddpg import DDPG, build_ddpg_train_cfg
+from pipeline.algorithms import build_train_cfg
+from pipeline.algorithms.ddpg import DDPG
+from pipeline.policy_io import export_policy
+from pipeline.recorder import EpisodeLog, EpisodeRecorder
 from pipeline.runners import OffPolicyRunner
 
 NUM_ENVS = 4
@@ -19,16 +23,16 @@ CONF = pathlib.Path(__file__).parents[2] / "conf"
 
 
 def make_runner(
-    shaping: dict | None = None, seed: int = 0, env: DummyVecEnv | None = None, **algorithm
+    shaping: dict | None = None, seed: int = 0, env=None, chunk_steps: int = 1, **algorithm
 ) -> OffPolicyRunner:
-    """OffPolicyRunner with DDPG from conf/algo/ddpg.yaml, shrunk for tests."""
+    """OffPolicyRunner with DDPG from conf/algo/ddpg.yaml, shrunk for tests, advancing chunk_steps vector steps."""
     torch.manual_seed(seed)
-    cfg = build_ddpg_train_cfg(OmegaConf.load(CONF / "algo" / "ddpg.yaml"), shaping or {"name": "none"})
+    cfg = build_train_cfg(OmegaConf.load(CONF / "algo" / "ddpg.yaml"), shaping or {"name": "none"}, "ddpg")
     cfg["num_warmup_steps"] = 8
     cfg["actor"]["hidden_dims"] = [16, 16]
     cfg["critic"]["hidden_dims"] = [16, 16]
     cfg["algorithm"].update({"buffer_size": 64, "batch_size": 4, "gamma": GAMMA, **algorithm})
-    return OffPolicyRunner(env or DummyVecEnv(num_envs=NUM_ENVS), cfg)
+    return OffPolicyRunner(env or DummyVecEnv(num_envs=NUM_ENVS), cfg, chunk_steps=chunk_steps)
 
 
 def constant_critics(alg: DDPG, online: float, target: float) -> None:
@@ -97,21 +101,15 @@ def test_polyak_update_hand_computed() -> None:
 
 
 def test_transitions_are_stored_one_step_late_with_exact_lyapunov_rewards() -> None:
-    env = DummyVecEnv(
+    env = Taped(DummyVecEnv(
         num_envs=NUM_ENVS, max_episode_length=2, collision_env=0, collision_step=1, goal_env=None
-    )
-    alg = make_runner({"name": "lyapunov", "eta": ETA}, env=env).alg
-    obs = env.get_observations()
-    steps = []
-    for _ in range(3):
-        alg.act_random(obs)
-        obs, rewards, dones, extras = env.step(alg._actions)
-        alg.process_env_step(obs, rewards, dones, extras)
-        steps.append((rewards, dones, extras))
+    ))
+    runner = make_runner({"name": "lyapunov", "eta": ETA}, env=env, chunk_steps=3)
+    runner.advance()
     # Step 0 stored after step 1, step 1 after step 2: 2 * NUM_ENVS transitions, step 2 still held back
-    assert alg.buffer.size == 2 * NUM_ENVS
-    (r0, d0, _), (r1, d1, x1), (r2, _, _) = steps
-    data = alg.buffer.data
+    assert runner.alg.buffer.size == 2 * NUM_ENVS
+    (_, r0, d0, _), (_, r1, d1, x1), (obs, r2, _, _) = env.steps
+    data = runner.alg.buffer.data
     # r~_t = r_t + eta * (gamma * r_{t+1} * (1 - d_t) - r_t); env 0 collides every 1st step, envs 1-3 time out
     assert d0.tolist() == [True, False, False, False] and d1.tolist() == [True, True, True, True]
     torch.testing.assert_close(data["rewards"][:NUM_ENVS], r0 + ETA * (GAMMA * r1 * (1 - d0.float()) - r0))
@@ -122,57 +120,42 @@ def test_transitions_are_stored_one_step_late_with_exact_lyapunov_rewards() -> N
     assert data["terminated"][:NUM_ENVS].tolist() == [1.0, 0.0, 0.0, 0.0]
     assert data["terminated"][NUM_ENVS : 2 * NUM_ENVS].tolist() == [1.0, 0.0, 0.0, 0.0]
     torch.testing.assert_close(data["next_obs"][NUM_ENVS + 1 : 2 * NUM_ENVS], x1["terminal_obs"][1:])
-    assert not torch.equal(x1["terminal_obs"][1:], obs["policy"][1:])
+    assert not torch.equal(x1["terminal_obs"][1:], env.steps[1][0]["policy"][1:])
 
 
 def test_goal_respawn_goes_on_from_the_new_goal() -> None:
-    env = DummyVecEnv(num_envs=NUM_ENVS, goal_env=1, goal_step=1, collision_env=None)
-    alg = make_runner({"name": "none"}, env=env).alg
-    obs = env.get_observations()
-    for _ in range(2):
-        alg.act_random(obs)
-        obs, rewards, dones, extras = env.step(alg._actions)
-        alg.process_env_step(obs, rewards, dones, extras)
-        if extras["goal_reached"].any():
-            goal_step_obs, goal_step_terminal = obs["policy"].clone(), extras["terminal_obs"].clone()
+    env = Taped(DummyVecEnv(num_envs=NUM_ENVS, goal_env=1, goal_step=1, collision_env=None))
+    runner = make_runner({"name": "none"}, env=env, chunk_steps=2)
+    runner.advance()
+    goal_step_obs, _, _, extras = env.steps[0]
+    assert extras["goal_reached"][1]
     # The goal step's s' is the returned observation (distance to the new goal), not the pre-respawn one
-    next_obs = alg.buffer.data["next_obs"][1]
-    torch.testing.assert_close(next_obs, goal_step_obs[1])
-    assert next_obs[25] - goal_step_terminal[1, 25] == pytest.approx(0.5)
-    assert alg.buffer.data["terminated"][1] == 0.0
+    next_obs = runner.alg.buffer.data["next_obs"][1]
+    torch.testing.assert_close(next_obs, goal_step_obs["policy"][1])
+    assert next_obs[25] - extras["terminal_obs"][1, 25] == pytest.approx(0.5)
+    assert runner.alg.buffer.data["terminated"][1] == 0.0
 
 
-def test_episode_records_budget_and_stop() -> None:
-    runner = make_runner()
-    records = []
-    runner.add_episode_callback(records.append)
-    runner.learn(num_episodes=6)
-    assert [r["episode"] for r in records] == list(range(6)) and runner.num_episodes == 6
-    # Env 0 collides at its 3rd step; env 1 reaches a goal at its 2nd step; the others time out at 6
-    first = {r["length"]: r for r in records}
-    assert first[3]["collision"] and not first[6]["collision"]
-    assert {r["goals"] for r in records if r["length"] == 6} == {0, 1}
-    assert set(records[-1]) == {"episode", "env_steps", "return", "length", "goals", "collision"}
-    assert set(runner.losses) == {"critic", "actor"} and runner.num_updates > 0
-    # A callback returning False stops learning after that step
-    runner.add_episode_callback(lambda record: False)
-    runner.learn(num_env_steps=10_000)
-    assert runner.num_episodes <= 6 + NUM_ENVS and runner.env_steps < 10_000
+def test_a_chunk_is_its_vector_steps_and_episodes_reach_the_recorder() -> None:
+    log = EpisodeLog()
+    runner = make_runner(env=EpisodeRecorder(DummyVecEnv(num_envs=NUM_ENVS), log), chunk_steps=5)
+    runner.advance()
+    assert runner.env_steps == 5 * NUM_ENVS and runner.iteration == 1
+    # warm-up is 8 env steps (2 vector steps): updates on vector steps 2..5
+    assert runner.num_updates == 4 and set(runner.losses) == {"critic", "actor"}
+    # Env 0 collides at its 3rd step, env 1 reaches a goal at its 2nd (and goes on); nothing times out by 5
+    assert [(r[3], r[5]) for r in log.rows] == [(3, 1)] and log.env_steps == 20
 
 
-def test_save_load_round_trip(tmp_path: pathlib.Path) -> None:
-    runner = make_runner({"name": "lyapunov", "eta": ETA}, noise={"type": "ou", "sigma": 0.3})
-    runner.learn(num_env_steps=60)
+def test_checkpoint_state_round_trip(tmp_path: pathlib.Path) -> None:
+    runner = make_runner({"name": "lyapunov", "eta": ETA}, noise={"type": "ou", "sigma": 0.3}, chunk_steps=15)
+    runner.advance()
     path = tmp_path / "ddpg.pt"
-    runner.save(str(path))
-    rng = torch.get_rng_state()
+    torch.save(runner.state(), path)
     other = make_runner({"name": "lyapunov", "eta": ETA}, noise={"type": "ou", "sigma": 0.3}, seed=1)
-    other.load(str(path))
-    assert torch.equal(torch.get_rng_state(), rng)
-    assert (other.env_steps, other.num_episodes, other.num_updates) == (
-        runner.env_steps,
-        runner.num_episodes,
-        runner.num_updates,
+    other.restore(torch.load(path, weights_only=True))
+    assert (other.env_steps, other.num_updates, other.iteration) == (
+        runner.env_steps, runner.num_updates, runner.iteration
     )
     torch.testing.assert_close(other.alg.noise.x, runner.alg.noise.x)
     for name in ("actor", "critic", "target_actor", "target_critic"):
@@ -192,22 +175,23 @@ def test_save_load_round_trip(tmp_path: pathlib.Path) -> None:
 
 
 def test_same_seed_same_numbers() -> None:
-    def run() -> tuple[list[dict], dict[str, float], list[torch.Tensor]]:
-        runner = make_runner({"name": "lyapunov", "eta": ETA})
-        records = []
-        runner.add_episode_callback(records.append)
-        runner.learn(num_episodes=8)
-        return records, runner.losses, [p.detach().clone() for p in runner.alg.critic.parameters()]
+    def run() -> tuple[list[tuple], dict[str, float], list[torch.Tensor]]:
+        log = EpisodeLog()
+        env = EpisodeRecorder(DummyVecEnv(num_envs=NUM_ENVS), log)
+        runner = make_runner({"name": "lyapunov", "eta": ETA}, env=env, chunk_steps=4)
+        for _ in range(3):
+            runner.advance()
+        return [r[:-1] for r in log.rows], runner.losses, [p.detach().clone() for p in runner.alg.critic.parameters()]
 
     (records, losses, params), (records_again, losses_again, params_again) = run(), run()
-    assert records == records_again and losses and losses == losses_again
+    assert records and records == records_again and losses and losses == losses_again
     for a, b in zip(params, params_again, strict=True):
         assert torch.equal(a, b)
 
 
 def test_paper_networks_and_export(tmp_path: pathlib.Path) -> None:
     torch.manual_seed(0)
-    cfg = build_ddpg_train_cfg(OmegaConf.load(CONF / "algo" / "ddpg.yaml"), {"name": "none"})
+    cfg = build_train_cfg(OmegaConf.load(CONF / "algo" / "ddpg.yaml"), {"name": "none"}, "ddpg")
     cfg["algorithm"]["buffer_size"] = 64
     runner = OffPolicyRunner(DummyVecEnv(num_envs=NUM_ENVS), cfg)
     linear = torch.nn.Linear
@@ -215,18 +199,13 @@ def test_paper_networks_and_export(tmp_path: pathlib.Path) -> None:
     critic = [(m.in_features, m.out_features) for m in runner.alg.critic.mlp if isinstance(m, linear)]
     assert actor == [(26, 512), (512, 256), (256, 2)] and critic == [(28, 512), (512, 256), (256, 1)]
     assert runner.alg.batch_size == 32 and runner.alg.actor_optimizer.param_groups[0]["betas"] == (0.9, 0.999)
-    runner.export_policy(str(tmp_path))
+    export_policy(runner.policy(), 26, tmp_path)
     policy = torch.jit.load(str(tmp_path / "policy.pt"))
     obs = runner.env.get_observations()
     torch.testing.assert_close(policy(obs["policy"]), runner.alg.act_inference(obs))
 
 
 def test_bad_input_fails_with_one_sentence() -> None:
-    runner = make_runner()
-    with pytest.raises(ValueError, match="allowed: exactly one of them, a positive integer"):
-        runner.learn()
-    with pytest.raises(ValueError, match="allowed: exactly one of them"):
-        runner.learn(num_env_steps=10, num_episodes=1)
     with pytest.raises(ValueError, match="algorithm.noise.type is 'pink'; allowed: gaussian, ou"):
         make_runner(noise={"type": "pink"})
     with pytest.raises(ValueError, match=r"algorithm.noise has \['sigma'\] for type 'gaussian'"):

@@ -1,4 +1,5 @@
-"""ShapedPPO: GAE on shaped rewards by hand and against rsl_rl, the look-ahead step, OnPolicyRunner."""
+"""ShapedPPO under the runner's hold-back: GAE on shaped rewards by hand and against rsl_rl, the look-ahead step,
+plain rsl_rl PPO shaped by the runner alone, OnPolicyRunner."""
 
 from __future__ import annotations
 
@@ -7,14 +8,16 @@ from types import SimpleNamespace
 
 import pytest
 import torch
-from dummy_env import DummyVecEnv
+from dummy_env import DummyVecEnv, Taped
 from omegaconf import OmegaConf
 from rsl_rl.algorithms import PPO
-from rsl_rl.runners import OnPolicyRunner
 from rsl_rl.storage import RolloutStorage
 from tensordict import TensorDict
 
-from pipeline.algorithms.ppo import ShapedPPO, build_ppo_train_cfg, gae
+from envs.config import ConfigError
+from pipeline.algorithms import build_train_cfg
+from pipeline.algorithms.ppo import ShapedPPO, gae
+from pipeline.runners.on_policy import OnPolicyRunner
 from pipeline.shaping import lyapunov, lyapunov_value
 
 NUM_ENVS = 4
@@ -26,31 +29,27 @@ CONF = pathlib.Path(__file__).parents[2] / "conf"
 
 
 def make_runner(shaping: dict, num_steps: int = NUM_STEPS, **algorithm) -> OnPolicyRunner:
-    """OnPolicyRunner with ShapedPPO from conf/algo/ppo.yaml, shrunk for tests."""
+    """OnPolicyRunner with ShapedPPO from conf/algo/ppo.yaml, shrunk for tests, on a taped dummy env."""
     torch.manual_seed(0)
-    cfg = build_ppo_train_cfg(OmegaConf.load(CONF / "algo" / "ppo.yaml"), shaping)
+    cfg = build_train_cfg(OmegaConf.load(CONF / "algo" / "ppo.yaml"), shaping, "ppo")
     cfg["num_steps_per_env"] = num_steps
     cfg["algorithm"].update(num_mini_batches=2, num_learning_epochs=1, gamma=GAMMA, lam=LAM, **algorithm)
-    return OnPolicyRunner(DummyVecEnv(num_envs=NUM_ENVS), cfg, log_dir=None, device="cpu")
+    return OnPolicyRunner(Taped(DummyVecEnv(num_envs=NUM_ENVS)), cfg, log_dir=None, device="cpu")
 
 
-def rollout(runner: OnPolicyRunner) -> dict[str, list[torch.Tensor]]:
-    """One rollout by hand, as OnPolicyRunner.learn does it; returns what the env gave."""
-    alg, env = runner.alg, runner.env
-    record = {"obs": [], "rewards": [], "dones": [], "terminal_obs": [], "time_outs": []}
-    obs = env.get_observations()
-    with torch.inference_mode():
-        for _ in range(runner.cfg["num_steps_per_env"]):
-            record["obs"].append(obs["policy"])
-            actions = alg.act(obs)
-            obs, rewards, dones, extras = env.step(actions)
-            alg.process_env_step(obs, rewards, dones, extras)
-            record["rewards"].append(rewards)
-            record["dones"].append(dones.float())
-            record["terminal_obs"].append(extras["terminal_obs"])
-            record["time_outs"].append(extras["time_outs"].float())
-        record["obs"].append(obs["policy"])
-        alg.compute_returns(obs)
+def rollout(runner: OnPolicyRunner) -> dict[str, torch.Tensor]:
+    """One rollout through runner.advance(), the update held off (the storage as compute_returns left it).
+
+    Returns what the env gave: obs s_0 .. s_T (the first and every returned one), rewards, dones, time-outs and
+    terminal observations of the T env steps.
+    """
+    first = runner.env.get_observations()["policy"]
+    runner.env.steps.clear()
+    update, runner.alg.update = runner.alg.update, dict
+    runner.advance()
+    runner.alg.update = update
+    record = runner.env.record()
+    record["obs"] = torch.cat((first[None], record["obs"]))
     return record
 
 
@@ -126,8 +125,8 @@ def test_shaped_ppo_stores_exactly_shaped_rewards_and_uses_the_last_step_as_look
     assert isinstance(runner.alg, ShapedPPO)
     assert runner.alg.storage.num_transitions_per_env == NUM_STEPS - 1
     record = rollout(runner)
-    raw, dones = torch.stack(record["rewards"]), torch.stack(record["dones"])
-    assert not torch.stack(record["time_outs"]).any()
+    raw, dones = record["rewards"], record["dones"]
+    assert not record["time_outs"].any()
     expected = lyapunov(raw, dones, GAMMA, ETA)
     torch.testing.assert_close(runner.alg.storage.rewards.squeeze(-1), expected)
     # Env 0 collides at its 3rd step (t = 2): r~ = -1 + 0.4 * (0 - (-1)) = -0.6
@@ -135,11 +134,32 @@ def test_shaped_ppo_stores_exactly_shaped_rewards_and_uses_the_last_step_as_look
     torch.testing.assert_close(runner.alg.storage.rewards[2, 0, 0], torch.tensor(-0.6))
 
 
+def test_rsl_rl_ppo_itself_trains_on_the_runners_shaped_rewards() -> None:
+    # rsl_rl's own PPO knows nothing of shaping: the runner's hold-back hands it r~_t
+    shaping = {"name": "lyapunov", "eta": ETA}
+    torch.manual_seed(0)
+    cfg = build_train_cfg(OmegaConf.load(CONF / "algo" / "ppo.yaml"), shaping, "ppo")
+    cfg["num_steps_per_env"] = NUM_STEPS
+    cfg["algorithm"].pop("betas")
+    cfg["algorithm"].update(class_name="rsl_rl.algorithms:PPO", num_mini_batches=2, num_learning_epochs=1,
+                            gamma=GAMMA, lam=LAM)
+    runner = OnPolicyRunner(Taped(DummyVecEnv(num_envs=NUM_ENVS)), cfg, log_dir=None, device="cpu")
+    assert type(runner.alg) is PPO and runner.alg.storage.num_transitions_per_env == NUM_STEPS - 1
+    record = rollout(runner)
+    assert not record["time_outs"].any()
+    # r~_t = r_t + eta * (gamma * r_{t+1} * (1 - d_t) - r_t) for the T - 1 stored steps
+    expected = lyapunov(record["rewards"], record["dones"], GAMMA, ETA)
+    torch.testing.assert_close(runner.alg.storage.rewards.squeeze(-1), expected)
+    # a shaping of the critic's estimates needs a critic hook, which rsl_rl's PPO does not declare
+    with pytest.raises(ConfigError, match=r"shaping.name = 'lyapunov_value' is invalid: .*rsl_rl.algorithms.ppo:PPO"):
+        OnPolicyRunner.train_cfg({**cfg, "name": "ppo"}, {"name": "lyapunov_value", "eta": ETA}, NUM_ENVS)
+
+
 def test_time_out_is_bootstrapped_from_the_terminal_observation() -> None:
     runner = make_runner({"name": "lyapunov", "eta": ETA}, num_steps=8)
     record = rollout(runner)
-    raw, dones = torch.stack(record["rewards"]), torch.stack(record["dones"])
-    time_outs = torch.stack(record["time_outs"])
+    raw, dones = record["rewards"], record["dones"]
+    time_outs = record["time_outs"]
     # Envs 1-3 time out at their 6th step (t = 5)
     assert time_outs[5, 1:].all() and not time_outs[:5].any()
     with torch.no_grad():
@@ -156,9 +176,9 @@ def test_time_out_is_bootstrapped_from_the_terminal_observation() -> None:
 def test_lyapunov_value_feeds_shaped_critic_estimates_to_gae() -> None:
     runner = make_runner({"name": "lyapunov_value", "eta": ETA}, normalize_advantage_per_mini_batch=True)
     record = rollout(runner)
-    raw, dones = torch.stack(record["rewards"]), torch.stack(record["dones"])
+    raw, dones = record["rewards"], record["dones"]
     with torch.no_grad():
-        obs = TensorDict({"policy": torch.stack(record["obs"])}, batch_size=[NUM_STEPS + 1, NUM_ENVS])
+        obs = TensorDict({"policy": record["obs"]}, batch_size=[NUM_STEPS + 1, NUM_ENVS])
         values = runner.alg.critic(obs).squeeze(-1)  # V(s_0) .. V(s_T+1)
     # L_t = V_t + eta * (gamma * V_{t+1} * (1 - d_t) - V_t), for t = 0..T; rewards unshaped
     shaped_values = lyapunov_value(values, dones, GAMMA, ETA)
@@ -175,16 +195,17 @@ def test_learn_through_on_policy_runner(name: str, tmp_path: pathlib.Path) -> No
     runner = make_runner(shaping)
     assert runner.cfg["algorithm"]["class_name"] == "pipeline.algorithms.ppo:ShapedPPO"
     before = [p.clone() for p in runner.alg.actor.parameters()]
-    runner.learn(num_learning_iterations=2)
+    runner.advance()
+    runner.advance()
     after = list(runner.alg.actor.parameters())
     assert all(torch.isfinite(p).all() for p in after)
     assert any(not torch.equal(b, a) for b, a in zip(before, after, strict=True))
     assert runner.alg.optimizer.param_groups[0]["betas"] == (0.9, 0.999)
     assert runner.alg.learning_rate == 3e-4
-    # Save / load through the runner
-    runner.save(str(tmp_path / "model.pt"))
+    # The stage's checkpoint round trip (weights only)
+    torch.save(runner.state(), tmp_path / "model.pt")
     other = make_runner(shaping)
-    other.load(str(tmp_path / "model.pt"))
+    other.restore(torch.load(tmp_path / "model.pt", weights_only=True))
     for p, q in zip(runner.alg.actor.parameters(), other.alg.actor.parameters(), strict=True):
         torch.testing.assert_close(p, q)
     assert other.current_learning_iteration == runner.current_learning_iteration
@@ -209,9 +230,11 @@ def test_paper_networks() -> None:
 
 
 def test_bad_configs_fail_with_one_sentence() -> None:
-    with pytest.raises(ValueError, match="num_steps_per_env is 1; allowed: 2 or more"):
-        make_runner({"name": "none"}, num_steps=1)
+    algo = OmegaConf.load(CONF / "algo" / "ppo.yaml")
+    algo.num_steps_per_env = 1
+    with pytest.raises(ConfigError, match="algo.num_steps_per_env = 1 is invalid: must be an integer >= 2"):
+        OnPolicyRunner.train_cfg(algo, {"name": "none"}, NUM_ENVS)
     with pytest.raises(ValueError, match="shaping.eta is 2"):
-        build_ppo_train_cfg(OmegaConf.load(CONF / "algo" / "ppo.yaml"), {"name": "lyapunov", "eta": 2})
+        build_train_cfg(OmegaConf.load(CONF / "algo" / "ppo.yaml"), {"name": "lyapunov", "eta": 2}, "ppo")
     with pytest.raises(ValueError, match="algo is 'ddpg'; allowed: 'ppo'"):
-        build_ppo_train_cfg(OmegaConf.load(CONF / "algo" / "ddpg.yaml"), {"name": "none"})
+        build_train_cfg(OmegaConf.load(CONF / "algo" / "ddpg.yaml"), {"name": "none"}, "ppo")

@@ -116,3 +116,28 @@ def test_every_shaping_config_file_builds() -> None:
         assert shaping.name == path.stem
         names.add(shaping.name)
     assert names == set(SHAPINGS)
+
+
+def test_holdback_releases_each_step_shaped_once_its_successor_is_known() -> None:
+    from pipeline.runners.holdback import HoldBack, env_step
+
+    hold = HoldBack(Shaping({"name": "lyapunov", "eta": 0.5}, 0.5))
+    obs = torch.zeros(2, 26)
+    steps = [
+        # rewards, dones, time-outs: env 1 times out at step 0
+        (torch.tensor([1.0, 4.0]), torch.tensor([False, True]), torch.tensor([False, True])),
+        (torch.tensor([2.0, 6.0]), torch.tensor([False, False]), torch.tensor([False, False])),
+    ]
+    out = []
+    for r, d, t in steps:
+        extras = {"time_outs": t, "terminal_obs": torch.ones(2, 26)}
+        out.append(hold.push(env_step(obs, torch.zeros(2, 2), obs + 2, r, d, extras), carry=len(out)))
+    assert out[0] is None
+    shaped, carry = out[1]
+    # r~_0 = r_0 + eta * (gamma * r_1 * (1 - d_0) - r_0): env 0 1 + 0.5 * (1 - 1) = 1; env 1 (done) 4 - 2 = 2
+    assert carry == 0 and shaped["rewards"].tolist() == [1.0, 2.0] and shaped["raw_rewards"].tolist() == [1.0, 4.0]
+    # a time-out is done, not terminated; its s' is the pre-reset observation, elsewhere the returned one
+    assert shaped["terminated"].tolist() == [0.0, 0.0] and shaped["dones"].tolist() == [0.0, 1.0]
+    assert shaped["next_obs"][:, 0].tolist() == [2.0, 1.0] and shaped["next_dones"].tolist() == [0.0, 0.0]
+    step, carry = hold.drop()
+    assert carry == 1 and step["rewards"].tolist() == [2.0, 6.0] and hold.pending is None

@@ -25,7 +25,10 @@ from pipeline.algorithms.sac import (
 )
 from pipeline.algorithms.td3 import TD3, TwinCritic, clipped_double_q_target, smoothed_target_actions
 from pipeline.policy_io import export_onnx
+from pipeline.recorder import EpisodeLog, EpisodeRecorder
+from pipeline.runners.holdback import HoldBack, env_step
 from pipeline.runners.off_policy_runner import OffPolicyRunner
+from pipeline.shaping import Shaping
 from pipeline.tracking import flatten
 from tests.conftest import make_env
 
@@ -55,14 +58,15 @@ def small_runner(algo: str, shaping: dict | None = None, seed: int = 0, **algori
     return OffPolicyRunner(DummyVecEnv(num_envs=NUM_ENVS), cfg)
 
 
-def real_runner(algo: str, shaping: dict, seed: int = 0) -> OffPolicyRunner:
-    """A runner on the real batched env (short episodes) with the paper's networks and a short warm-up."""
+def real_runner(algo: str, shaping: dict, seed: int = 0, log: EpisodeLog | None = None) -> OffPolicyRunner:
+    """A runner on the real batched env (short episodes) with the paper's networks and a short warm-up, advancing
+    100 env steps at a time, its episodes recorded into `log` as the train stage records them."""
     torch.manual_seed(seed)
     cfg = train_cfg(algo, shaping)
     cfg["num_warmup_steps"] = 64
     cfg["algorithm"]["buffer_size"] = 2048
     env = make_env(envs.load_env_cfg(), NUM_ENVS, seed=seed, max_episode_steps=50)
-    return OffPolicyRunner(env, cfg, log_dir=None)
+    return OffPolicyRunner(EpisodeRecorder(env, log or EpisodeLog()), cfg, chunk_steps=100 // NUM_ENVS)
 
 
 def constant_critics(alg: TD3 | SAC, online: tuple[float, float], target: tuple[float, float]) -> None:
@@ -93,11 +97,14 @@ def fixed_batch(lookahead: bool) -> dict[str, torch.Tensor]:
 
 def fill_buffer(alg: TD3 | SAC, steps: int = 3) -> None:
     """Step a dummy env with random actions until the buffer holds (steps - 1) * NUM_ENVS transitions."""
-    env = DummyVecEnv(num_envs=NUM_ENVS)
+    env, holdback = DummyVecEnv(num_envs=NUM_ENVS), HoldBack(Shaping(None, GAMMA))
     obs = env.get_observations()
-    for _ in range(steps):
-        obs, rewards, dones, extras = env.step(alg.act_random(obs))
-        alg.process_env_step(obs, rewards, dones, extras)
+    for _ in range(steps):  # as the runner stores them, without its updates
+        actions, state = alg.act_random(obs), obs["policy"]
+        obs, rewards, dones, extras = env.step(actions)
+        shaped = holdback.push(env_step(state, actions, obs["policy"], rewards, dones, extras))
+        if shaped is not None:
+            alg.store(shaped[0])
     assert alg.can_update and alg.buffer.size == (steps - 1) * NUM_ENVS
 
 
@@ -403,7 +410,7 @@ def test_paper_networks_and_hyper_parameters(algo: str) -> None:
     assert raw["name"] == algo
     assert raw["runner"] == {"class_name": "pipeline.runners.off_policy_runner:OffPolicyRunner"}
     cfg = train_cfg(algo)
-    assert "name" not in cfg and "runner" not in cfg and cfg["algorithm"]["shaping"] == {"name": "none"}
+    assert "name" not in cfg and "runner" not in cfg and cfg["shaping"] == {"name": "none"}
     assert (cfg["num_warmup_steps"], cfg["updates_per_step"]) == (1000, 1)
     cfg["algorithm"]["buffer_size"] = 64
     torch.manual_seed(0)
@@ -454,9 +461,9 @@ def test_td3_tuned_preset_reaches_the_runner() -> None:
     cfg["actor"]["hidden_dims"] = cfg["critic"]["hidden_dims"] = [16, 16]
     cfg["algorithm"].update({"buffer_size": 64, "batch_size": 4})
     torch.manual_seed(0)
-    runner = OffPolicyRunner(DummyVecEnv(num_envs=NUM_ENVS), cfg)
+    runner = OffPolicyRunner(DummyVecEnv(num_envs=NUM_ENVS), cfg, chunk_steps=7)
     assert runner.updates_per_step == 2 and runner.alg.noise.std == 0.2
-    runner.learn(num_env_steps=8 + 5 * NUM_ENVS)  # warm-up ends after 2 vector steps, 5 more follow
+    runner.advance()  # warm-up ends after 2 vector steps, 5 more follow
     # the first update comes on the vector step that reaches the warm-up (env_steps 8): 6 vector steps x 2
     assert runner.num_updates == 12 and runner.alg.num_critic_updates == 12
 
@@ -481,15 +488,14 @@ def test_bad_input_fails_with_one_sentence() -> None:
 @pytest.mark.parametrize("shaping", ["lyapunov", "lyapunov_value"])
 @pytest.mark.parametrize("algo", ["td3", "sac"])
 def test_training_save_load_and_export(algo: str, shaping: str, tmp_path: pathlib.Path) -> None:
-    runner = real_runner(algo, SHAPINGS[shaping])
+    log = EpisodeLog()
+    runner = real_runner(algo, SHAPINGS[shaping], log=log)
     assert ("next_next_obs" in runner.alg.buffer.data) == (shaping == "lyapunov_value")
-    records = []
-    runner.add_episode_callback(records.append)
     with_losses = []
-    for _ in range(6):  # as the train stage advances: one logged iteration per learn() call
-        runner.learn(num_env_steps=100)
+    for _ in range(6):  # as the train stage advances: one logged iteration per chunk
+        runner.advance()
         with_losses += [runner.losses] if runner.losses else []
-    assert runner.env_steps == 600 and runner.num_updates == (600 - 64) // NUM_ENVS + 1 and records
+    assert runner.env_steps == 600 and runner.num_updates == (600 - 64) // NUM_ENVS + 1 and log.rows
     keys = {"critic", "actor"} | ({"temperature", "alpha"} if algo == "sac" else set())
     assert len(with_losses) == 6 and all(set(losses) == keys for losses in with_losses)
     assert all(math.isfinite(v) for losses in with_losses for v in losses.values())
@@ -497,13 +503,11 @@ def test_training_save_load_and_export(algo: str, shaping: str, tmp_path: pathli
 
     # save/load round trip (weights_only) into a fresh runner built with another seed
     path = tmp_path / f"{algo}.pt"
-    runner.save(str(path))
+    torch.save(runner.state(), path)
     other = real_runner(algo, SHAPINGS[shaping], seed=1)
-    other.load(str(path))
-    assert (other.env_steps, other.num_episodes, other.num_updates) == (
-        runner.env_steps,
-        runner.num_episodes,
-        runner.num_updates,
+    other.restore(torch.load(path, weights_only=True))
+    assert (other.env_steps, other.num_updates, other.iteration) == (
+        runner.env_steps, runner.num_updates, runner.iteration
     )
     names = ["actor", "critic", "target_critic"] + (["target_actor"] if algo == "td3" else ["temperature"])
     for name in names:
@@ -542,12 +546,12 @@ def test_training_save_load_and_export(algo: str, shaping: str, tmp_path: pathli
 @pytest.mark.parametrize("algo", ["td3", "sac"])
 def test_same_seed_same_losses(algo: str) -> None:
     def run() -> tuple[list[dict], dict[str, float], list[torch.Tensor]]:
-        runner = real_runner(algo, SHAPINGS["lyapunov_value"])
-        records = []
-        runner.add_episode_callback(records.append)
-        runner.learn(num_env_steps=400)
-        return records, runner.losses, parameters(*runner.alg.modules())
+        log = EpisodeLog()
+        runner = real_runner(algo, SHAPINGS["lyapunov_value"], log=log)
+        for _ in range(4):
+            runner.advance()
+        return [r[:-1] for r in log.rows], runner.losses, parameters(*runner.alg.modules())
 
     (records, losses, params), (records_again, losses_again, params_again) = run(), run()
-    assert records == records_again and losses and losses == losses_again
+    assert records and records == records_again and losses and losses == losses_again
     assert same(params, params_again)
