@@ -24,7 +24,6 @@ from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 REPORT = ROOT / "reports" / "benchmarks.md"
-ENV_ID = "lyapnav/TurtleBot3Stage2-v0"
 
 # one core per process on both sides: BLAS / OpenMP pools would otherwise take both of this machine's cores
 THREAD_ENV = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}

@@ -9,10 +9,10 @@ default, or mesh); each adds its own pybullet cells, the batched engine is measu
 Each (engine, N) runs in a fresh subprocess so its peak RSS is its own; random actions in [-1, 1]^2,
 auto-resets included. Prints a markdown table with the batched / pybullet ratio.
 
-With N = 1 among the sizes, a second table has the single-env paths, one env stepped one action at a time
-(what SB3 / CleanRL do): the scalar core (envs/single.py) on each engine and the gymnasium wrapper
-(`gymnasium.make("lyapnav/TurtleBot3Stage2-v0", env=..., backend=...)`, reset by the caller when an episode
-ends), each against the vectorised env at N = 1 on the same engine, measured in the same invocation.
+With N = 1 among the sizes, a second table has the single-env path, one env stepped one numpy action at a time
+(what a CleanRL-style single-env loop does): the gymnasium wrapper (`gymnasium.make("lyapnav/TurtleBot3Stage2-v0",
+env=..., backend=...)`, reset by the caller when an episode ends) on each engine, against the vectorised env at
+N = 1 on the same engine (the core it steps), measured in the same invocation.
 """
 
 from __future__ import annotations
@@ -25,10 +25,8 @@ import sys
 import time
 
 
-# the single-env paths at N = 1: (worker kind, engine, row label)
+# the single-env path at N = 1: (worker kind, engine, row label)
 SINGLE = [
-    ("scalar", "batched", "scalar core (batched)"),
-    ("scalar", "pybullet", "scalar core (pybullet)"),
     ("gym", "batched", "gym wrapper (batched)"),
     ("gym", "pybullet", "gym wrapper (pybullet)"),
 ]
@@ -45,33 +43,25 @@ def env_cfg(env_name: str, collision: str):
 
 def measure_single(kind: str, backend: str, seconds: float, threads: int, env_name: str,
                    collision: str = "convex") -> dict:
-    """env-steps/s of one env stepped one numpy action at a time: the scalar core, or the gym wrapper."""
+    """env-steps/s of one env stepped one numpy action at a time: the gym wrapper (kind "gym")."""
     import gymnasium
     import numpy as np
     import torch
+    from omegaconf import OmegaConf
 
     import envs  # noqa: F401  (registers the gym id)
-    from envs import single
 
     torch.set_num_threads(threads)
     rng = np.random.default_rng(0)
     actions = [rng.uniform(-1, 1, 2).astype(np.float32) for _ in range(64)]
     cfg = env_cfg(env_name, collision)
-    if kind == "scalar":
-        env = single.make(cfg, backend, seed=0)
-        env.reset()
-        step = env.step
-    else:
-        from omegaconf import OmegaConf
+    env = gymnasium.make("lyapnav/TurtleBot3Stage2-v0", cfg=OmegaConf.to_container(cfg), backend=backend)
+    env.reset(seed=0)
 
-        env = gymnasium.make("lyapnav/TurtleBot3Stage2-v0", cfg=OmegaConf.to_container(cfg), backend=backend)
-        assert env.unwrapped.fallback_reason is None, env.unwrapped.fallback_reason
-        env.reset(seed=0)
-
-        def step(a):
-            _, _, terminated, truncated, _ = env.step(a)
-            if terminated or truncated:  # a gymnasium user resets; the core has auto-reset already
-                env.reset()
+    def step(a):
+        _, _, terminated, truncated, _ = env.step(a)
+        if terminated or truncated:  # a gymnasium user resets (to the episode the core auto-reset to)
+            env.reset()
 
     for a in actions[:8]:  # warm-up
         step(a)
@@ -90,7 +80,7 @@ def measure(backend: str, n: int, seconds: float, threads: int, env_name: str = 
 
     import envs
 
-    if ":" in backend:  # "scalar:<engine>" or "gym:<engine>"
+    if ":" in backend:  # "gym:<engine>"
         kind, engine = backend.split(":")
         return measure_single(kind, engine, seconds, threads, env_name, collision)
     torch.set_num_threads(threads)
@@ -136,9 +126,6 @@ def main() -> None:
                 cmd = [sys.executable, __file__, "--worker", backend, str(n), env_name, collision, "--seconds",
                        str(args.seconds), "--threads", str(args.threads)]
                 proc = subprocess.run(cmd, capture_output=True, text=True)
-                if proc.returncode != 0 and backend.startswith("scalar:") and "Unsupported" in proc.stderr:
-                    rows[env_name, backend, collision, n] = None  # a config the scalar core does not cover
-                    continue
                 if proc.returncode != 0:
                     raise SystemExit(f"{' '.join(cmd)} failed:\n{proc.stderr}")
                 rows[env_name, backend, collision, n] = json.loads(proc.stdout.strip().splitlines()[-1])
@@ -164,9 +151,6 @@ def main() -> None:
                 for c in args.collision if engine == "pybullet" else ["convex"]:
                     r, base = rows[env_name, f"{kind}:{engine}", c, 1], rows[env_name, engine, c, 1]
                     name = label if engine != "pybullet" else label.replace("pybullet", f"pybullet, {c}")
-                    if r is None:
-                        print(f"| {env_name} | {name} | not covered: the gym wrapper runs the vectorised env | – | – |")
-                        continue
                     print(f"| {env_name} | {name} | {r['steps_per_s']:,.0f} "
                           f"| {r['steps_per_s'] / base['steps_per_s']:.1f}x | {r['peak_rss_mb']:.0f} |")
 

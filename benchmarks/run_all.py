@@ -3,7 +3,7 @@
     python benchmarks/run_all.py [--quick] [--full-repro]
 
 Runs, in order, each writing its section of reports/benchmarks.md:
-1. benchmarks/env_vs_gym.py     our engines vs SB3's DummyVecEnv over our gym wrapper
+1. benchmarks/env_vs_gym.py     our engines vs SB3 stepping them through its VecEnv adapter
 2. benchmarks/train_vs_sb3.py   our PPO / DDPG vs SB3's, throughput (A/B pairs) and time to 80% success
 3. benchmarks/paper_speedup.py  the paper reproduction vs simulated real time: two fresh paper runs (PPO
                                 and DDPG with Lyapunov shaping, seed 0); `--quick` trains 100-episode runs

@@ -8,8 +8,8 @@ bounded by the env's share of the loop. Here each side may pick its own settings
 paper's task (world, reward, networks, algorithm), i.e. env count, rollout / batch shape and torch threads.
 Both sides get the same search, the candidates of PRESETS (one Hydra override list each, which SB3 reads
 through train_vs_sb3's mapping, so a candidate means the same numbers on both sides), and each side's best
-is its fastest candidate to the target. SB3 runs on its fastest path for this env: a DummyVecEnv of the gym
-wrapper's scalar core (envs/single.py) on the batched engine; ours on the batched VecEnv.
+is its fastest candidate to the target. Both run the batched VecEnv: ours directly, SB3 through its VecEnv
+adapter (envs/sb3.py), its fastest path for this env.
 
 Every run is train_vs_sb3.py's time-to-solve worker (same clock, evaluation excluded, start-up apart; the
 same deterministic-policy evaluation on the same episodes for both sides), candidate by candidate, ours
@@ -88,7 +88,7 @@ def worker_argv(a: argparse.Namespace, side: str, algo: str, preset: Preset, see
     """train_vs_sb3's time-to-solve worker for one side, algo, candidate and seed."""
     ns = argparse.Namespace(
         **{**vars(a), "num_envs": preset.num_envs, "override": [*a.override, *preset.overrides],
-           "steps": {algo: 0}, "cap": {algo: a.cap[algo]}, "gym_backend": "batched", "shaping": "none"}
+           "steps": {algo: 0}, "cap": {algo: a.cap[algo]}, "sb3_backend": "batched", "shaping": "none"}
     )
     return [*train_vs_sb3.worker_argv(ns, side, algo, seed, "solve", store), "--threads", str(preset.threads)]
 
@@ -181,8 +181,8 @@ NOTE = (
     "deterministic policy, {episodes} single-goal episodes on the batched engine, the same seed for every "
     "evaluation of both sides, every {every:,} training env steps. A candidate's time is the median over seeds "
     "0..{last} and counts only if every seed reached the target within its cap ({caps}). shaping=none on our "
-    "side (SB3 has no Lyapunov shaping). SB3: DummyVecEnv of the gym wrapper's scalar core on the batched engine "
-    "(its fastest path here: SubprocVecEnv pays a pipe round trip per step for a ~40 µs env step)."
+    "side (SB3 has no Lyapunov shaping). SB3: the batched engine through its VecEnv adapter (envs.sb3."
+    "Sb3NavVecEnv: all envs in one step, as ours)."
 )
 
 

@@ -4,63 +4,79 @@
 
 Runs each algorithm's trainer (the runner its conf/algo/<algo>.yaml names, on the paper config,
 batched engine) for about --env-steps env steps after a warm-up, timing env.step and the learning
-update with wrappers. "act" is the rest: policy forward passes, storage, shaping, bookkeeping.
+update through public seams (an env wrapper, and the runner's LogWriter: Perf/learning_time). "act" is the rest: policy forward passes, storage, shaping, bookkeeping.
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from pathlib import Path
 
 import torch
-from hydra import compose, initialize_config_dir
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/ is not an installed package
 
 import envs
-from pipeline.recorder import EpisodeLog, EpisodeRecorder
+from pipeline import params
+from pipeline.recorder import EpisodeLog, EpisodeRecorder, PassThrough
 from pipeline.train import runner_class
 
-ROOT = Path(__file__).resolve().parents[1]
 
+class TimedEnv(PassThrough):
+    """The env, with the wall time of its steps added up (a wrapper, as the stage's EpisodeRecorder is)."""
 
-class Clock:
-    """Accumulates the wall time of calls to one function."""
+    seconds = 0.0
 
-    def __init__(self, fn):
-        self.fn, self.seconds, self.calls = fn, 0.0, 0
-
-    def __call__(self, *args, **kwargs):
+    def step(self, actions: torch.Tensor):
         t0 = time.perf_counter()
         try:
-            return self.fn(*args, **kwargs)
+            return self.env.step(actions)
         finally:
             self.seconds += time.perf_counter() - t0
-            self.calls += 1
+
+
+class LearnTime:
+    """A LogWriter (rsl_rl's seam, which the runners' StageLogger writes through): each iteration's update time."""
+
+    def __init__(self, log_dir: str | None = None) -> None:
+        self.seconds = 0.0
+
+    def add_scalar(self, key: str, value: float, step: int) -> None:
+        if key == "Perf/learning_time":
+            self.seconds += value
+
+    def stop(self) -> None:
+        pass
+
+
+def updates(trainer) -> int:
+    """Gradient updates so far: the off-policy runner counts them; PPO makes epochs x mini-batches per iteration."""
+    if hasattr(trainer, "num_updates"):
+        return int(trainer.num_updates)
+    return trainer.current_learning_iteration * trainer.alg.num_learning_epochs * trainer.alg.num_mini_batches
 
 
 def profile(algo: str, env_steps: int, num_envs: int, overrides: list[str]) -> dict:
-    with initialize_config_dir(str(ROOT / "conf"), version_base="1.3"):
-        cfg = compose("config", overrides=[f"algo={algo}", f"train.num_envs={num_envs}", *overrides])
+    cfg = params.config([f"algo={algo}", f"train.num_envs={num_envs}", *overrides])
     torch.manual_seed(0)
-    env = envs.make(cfg.env, num_envs, backend=cfg.backend, seed=0)
+    env = TimedEnv(envs.make(cfg.env, num_envs, backend=cfg.backend, seed=0))
     log = EpisodeLog()
     trainer = runner_class(cfg).for_stage(EpisodeRecorder(env, log), cfg, "cpu")
     # warm-up: past DDPG's random-action phase, and one PPO iteration
     while log.env_steps < int(cfg.algo.get("num_warmup_steps", 0)) + 2000:
         trainer.advance()
-    env_clock = Clock(env.step)
-    env.step = env_clock
-    update_clock = Clock(trainer.alg.update)
-    trainer.alg.update = update_clock
+    trainer.logger.log_into({"class_name": "benchmarks.train_profile:LearnTime"})
+    env.seconds, start_updates = 0.0, updates(trainer)
     start_steps, t0 = log.env_steps, time.perf_counter()
     while log.env_steps - start_steps < env_steps:
         trainer.advance()
     wall = time.perf_counter() - t0
-    steps = log.env_steps - start_steps
-    act = wall - env_clock.seconds - update_clock.seconds
-    return {"algo": algo, "steps_per_s": steps / wall, "wall": wall, "env": env_clock.seconds / wall,
-            "act": act / wall, "learn": update_clock.seconds / wall, "updates": update_clock.calls,
-            "ms_per_update": 1e3 * update_clock.seconds / max(update_clock.calls, 1)}
+    steps, learn, n = log.env_steps - start_steps, trainer.logger.sink.seconds, updates(trainer) - start_updates
+    act = wall - env.seconds - learn
+    return {"algo": algo, "steps_per_s": steps / wall, "wall": wall, "env": env.seconds / wall,
+            "act": act / wall, "learn": learn / wall, "updates": n, "ms_per_update": 1e3 * learn / max(n, 1)}
 
 
 def main() -> None:

@@ -1,5 +1,5 @@
 """Training throughput and time-to-solve: our PPO / DDPG / TD3 / SAC (pipeline.train) vs Stable-Baselines3's
-on the same world through our gymnasium wrapper, A/B interleaved, each run in its own subprocess.
+on the same world through our SB3 VecEnv adapter (envs/sb3.py), A/B interleaved, each run in its own subprocess.
 
     python benchmarks/train_vs_sb3.py [--quick] [--algos ppo ddpg td3 sac | all] [--repeats 3]
         [--solve-repeats [ALGO=]N ...] [--steps [ALGO=]N ...] [--cap [ALGO=]SECONDS ...]
@@ -29,8 +29,9 @@ Whether an algorithm is on- or off-policy is read from our config (the runner co
 and must agree with its SB3 class. Hyper-parameters come from our composed config (conf/algo/*.yaml) and
 are mapped onto SB3's arguments, so both sides train with the same numbers; the table written next to the
 results lists both, and what SB3 cannot match exactly. Ours trains with `shaping=none` (SB3 has no
-Lyapunov shaping) on its batched engine; SB3 steps 16 gym envs in a DummyVecEnv, the gym env on the
-batched engine (its default). Writes the section "train" of reports/benchmarks.md.
+Lyapunov shaping) on its batched engine; SB3 steps the same 16 envs on the same engine through its VecEnv
+adapter (`envs.sb3.Sb3NavVecEnv(envs.make(cfg, 16, "batched"))`, its fastest path: one batched step, SB3's
+numpy arrays and infos). Writes the section "train" of reports/benchmarks.md.
 """
 
 from __future__ import annotations
@@ -53,8 +54,6 @@ from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/ is not an installed package
 from benchmarks.common import (
-    ENV_ID,
-    ROOT,
     Profile,
     command_line,
     emit,
@@ -68,7 +67,14 @@ from benchmarks.common import (
 )
 
 CATEGORIES = ("env", "act", "learn", "backward", "optimizer", "logging")
-EVAL_SEED = 100_000  # the evaluate stage's seed_offset: a range no training run uses
+
+
+def eval_seed() -> int:
+    """The evaluate stage's first seed of its origin episodes (conf/config.yaml): a range no training run uses."""
+    from pipeline import params
+
+    return int(params.config([]).evaluate.starts.origin.seed_offset)
+
 
 # Where each side's time goes: (module, class or None for a module attribute, method, category).
 # Ours: these rows, plus the methods below of the algorithm class conf/algo/<algo>.yaml names.
@@ -77,19 +83,19 @@ PROFILE_OURS = [
     ("pipeline.recorder", "EpisodeRecorder", "step", "logging"),
     ("pipeline.tracking", "Tracker", "metrics", "logging"),
     ("pipeline.tracking", "Tracker", "flush", "logging"),
-    ("pipeline.train", None, "_atomic_save", "logging"),
+    ("pipeline.checkpoint", None, "write", "logging"),
+    ("pipeline.runners.holdback", "HoldBack", "push", "act"),  # the runners' shaping layer
 ]
 # methods of our algorithm class (algorithm.class_name) per loop kind: on-policy (True) / off-policy (False)
 ALGORITHM_METHODS = {
     True: [("act", "act"), ("process_env_step", "act"), ("compute_returns", "learn"), ("update", "learn")],
-    False: [("act", "act"), ("act_random", "act"), ("process_env_step", "act"), ("update", "learn")],
+    False: [("act", "act"), ("act_random", "act"), ("store", "act"), ("update", "learn")],
 }
 # SB3: these rows, the loop kind's rows below, and the SB3 class's own `train` (learn)
 PROFILE_SB3 = [
-    ("envs.nav_env", "NavVecEnv", "step", "env"),  # the gym wrapper's fallback (envs/gym_env.py)
-    ("envs.single", "SingleNavEnv", "step", "env"),  # the gym wrapper's scalar core
-    ("stable_baselines3.common.vec_env.dummy_vec_env", "DummyVecEnv", "step_wait", "env"),
-    ("stable_baselines3.common.monitor", "Monitor", "step", "logging"),
+    ("envs.nav_env", "NavVecEnv", "step", "env"),
+    # the adapter's own share: numpy arrays, SB3's infos and Monitor's episode records
+    ("envs.sb3", "Sb3NavVecEnv", "step_wait", "env"),
     ("stable_baselines3.common.logger", "Logger", "record", "logging"),
     ("stable_baselines3.common.logger", "Logger", "dump", "logging"),
     ("stable_baselines3.common.base_class", "BaseAlgorithm", "_update_info_buffer", "logging"),
@@ -114,10 +120,9 @@ PROFILE_TORCH = [("torch", "Tensor", "backward", "backward"), ("torch.optim", "A
 
 def compose_cfg(algo: str, overrides: list[str]):
     """Our composed config for `algo` (plus e.g. experiment=smoke), as pipeline.train reads it."""
-    from hydra import compose, initialize_config_dir
+    from pipeline import params
 
-    with initialize_config_dir(str(ROOT / "conf"), version_base="1.3"):
-        return compose("config", overrides=[f"algo={algo}", *overrides])
+    return params.config([f"algo={algo}", *overrides])
 
 
 def on_policy(cfg) -> bool:
@@ -164,10 +169,11 @@ def ppo_hparams(cfg) -> dict[str, Any]:
     """PPO's numbers, from conf/algo/ppo.yaml and train.num_envs."""
     a, n = cfg.algo, int(cfg.train.num_envs)
     alg = a.algorithm
+    from pipeline.runners.on_policy import OnPolicyRunner
+
     steps = int(a.num_steps_per_env) - 1  # ours: the last env step of a rollout is look-ahead only
-    mini = int(alg.num_mini_batches)
-    if cfg.algo.get("mini_batch_size"):
-        mini = max(1, n * steps // int(a.mini_batch_size))
+    # the runner's own rule (algo.mini_batch_size sets num_mini_batches), read from the runner's train cfg
+    mini = int(OnPolicyRunner.train_cfg(a, cfg.shaping, n)["algorithm"]["num_mini_batches"])
     return {
         "num_envs": n,
         "n_steps": steps,
@@ -227,7 +233,7 @@ def ppo_sb3(hp: dict[str, Any], venv) -> tuple[Any, dict[str, Any]]:
 
 def ppo_settings(hp: dict[str, Any]) -> list[list[str]]:
     return [
-        ["envs", f"train.num_envs={hp['num_envs']}", f"DummyVecEnv of {hp['num_envs']}"],
+        ["envs", f"train.num_envs={hp['num_envs']}", f"Sb3NavVecEnv of {hp['num_envs']}"],
         [
             "rollout per env",
             f"num_steps_per_env={hp['n_steps'] + 1} (last is look-ahead)",
@@ -413,7 +419,7 @@ def sac_sb3(hp: dict[str, Any], venv) -> tuple[Any, dict[str, Any]]:
 def _off_policy_settings(hp: dict[str, Any]) -> list[list[str]]:
     """Hyper-parameter table rows DDPG, TD3 and SAC share."""
     return [
-        ["envs", f"train.num_envs={hp['num_envs']}", f"DummyVecEnv of {hp['num_envs']}"],
+        ["envs", f"train.num_envs={hp['num_envs']}", f"Sb3NavVecEnv of {hp['num_envs']}"],
         [
             "batch, lr, Adam betas",
             f"{hp['batch_size']}, {hp['learning_rate']:g}, {hp['betas']}",
@@ -615,6 +621,7 @@ class Clock:
 
     def __init__(self, prof: Profile, a: argparse.Namespace, env_cfg, warmup: int):
         self.prof, self.a, self.env_cfg, self.warmup = prof, a, env_cfg, warmup
+        self.eval_seed = eval_seed()
         self.env_steps = self.episodes = 0
         self.t_begin: float | None = None
         self.eval_time = 0.0
@@ -657,7 +664,7 @@ class Clock:
         self.prof.paused = True
         try:
             r, _ = rollout(
-                policy_fn(), self.env_cfg, self.a.eval_episodes, EVAL_SEED, backend=self.a.eval_backend
+                policy_fn(), self.env_cfg, self.a.eval_episodes, self.eval_seed, backend=self.a.eval_backend
             )
             success = metrics(r, float(self.env_cfg.control_dt), float(self.env_cfg.goal.reach_distance))
         finally:
@@ -707,12 +714,11 @@ class Clock:
 
 
 def instrument(prof: Profile, clock: Clock, table: list[tuple[str, str | None, str, str]]) -> list[str]:
-    """Wrap the profiled methods; count training env steps and episodes at our engines' step: the VecEnv's
-    (ours, and the gym wrapper's fallback) and the scalar single env's (the gym wrapper's own path)."""
+    """Wrap the profiled methods; count training env steps and episodes at the one engine step both sides
+    take, NavVecEnv.step (SB3 reaches it through its VecEnv adapter)."""
     from envs.nav_env import NavVecEnv
-    from envs.single import SingleNavEnv
 
-    vec_step, single_step = NavVecEnv.step, SingleNavEnv.step
+    vec_step = NavVecEnv.step
 
     def counted_step(self, actions):
         out = vec_step(self, actions)
@@ -721,15 +727,7 @@ def instrument(prof: Profile, clock: Clock, table: list[tuple[str, str | None, s
             clock.episodes += int(out[2].sum())
         return out
 
-    def counted_single_step(self, action):
-        out = single_step(self, action)
-        if not prof.paused:
-            clock.env_steps += 1
-            clock.episodes += int(out.done)
-        return out
-
     prof.patch(NavVecEnv, "step", counted_step)
-    prof.patch(SingleNavEnv, "step", counted_single_step)
     missing = []
     for module, owner, attr, category in [*table, *PROFILE_TORCH]:
         mod = importlib.import_module(module)
@@ -769,25 +767,22 @@ def train_ours(a: argparse.Namespace) -> dict[str, Any]:
     clock = Clock(prof, a, cfg.env, warmup=int(cfg.algo.get("num_warmup_steps", 0)))
     missing = instrument(prof, clock, [*PROFILE_OURS, *algorithm_profile(cfg, on_policy(cfg))])
     # our trainers hand control back once per update cycle (on-policy: an iteration; off-policy: a chunk of
-    # vector steps)
-    for trainer in {train.runner_class(cfg)}:  # the runner conf/algo/<algo>.yaml names
-        advance = trainer.advance
+    # vector steps): train.run calls on_advance before the first and after each
 
-        def timed_advance(self, advance=advance):
-            if clock.t_begin is None:
-                clock.begin()
-            if clock.stop_reason:
-                raise Stop(clock.stop_reason)
-            advance(self)
-            clock.mark()
-            clock.maybe_evaluate(self.policy)  # the same policy() the train loop hands to on_checkpoint
-
-        prof.patch(trainer, "advance", timed_advance)
+    def on_advance(trainer) -> None:
+        if clock.t_begin is None:
+            clock.begin()
+            return
+        clock.mark()
+        clock.maybe_evaluate(trainer.policy)  # the same policy() the train loop hands to on_checkpoint
+        if clock.stop_reason:
+            raise Stop(clock.stop_reason)
 
     startup = None
     try:
         t0 = time.perf_counter()
-        train.run(cfg)  # checkpoints and MLflow logging as in any run (train.checkpoint_every episodes)
+        # checkpoints and MLflow logging as in any run (train.checkpoint_every episodes)
+        train.run(cfg, on_advance=on_advance)
     except Stop:
         pass
     finally:
@@ -798,13 +793,12 @@ def train_ours(a: argparse.Namespace) -> dict[str, Any]:
 
 
 def train_sb3(a: argparse.Namespace) -> dict[str, Any]:
-    """The algo's SB3 class on a DummyVecEnv of our gym envs, stopped by a callback (budget, cap, target)."""
+    """The algo's SB3 class on our VecEnv adapter, stopped by a callback (budget, cap, target)."""
     import torch
     from stable_baselines3.common.callbacks import BaseCallback
-    from stable_baselines3.common.env_util import make_vec_env
-    from stable_baselines3.common.vec_env import DummyVecEnv
 
-    import envs  # noqa: F401  (registers the gym id)
+    import envs
+    from envs.sb3 import Sb3NavVecEnv
 
     spec = ALGOS[a.algo]
     cfg = compose_cfg(a.algo, [f"train.num_envs={a.num_envs}", *a.override])
@@ -816,14 +810,7 @@ def train_sb3(a: argparse.Namespace) -> dict[str, Any]:
     clock = Clock(prof, a, cfg.env, warmup=hp.get("learning_starts", 0))
     learn = [("stable_baselines3", spec.sb3, "train", "learn")]
     missing = instrument(prof, clock, [*PROFILE_SB3, *PROFILE_SB3_LOOP[on_pol], *learn])
-    env_cfg = dict(__import__("omegaconf").OmegaConf.to_container(cfg.env, resolve=True))
-    venv = make_vec_env(
-        ENV_ID,
-        n_envs=a.num_envs,
-        seed=a.seed,
-        vec_env_cls=DummyVecEnv,
-        env_kwargs={"cfg": env_cfg, "backend": a.gym_backend},
-    )
+    venv = Sb3NavVecEnv(envs.make(cfg.env, a.num_envs, backend=a.sb3_backend, seed=a.seed))
     model = build_sb3(a.algo, hp, venv, a.seed)
     chunk = int(cfg.train.off_policy_chunk_steps)  # timestamps as often as our off-policy trainer hands back
 
@@ -888,8 +875,8 @@ def worker_argv(a: argparse.Namespace, side: str, algo: str, seed: int, phase: s
         str(a.num_envs),
         "--shaping",
         a.shaping,
-        "--gym-backend",
-        a.gym_backend,
+        "--sb3-backend",
+        a.sb3_backend,
         "--run-cap",
         str(cap),
         "--max-env-steps",
@@ -983,8 +970,8 @@ def hparam_table(a: argparse.Namespace) -> str:
         [
             "both",
             "engine",
-            "batched (16 envs in one VecEnv)",
-            f"gym wrapper, backend={a.gym_backend}, one per copy",
+            f"batched ({a.num_envs} envs in one VecEnv)",
+            f"{a.sb3_backend} ({a.num_envs} envs in one VecEnv, through envs.sb3.Sb3NavVecEnv)",
         ],
         ["both", "threads", "torch 1 thread, OMP/MKL 1", "torch 1 thread, OMP/MKL 1"],
     ]
@@ -1108,10 +1095,10 @@ THROUGHPUT_NOTE = (
 )
 PROFILE_NOTE = (
     "Where the time goes (same window, median share of wall time, µs per env step in brackets): env = the "
-    "engine step (SB3: DummyVecEnv.step_wait with the gym wrappers), act = policy forward and storing "
+    "engine step (SB3: with its VecEnv adapter's numpy arrays and infos), act = policy forward and storing "
     "transitions, learn = the update's forward, loss and bookkeeping (GAE included), backward = "
-    "`Tensor.backward`, optimizer = `Adam.step`, logging = episode recorder / Monitor, MLflow metrics and "
-    "checkpoints / SB3 logger, other = the rest of the loop."
+    "`Tensor.backward`, optimizer = `Adam.step`, logging = episode recorder, MLflow metrics and "
+    "checkpoints / SB3 logger and episode-info buffer, other = the rest of the loop."
 )
 SOLVE_NOTE = (
     "Training wall time (evaluation excluded; start-up excluded and shown apart) until the first evaluation "
@@ -1194,7 +1181,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--eval-episodes", type=int, default=100)
     ap.add_argument("--eval-backend", default="batched", help="engine of the evaluations (both sides)")
     ap.add_argument("--shaping", default="none", help="our shaping (SB3 has none)")
-    ap.add_argument("--gym-backend", default="batched", help="engine inside SB3's gym envs")
+    ap.add_argument("--sb3-backend", default="batched", help="engine under SB3's VecEnv adapter")
     ap.add_argument(
         "--override", action="append", default=[], help="extra Hydra override for both sides' config"
     )
@@ -1287,7 +1274,7 @@ def main(argv: list[str] | None = None) -> None:
                 target=a.target,
                 episodes=a.eval_episodes,
                 backend=a.eval_backend,
-                seed=EVAL_SEED,
+                seed=eval_seed(),
                 every=a.eval_every,
                 caps=", ".join(f"{ALGOS[x].label} {a.cap[x]:.0f} s" for x in a.algos),
             ),

@@ -1,8 +1,12 @@
-"""lyapnav's world: TurtleBot3 "stage 2" on two engines behind rsl_rl's VecEnv.
+"""lyapnav's task: TurtleBot3 navigation in any world of conf/env/ (ROBOTIS stages 1-4, random layouts), N envs
+on two engines behind rsl_rl's VecEnv.
 
-    env = envs.make(cfg, num_envs=64, backend="batched", seed=0)
+    env = envs.make(envs.load_env_cfg("turtlebot3_stage2"), num_envs=64, backend="batched", seed=0)
     obs = env.get_observations()["policy"]          # [64, 26]
     obs, rew, done, extras = env.step(actions)      # actions in [-1, 1]^2
+
+The same env for other libraries: gymnasium.make / make_vec("lyapnav/TurtleBot3Stage2-v0") (envs/gym_env.py,
+envs/gym_vector.py; `env=` picks the world) and Stable-Baselines3's VecEnv (envs/sb3.py).
 """
 
 from __future__ import annotations
@@ -29,6 +33,10 @@ def make(
     return engine(World.from_cfg(cfg), num_envs, seed=seed, device=device)
 
 
-gymnasium.register(id="lyapnav/TurtleBot3Stage2-v0", entry_point="envs.gym_env:TurtleBot3NavEnv")
+gymnasium.register(
+    id="lyapnav/TurtleBot3Stage2-v0",
+    entry_point="envs.gym_env:TurtleBot3NavEnv",
+    vector_entry_point="envs.gym_vector:make_vector_env",
+)
 
 __all__ = ["BACKENDS", "ConfigError", "NaNActionError", "NavVecEnv", "World", "load_env_cfg", "make", "observation_size"]

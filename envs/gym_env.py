@@ -1,7 +1,8 @@
-"""One env as a gymnasium.Env, for Stable-Baselines3 / CleanRL users: `gymnasium.make("lyapnav/TurtleBot3Stage2-v0")`.
+"""One env as a gymnasium.Env, for CleanRL-style single-env loops: `gymnasium.make("lyapnav/TurtleBot3Stage2-v0")`.
 
-It steps the scalar core (envs/single.py: the vectorised env's numbers for N = 1 without torch in the step);
-a config that core does not cover runs on `envs.make(cfg, 1, backend)` instead, with the same results.
+It steps `envs.make(cfg, 1, backend)`, the one task core, so its episodes are that VecEnv's step for step. For
+many envs at once use the adapters over the same core at any N: `gymnasium.make_vec(...,
+vectorization_mode="vector_entry_point")` (envs/gym_vector.py) or, for Stable-Baselines3, envs/sb3.py.
 """
 
 from __future__ import annotations
@@ -10,44 +11,22 @@ from typing import Any
 
 import gymnasium
 import numpy as np
-import torch
 from omegaconf import DictConfig
 
 import envs
-from envs import single
+from envs import numpy_io
 from envs.config import load_env_cfg
-
-
-class _VecCore:
-    """`envs.make(cfg, 1, backend)` behind SingleNavEnv's reset / step; other attributes are the VecEnv's."""
-
-    def __init__(self, vec: envs.NavVecEnv):
-        self.vec = vec
-
-    def __getattr__(self, name: str) -> Any:
-        if name == "vec":  # not set yet (a copy being built): no recursion
-            raise AttributeError(name)
-        return getattr(self.vec, name)
-
-    def reset(self) -> np.ndarray:
-        return self.vec.reset()["policy"][0].numpy().copy()
-
-    def step(self, action) -> single.Step:
-        td, reward, done, extras = self.vec.step(torch.as_tensor(np.asarray(action), dtype=torch.float32)[None])
-        return single.Step(
-            td["policy"][0].numpy().copy(), reward[0].numpy(), bool(done[0]), bool(extras["time_outs"][0]),
-            bool(extras["goal_reached"][0]), bool(extras["collision"][0]),
-            extras["terminal_obs"][0].numpy().copy(), tuple(extras["terminal_pose"][0].numpy()), None,
-        )
-
-    def close(self) -> None:
-        if hasattr(self.vec, "close"):
-            self.vec.close()
 
 
 class TurtleBot3NavEnv(gymnasium.Env):
     """A single env on either engine. `terminated` on collision (or a reached goal when goals do not
-    respawn), `truncated` at the 500-step timeout, as the VecEnv's `time_outs` says."""
+    respawn), `truncated` at the timeout (env.max_episode_steps), as the VecEnv's `time_outs` says.
+
+    The core resets itself on an ending step, as the VecEnv does: `reset()` right after one starts the episode
+    it reset to (the spawn and a sampled goal), so episode after episode matches `envs.make(cfg, 1, backend)`.
+    Any other `reset()`, and `reset(seed=)` (which reseeds the core's generator, `env.gen`, first), restarts
+    from the spawn and the first goal.
+    """
 
     metadata = {"render_modes": []}
 
@@ -58,34 +37,31 @@ class TurtleBot3NavEnv(gymnasium.Env):
         reward: str = "progress",
         backend: str = "batched",
     ):
-        cfg = cfg if cfg is not None else load_env_cfg(env, reward)
-        #: why the vectorised env runs this config (None: the scalar core does)
-        self.fallback_reason: str | None = None
-        try:
-            self.core: single.SingleNavEnv | _VecCore = single.make(cfg, backend)
-        except single.Unsupported as why:
-            self.core, self.fallback_reason = _VecCore(envs.make(cfg, 1, backend)), str(why)
-        # bounds: ranges [0, range_max], heading [-pi, pi], distance up to the arena's diagonal
-        # (then, with obstacle_info, min range and its bearing)
-        c, diag = self.core, 2 * np.sqrt(2) * self.core.world.half
-        high = np.array([c.range_max] * c.beams + [np.pi, diag] + [c.range_max, np.pi] * c.obstacle_info, np.float32)
-        low = np.array([0.0] * c.beams + [-np.pi, 0.0] + [0.0, -np.pi] * c.obstacle_info, np.float32)
-        self.observation_space = gymnasium.spaces.Box(low, high, dtype=np.float32)
-        self.action_space = gymnasium.spaces.Box(-1.0, 1.0, (2,), np.float32)
+        self.core = envs.make(cfg if cfg is not None else load_env_cfg(env, reward), 1, backend)
+        self.observation_space = numpy_io.observation_space(self.core)
+        self.action_space = numpy_io.action_space()
+        self._next_obs: np.ndarray | None = None  # after an ending step: the new episode's first observation
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
         if seed is not None:
             self.core.gen.manual_seed(seed)
-        return self.core.reset(), {}
+        if seed is None and self._next_obs is not None:
+            obs = self._next_obs
+        else:
+            obs = numpy_io.reset(self.core)[0]
+        self._next_obs = None
+        return obs, {}
 
     def step(self, action):
-        s = self.core.step(action)
+        s = numpy_io.step(self.core, np.asarray(action, np.float32)[None])
+        ended = bool(len(s.ended))
         # gymnasium wants the last observation of an ending episode (the core has already reset); on a step
         # where the goal respawns, the observation of the new goal, which the next action is chosen from
-        obs = s.terminal_obs if s.done else s.obs
-        info = {"goal_reached": s.goal_reached, "collision": s.collision}
-        return obs, float(s.reward), s.done and not s.time_out, s.time_out, info
+        obs = s.final_obs[0] if ended else s.obs[0]
+        self._next_obs = s.obs[0] if ended else None
+        info = {"goal_reached": bool(s.goal_reached[0]), "collision": bool(s.collision[0])}
+        return obs, float(s.reward[0]), bool(s.terminated[0]), bool(s.truncated[0]), info
 
     def close(self) -> None:
         self.core.close()

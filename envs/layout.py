@@ -151,6 +151,17 @@ class LayoutSampler:
             ok &= (dist >= margin).all(-1)
         return ok.to(points.device)
 
+    LAYOUT = ("cx", "cy", "r", "bx", "by", "byaw", "blen", "bwid")
+
+    def state(self) -> dict[str, torch.Tensor]:
+        """Every env's layout and the generator's state: what a checkpoint resumes from."""
+        return {**{k: getattr(self, k).clone() for k in self.LAYOUT}, "gen": self.gen.get_state()}
+
+    def set_state(self, state: dict[str, torch.Tensor]) -> None:
+        for k in self.LAYOUT:
+            getattr(self, k).copy_(state[k])
+        self.gen.set_state(state["gen"])
+
     def tensors(self, ids: torch.Tensor | None) -> dict[str, torch.Tensor]:
         """The envs' layouts as tensors [K, slots] for the caster."""
         pick = (lambda t: t) if ids is None else (lambda t: t[ids.cpu()])  # noqa: E731

@@ -15,7 +15,7 @@ import torch
 from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
-from envs.config import require
+from envs.config import is_int, require
 from envs.geometry import free
 from envs.layout import LayoutSampler
 from envs.rewards import Reward, StepData, wrap_angle
@@ -36,9 +36,12 @@ class NavVecEnv(VecEnv):
     """N TurtleBot3 envs: per-env auto-reset, ROBOTIS goal respawn, collision, goal and timeout."""
 
     num_actions = 2
+    #: the attributes holding one row per env ([N, ...] tensors): the state adapters may read or set env by env
+    PER_ENV = ("pose", "goal", "ranges", "d0", "d_prev", "episode_length_buf", "sim_steps", "ep_return",
+               "ep_goals", "obs")
 
     def __init__(self, world: World, num_envs: int, seed: int = 0, device: str = "cpu"):
-        require(isinstance(num_envs, int) and num_envs > 0, "num_envs", num_envs, "must be an integer > 0")
+        require(is_int(num_envs) and num_envs > 0, "num_envs", num_envs, "must be an integer > 0")
         c = world.cfg
         self.world, self.cfg, self.num_envs, self.device = world, c, num_envs, torch.device(device)
         self.max_episode_length = int(c["max_episode_steps"])
@@ -112,7 +115,9 @@ class NavVecEnv(VecEnv):
         return TensorDict({"policy": self.obs}, batch_size=[self.num_envs], device=self.device)
 
     def reset(self) -> TensorDict:
-        """Reset every env: spawn pose, first goal (the ROBOTIS first goal at (0.6, 0))."""
+        """Reset every env to an episode's start: the spawn pose (env.robot.spawn, or a random free pose and yaw
+        with randomize_spawn) and the world's first goal (env.goal.first, e.g. stage 2's (0.6, 0); the episodes
+        after it, auto-reset in step, get sampled goals). Random layouts (env.layout) stay as last drawn."""
         poses = self._spawn_poses(self.num_envs) if self.random_spawn else self.spawn.repeat(self.num_envs, 1)
         return self.reset_to(poses, self.first_goal.repeat(self.num_envs, 1))
 
@@ -201,6 +206,34 @@ class NavVecEnv(VecEnv):
             extras["episode"] = episode  # only on steps where episodes end: nothing zero-filled to average in
         obs = TensorDict({"policy": self.obs}, batch_size=[self.num_envs], device=self.device)
         return obs, rewards, dones, extras
+
+    def close(self) -> None:
+        """Free the engine's resources (pybullet: its client); the batched engine holds none."""
+
+    # ---- checkpoints ----------------------------------------------------------------------------
+    def state(self) -> dict[str, Any]:
+        """Everything the next step depends on (tensors only): a run resumed from it steps as if never stopped."""
+        if not self._initialised:
+            self.reset()
+        out: dict[str, Any] = {k: getattr(self, k).clone() for k in self.PER_ENV}
+        out["gen"] = self.gen.get_state()
+        if self.layout is not None:
+            out["layout"], out["goal_ok"] = self.layout.state(), self.goal_ok.clone()
+        return out
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        """Put every env where `state` (from `state()`) says, engine bodies included."""
+        for k in self.PER_ENV:
+            have, want = tuple(state[k].shape), tuple(getattr(self, k).shape)
+            require(have == want, "checkpoint env state", f"{k} {have}", f"must have shape {want} (this config)")
+            getattr(self, k).copy_(state[k])
+        self.gen.set_state(state["gen"])
+        if self.layout is not None:
+            self.layout.set_state(state["layout"])
+            self.goal_ok.copy_(state["goal_ok"])
+            self._relayout(torch.arange(self.num_envs))
+        self._place(None)
+        self._initialised = True
 
     # ---- task internals -------------------------------------------------------------------------
     def _integrate(self, v: torch.Tensor, w: torch.Tensor) -> None:

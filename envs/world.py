@@ -14,7 +14,7 @@ from typing import Any
 
 from omegaconf import DictConfig
 
-from envs.config import require, to_dict
+from envs.config import is_int, require, to_dict
 from envs.geometry import Shape, check_shapes, shape_from_cfg
 
 
@@ -91,7 +91,7 @@ class World:
         require(a["interior"] > 0, "env.arena.interior", a["interior"], "must be > 0 m")
         require(a["wall_thickness"] > 0, "env.arena.wall_thickness", a["wall_thickness"], "must be > 0 m")
         require(
-            isinstance(lid["beams"], int) and lid["beams"] > 0, "env.lidar.beams", lid["beams"],
+            is_int(lid["beams"]) and lid["beams"] > 0, "env.lidar.beams", lid["beams"],
             "must be an integer > 0",
         )
         require(lid["range_min"] >= 0, "env.lidar.range_min", lid["range_min"], "must be >= 0 m")
@@ -104,7 +104,7 @@ class World:
         require(r["w_max"] > 0, "env.robot.w_max", r["w_max"], "must be > 0 rad/s")
         require(c["control_dt"] > 0, "env.control_dt", c["control_dt"], "must be > 0 s")
         require(
-            isinstance(c["max_episode_steps"], int) and c["max_episode_steps"] > 0, "env.max_episode_steps",
+            is_int(c["max_episode_steps"]) and c["max_episode_steps"] > 0, "env.max_episode_steps",
             c["max_episode_steps"], "must be an integer > 0",
         )
         require(g["grid"]["step"] > 0, "env.goal.grid.step", g["grid"]["step"], "must be > 0 m")
@@ -112,7 +112,7 @@ class World:
         pb = _pybullet(c)
         require(pb["collision"] in PYBULLET_COLLISIONS, "env.pybullet.collision", pb["collision"],
                 "must be one of " + ", ".join(PYBULLET_COLLISIONS))
-        require(isinstance(pb["mesh_segments"], int) and pb["mesh_segments"] >= 8, "env.pybullet.mesh_segments",
+        require(is_int(pb["mesh_segments"]) and pb["mesh_segments"] >= 8, "env.pybullet.mesh_segments",
                 pb["mesh_segments"], "must be an integer >= 8 (sides of a circle's mesh)")
         half = a["interior"] / 2
         for i, (x, y) in enumerate(o["positions"]):

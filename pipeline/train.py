@@ -19,7 +19,6 @@ import csv
 import json
 import math
 import os
-import shutil
 import sys
 import time
 from collections.abc import Callable, Mapping
@@ -37,6 +36,7 @@ import envs
 from envs.config import CONF_DIR, ConfigError, _load_group_file, choose, is_int, require, to_dict
 from pipeline import checkpoint
 from pipeline.cli import hydra_main, run_stage
+from pipeline.lock import contents, one_writer
 from pipeline.errors import NaNError
 from pipeline.paths import check_writable, confine
 from pipeline.policy_io import export_policy
@@ -56,6 +56,9 @@ RUN_PARAMS = ("env", "algo", "shaping", "train", "seed")
 """The config sections that define a run, logged as its MLflow params (config.yaml keeps the whole config)."""
 NOT_PARAMS = ("train.run_dir", "train.progress", "train.overwrite")
 """Where a run is written and how it shows progress, not what it is (the run dir is the lyapnav.run_dir tag)."""
+RUN_FILES = ("run.json", "run.json.tmp", "checkpoint.pt", "checkpoint.pt.tmp", "config.yaml", "episodes.csv",
+             "policy.pt", "policy.onnx")
+"""Everything a run writes into its run dir: all that train.overwrite=true deletes (a user's notes.txt stays)."""
 RUN_DIR_TAG = "lyapnav.run_dir"  # every train run is tagged with its folder: resume finds a run started there
 
 
@@ -155,7 +158,9 @@ def validate(cfg: DictConfig) -> None:
     except (TypeError, ValueError) as err:  # the algorithm's own checks (e.g. eta outside [0, 1])
         raise ConfigError(str(err)) from None
     require(isinstance(t.run_dir, str) and t.run_dir != "", "train.run_dir", t.run_dir, "must be a folder path")
-    confine(cfg, "train.run_dir", t.run_dir)
+    out = confine(cfg, "train.run_dir", t.run_dir)
+    require(out != Path(cfg.artifacts_dir).resolve(), "train.run_dir", t.run_dir,
+            "must be a folder inside artifacts_dir, not artifacts_dir itself (evaluations and other runs live there)")
     choose(MODES, "tracking.model", cfg.tracking.model)
     check_uri(cfg.tracking.uri)
 
@@ -211,7 +216,7 @@ def plan(cfg: DictConfig) -> Plan:
     out = confine(cfg, "train.run_dir", cfg.train.run_dir)
     check_writable(out, "train.run_dir")
     marker, ckpt = read_marker(out), out / "checkpoint.pt"
-    nonempty = out.is_dir() and any(out.iterdir())
+    nonempty = bool(contents(out))
     if cfg.resume and ckpt.exists():
         state = load_checkpoint(ckpt)
         require(state.get("algo", cfg.algo.name) == cfg.algo.name, "algo", cfg.algo.name,
@@ -287,7 +292,10 @@ class Session:
         log.rows, log.env_steps, log.wall_time = [tuple(r) for r in state["rows"]], state["env_steps"], \
             state["wall_time"]
         torch.set_rng_state(state["torch_rng"])
-        self.env.gen.set_state(state["env_rng"])
+        if "env" in state:  # poses, goals, step counters, layouts, the env's generator: exactly where it was
+            self.env.set_state(state["env"])
+        else:  # a checkpoint from before env states were saved: the generator only
+            self.env.gen.set_state(state["env_rng"])
         saved = state.get("learning_rate")
         if saved is not None and float(saved) != self.lr:
             # e.g. resuming after a NaN with a smaller rate: the config's rate applies from here on
@@ -333,7 +341,8 @@ class Session:
         log = self.log
         state = {"trainer": self.trainer.state(), "rows": log.rows, "env_steps": log.env_steps,
                  "wall_time": log.wall_time + time.perf_counter() - t0, "torch_rng": torch.get_rng_state(),
-                 "env_rng": self.env.gen.get_state(), "run_id": tracker.run_id, "algo": self.cfg.algo.name,
+                 "env_rng": self.env.gen.get_state(), "env": self.env.state(), "run_id": tracker.run_id,
+                 "algo": self.cfg.algo.name,
                  "learning_rate": self.lr}
         checkpoint.write(state, self.ckpt_path)
         for i in range(self.logged, len(log.rows)):
@@ -351,7 +360,8 @@ class Session:
                 old = Tracker(cfg.tracking.uri, cfg.tracking.experiment)
                 old.attach(self.plan.replace)
                 old.finish("KILLED")
-            shutil.rmtree(out)
+            for name in RUN_FILES:  # ours only: a file we did not write stays, and so does the lock we hold
+                (out / name).unlink(missing_ok=True)
         out.mkdir(parents=True, exist_ok=True)
         self._open_run(tracker)
         self._log_iterations(tracker)
@@ -445,7 +455,10 @@ def run(
         ConfigError: Bad input (nothing was written).
         NaNError: Training diverged (the MLflow run is FAILED, the last good checkpoint kept).
     """
-    return Session(cfg, plan(cfg)).train(on_checkpoint, on_advance)
+    out = plan(cfg).out  # every check first: bad input leaves nothing, not even the lock
+    with one_writer(out, "train.run_dir"):
+        # planned again under the lock: what a writer that held it before us left is what we continue
+        return Session(cfg, plan(cfg)).train(on_checkpoint, on_advance)
 
 
 def _write_outputs(cfg: DictConfig, out: Path, log: EpisodeLog, trainer, num_obs: int) -> None:

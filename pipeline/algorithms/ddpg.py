@@ -128,6 +128,20 @@ class ReplayBuffer:
         self.pos = (self.pos + n) % self.capacity
         self.size = min(self.size + n, self.capacity)
 
+    def state_dict(self) -> dict:
+        """The stored transitions (the filled part only) and the ring position: a resumed run samples the same
+        batches as one never stopped. Its size is the price of exact resume (up to buffer_size transitions)."""
+        return {"size": self.size, "pos": self.pos, "data": {k: v[: self.size].clone() for k, v in self.data.items()}}
+
+    def load_state_dict(self, state: dict) -> None:
+        size = int(state["size"])
+        if size > self.capacity or set(state["data"]) != set(self.data):
+            raise ValueError(f"a replay buffer of {size} transitions with fields {sorted(state['data'])} does not "
+                             f"fit this one ({self.capacity}, {sorted(self.data)}).")
+        for k, v in state["data"].items():
+            self.data[k][:size].copy_(v)
+        self.size, self.pos = size, int(state["pos"])
+
     def sample(self) -> dict[str, torch.Tensor]:
         """A uniform batch with replacement, written into the preallocated batch tensors (reused per call)."""
         torch.randint(self.size, (self.batch_size,), out=self._index, device=self.device)
@@ -417,12 +431,13 @@ class DDPG:
         "target": ("target_actor", "target_critic"),
         "optimizer": ("actor_optimizer", "critic_optimizer"),
         "noise": ("noise",),
+        "buffer": ("buffer",),
     }
     """What `save` writes and `load` reads: ``load_cfg`` key -> the attributes it covers, each saved as
     ``<attribute>_state_dict``. A subclass with other parts (SAC: a temperature, no target actor) lists its own."""
 
     def save(self) -> dict:
-        """Return a dict of every part of CHECKPOINT_PARTS: models, optimizers, noise (not the replay buffer)."""
+        """Return a dict of every part of CHECKPOINT_PARTS: models, optimizers, noise and the replay buffer."""
         return {f"{attr}_state_dict": getattr(self, attr).state_dict()
                 for attrs in self.CHECKPOINT_PARTS.values() for attr in attrs}
 

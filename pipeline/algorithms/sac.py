@@ -337,4 +337,5 @@ class SAC(DDPG):
         "target": ("target_critic",),
         "temperature": ("temperature",),
         "optimizer": ("actor_optimizer", "critic_optimizer", "temperature_optimizer"),
+        "buffer": ("buffer",),
     }

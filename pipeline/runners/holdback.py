@@ -115,3 +115,10 @@ class HoldBack:
             raise RuntimeError("HoldBack.drop() with no step held back.")
         pending, self.pending = self.pending, None
         return pending
+
+    def state(self) -> dict[str, torch.Tensor] | None:
+        """The step held back, without its carry (a checkpoint between two off-policy chunks holds one)."""
+        return None if self.pending is None else dict(self.pending[0])
+
+    def restore(self, state: dict[str, torch.Tensor] | None) -> None:
+        self.pending = None if state is None else (dict(state), None)

@@ -187,10 +187,13 @@ class OffPolicyRunner:
     _COUNTERS = ("env_steps", "num_updates", "iteration")
 
     def state(self) -> dict[str, Any]:
-        return {"alg": self.alg.save(), **{k: getattr(self, k) for k in self._COUNTERS}}
+        # the step still held back belongs to the next chunk: without it a resumed run would lose a transition
+        return {"alg": self.alg.save(), "holdback": self.holdback.state(),
+                **{k: getattr(self, k) for k in self._COUNTERS}}
 
     def restore(self, state: dict[str, Any]) -> None:
         self.alg.load(state["alg"], None, True)
+        self.holdback.restore(state.get("holdback"))
         for k in self._COUNTERS:
             setattr(self, k, state.get(k, 0))  # "iteration" (the log step) is absent from older checkpoints
 

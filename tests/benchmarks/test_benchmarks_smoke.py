@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import importlib.util
+import json
 import shutil
 import subprocess
 import sys
@@ -82,7 +83,7 @@ def test_env_vs_gym_all_engines(tmp_path):
         ["--sizes", "1", "2", "--seconds", "0.02", "--repeats", "1", "--inprocess", "--report", str(report)]
     )
     text = section(report, "env")
-    assert "Command: `python" in text
+    assert "Command: `python" in text and "| SB3 adapter (batched) steps/s |" in text
     rates = table_rows(text, "N")
     assert [r[0] for r in rates] == ["1", "2"]
     for row in rates:
@@ -135,6 +136,9 @@ def test_train_vs_sb3_tiny(tmp_path):
     assert len(solve) == len(algos) and all(
         ("s (" in c) or c.startswith("not reached in") for r in solve for c in r[2:4]
     )
+    # SB3's side is profiled at its VecEnv adapter: every timer found its method
+    runs = [r for phase in json.loads(raw.read_text()).values() for ps in phase.values() for p in ps for r in p]
+    assert all(r["not_instrumented"] == [] for r in runs if r["side"] == "sb3"), runs
 
 
 def test_paper_speedup_from_runs_hand_computed(tmp_path):

@@ -16,6 +16,9 @@ ROOT = Path(__file__).resolve().parents[2]
 BAD = [
     ({"lidar.beams": 0}, "env.lidar.beams = 0 is invalid: must be an integer > 0"),
     ({"lidar.beams": -3}, "env.lidar.beams = -3"),
+    # YAML's true is an int to Python: refused where a count is asked for
+    ({"lidar.beams": True}, "env.lidar.beams = True is invalid: must be an integer > 0"),
+    ({"max_episode_steps": True}, "env.max_episode_steps = True is invalid: must be an integer > 0"),
     ({"lidar.range_min": 4.0}, "env.lidar.range_min = 4.0 is invalid: must be below env.lidar.range_max"),
     ({"obstacles.positions": [[0.6, 0.6], [1.8, 0.0]]}, "env.obstacles.positions[1] = [1.8, 0.0] is invalid"),
     ({"reward.terms.goal.fn": "bonus"}, "env.reward.terms.goal.fn = 'bonus' is invalid: must be one of"),
@@ -33,7 +36,7 @@ def test_bad_env_config(env_cfg, overrides, message):
 def test_bad_backend_and_num_envs(env_cfg):
     with pytest.raises(envs.ConfigError, match=r"backend = 'gazebo' is invalid: must be one of batched, pybullet"):
         envs.make(env_cfg, 1, backend="gazebo")
-    for n in (0, -2):
+    for n in (0, -2, True):
         with pytest.raises(envs.ConfigError, match=rf"num_envs = {n} is invalid: must be an integer > 0"):
             envs.make(env_cfg, n)
 

@@ -159,3 +159,11 @@ def test_robotis_heading_matches_discrete_rates():
         s = StepData(hs, one, one, one, torch.full_like(hs, w), one.bool(), one.bool(), 0.22, 0.2)
         ours = robotis_heading(s, scale=1.0, decimals=6, turn_gain=math.pi / 6) / 2.0  # 2^(d/d0) = 2
         assert torch.allclose(ours, ros, atol=1e-5)
+
+
+def test_per_env_names_every_per_env_tensor(env_cfg):
+    # the adapters (envs/sb3.py) read and write exactly these attributes env by env
+    env = make_env(env_cfg, 5, **{"robot.randomize_spawn": True})
+    env.reset()
+    rows = {k for k, v in vars(env).items() if isinstance(v, torch.Tensor) and v.dim() and len(v) == 5}
+    assert rows == set(env.PER_ENV)

@@ -6,7 +6,6 @@ others), in its own tmp_path holding the MLflow store and artifacts, which must 
 
 from __future__ import annotations
 
-import pickle
 import shutil
 import sys
 from collections.abc import Callable

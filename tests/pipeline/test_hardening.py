@@ -45,6 +45,10 @@ def episodes_csv(run_dir: Path) -> list[dict[str, str]]:
         return list(csv.DictReader(fh))
 
 
+def strip_wall_time(rows: list[dict[str, str]]) -> list[dict[str, str]]:
+    return [{k: v for k, v in r.items() if k != "wall_time"} for r in rows]
+
+
 def assert_each_episode_once(tmp: Path, run_dir: Path, n: int) -> None:
     """Exactly one FINISHED run, and one value per episode per metric, equal to episodes.csv."""
     found = all_runs(tmp)
@@ -98,6 +102,12 @@ def test_sigkill_at_20_seeded_moments_loses_and_doubles_nothing(tmp_path):
     assert kills >= 16, kills  # a few may land after a run had already finished
     run_dir = Path(json.loads(final.stdout.strip().splitlines()[-1])["run_dir"])
     assert_each_episode_once(tmp_path, run_dir, 300)
+    # and exact: the same episodes as the run never killed (issue 22, item 4)
+    whole = tmp_path / "whole"
+    whole.mkdir()
+    unkilled = train.run(composed(whole, *[o for o in overrides[1:] if not o.startswith(("artifacts_dir=",
+                                                                                          "tracking.uri="))]))
+    assert strip_wall_time(episodes_csv(run_dir)) == strip_wall_time(episodes_csv(Path(unkilled["run_dir"])))
 
 
 def test_a_kill_before_the_first_checkpoint_is_continued_in_the_same_run(tmp_path, monkeypatch):
@@ -147,8 +157,10 @@ def test_overwrite_replaces_our_run_and_only_ours(tmp_path):
     run_dir = Path(first["run_dir"])
     with pytest.raises(ConfigError, match="resume=true or replace it with train.overwrite=true"):
         train.run(composed(tmp_path, "algo=ddpg"))
+    (run_dir / "notes.txt").write_text("mine")  # a user's file in our run dir: overwrite deletes only ours
     second = train.run(composed(tmp_path, "algo=ddpg", "train.overwrite=true"))
     assert second["run_id"] != first["run_id"] and len(episodes_csv(run_dir)) == 12
+    assert (run_dir / "notes.txt").read_text() == "mine"
     (run_dir / "run.json").unlink()  # no longer ours: even overwrite leaves it alone
     with pytest.raises(ConfigError, match="no train run created"):
         train.run(composed(tmp_path, "algo=ddpg", "train.overwrite=true"))
@@ -238,3 +250,72 @@ def test_logged_policy_onnx_is_self_contained_and_matches_policy_pt(planted, alg
     # the checkpoint beside it holds plain data only: it loads with weights_only=True
     state = torch.load(Path(out[algo]["run_dir"]) / "checkpoint.pt", weights_only=True)
     assert set(train.CHECKPOINT_KEYS) <= set(state)
+
+
+# --- issue 22, item 4: a resumed run is the run that was never stopped -----------------------------------------
+
+@pytest.mark.parametrize("algo", ["ppo", "ddpg"])
+def test_a_run_stopped_after_a_checkpoint_resumes_bit_for_bit(tmp_path, algo):
+    def cfg(where: Path, *extra: str):
+        where.mkdir(exist_ok=True)
+        return composed(where, f"algo={algo}", "train.episodes=16", "train.checkpoint_every=4", "tracking.model=none",
+                        *extra)
+
+    whole = train.run(cfg(tmp_path / "whole"))
+
+    def stop(episodes, policy, tracker):
+        if episodes >= 8:
+            raise KeyboardInterrupt  # as a kill right after the checkpoint (the run is KILLED)
+
+    with pytest.raises(KeyboardInterrupt):
+        train.run(cfg(tmp_path / "cut"), on_checkpoint=stop)
+    resumed = train.run(cfg(tmp_path / "cut", "resume=true"))
+    # every episode, every column but the wall clock, and the final weights: as if never stopped
+    assert strip_wall_time(episodes_csv(Path(resumed["run_dir"]))) == strip_wall_time(episodes_csv(Path(whole["run_dir"])))
+    assert resumed["env_steps"] == whole["env_steps"]
+    weights = [train.load_checkpoint(Path(r["run_dir"]) / "checkpoint.pt")["trainer"]["alg"] for r in (whole, resumed)]
+    assert all(torch.equal(a, b) for a, b in zip(weights[0]["actor_state_dict"].values(),
+                                                 weights[1]["actor_state_dict"].values(), strict=True))
+
+
+# --- issue 22, items 3 and 9: one writer per run dir; overwrite never deletes a root ----------------------------
+
+def test_a_second_writer_is_refused_naming_the_holders_pid_and_changes_nothing(tmp_path, capsys):
+    from pipeline import evaluate
+    from pipeline.lock import one_writer
+
+    cfg = composed(tmp_path, "algo=ppo")
+    run_dir = Path(cfg.train.run_dir)
+    with one_writer(run_dir, "train.run_dir"):  # as another process holds it (flock: per open file)
+        with pytest.raises(SystemExit) as exit_info:
+            run_stage(train.run, cfg)
+        assert exit_info.value.code == 2
+        err = capsys.readouterr().err.strip()
+        assert err.count("\n") == 0 and f"pid {os.getpid()}" in err and "train.run_dir" in err, err
+        assert [p.name for p in run_dir.iterdir()] == [".lock"] and not all_runs(tmp_path)
+    result = train.run(cfg)  # released: the run goes ahead, and its lock file is left empty
+    assert (run_dir / ".lock").read_text() == "" and len(episodes_csv(run_dir)) == 12
+    out = evaluate.eval_dir(cfg, run_dir)
+    with one_writer(out, "evaluate.out_dir"):
+        with pytest.raises(ConfigError, match=rf"^evaluate.out_dir = .* another process \(pid {os.getpid()}\)"):
+            evaluate.run(cfg)
+    assert result["run_id"] and not (out / "eval.json").exists()
+
+
+def test_a_failed_writer_leaves_no_folder_it_created(tmp_path):
+    from pipeline.lock import one_writer
+
+    with pytest.raises(RuntimeError):
+        with one_writer(tmp_path / "new" / "s0", "train.run_dir"):
+            raise RuntimeError("failed before its first file")
+    assert not (tmp_path / "new" / "s0").exists()
+
+
+def test_overwrite_with_run_dir_at_the_artifacts_root_is_refused(tmp_path):
+    first = train.run(composed(tmp_path, "algo=ddpg"))
+    before = sorted(p.relative_to(tmp_path) for p in (tmp_path / "artifacts").rglob("*"))
+    with pytest.raises(ConfigError, match="train.run_dir = .* is invalid: must be a folder inside artifacts_dir, not "
+                       "artifacts_dir itself"):
+        train.run(composed(tmp_path, "algo=ddpg", "train.overwrite=true", f"train.run_dir={tmp_path / 'artifacts'}"))
+    assert sorted(p.relative_to(tmp_path) for p in (tmp_path / "artifacts").rglob("*")) == before
+    assert Path(first["run_dir"], "policy.pt").exists()
