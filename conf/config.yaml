@@ -68,5 +68,8 @@ hydra:
   run:
     dir: .
   output_subdir: null   # stages write only their declared outputs (nothing half-written on bad input)
+  callbacks:
+    mask_sweep_config:  # a sweep's multirun.yaml holds the command line: credentials masked there too
+      _target_: pipeline.cli.MaskSweepConfig
   job:
     chdir: false

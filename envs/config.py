@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -19,6 +21,11 @@ class ConfigError(ValueError):
 def is_int(v: Any) -> bool:
     """An integer, not a bool (YAML's true is an int to Python): the type a count or seed must have."""
     return isinstance(v, int) and not isinstance(v, bool)
+
+
+def is_real(v: Any) -> bool:
+    """A finite number, not a bool: what a rate, length or weight must be (NaN and infinity pass > and < checks)."""
+    return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
 
 
 def require(ok: bool, key: str, value: Any, allowed: str) -> None:

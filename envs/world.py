@@ -14,7 +14,7 @@ from typing import Any
 
 from omegaconf import DictConfig
 
-from envs.config import is_int, require, to_dict
+from envs.config import is_int, is_real, require, to_dict
 from envs.geometry import Shape, check_shapes, shape_from_cfg
 
 
@@ -84,7 +84,7 @@ class World:
         return tuple(Cylinder(s.x, s.y, s.radius, s.height) for s in self.static if s.kind == "circle")
 
     @classmethod
-    def from_cfg(cls, cfg: DictConfig | dict[str, Any]) -> World:
+    def from_cfg(cls, cfg: DictConfig | dict[str, Any]) -> World:  # noqa: C901 (one check per key, in order)
         """Build and check the world; raises ConfigError naming the first bad key."""
         c = to_dict(cfg)
         a, o, g, r, lid = c["arena"], c["obstacles"], c["goal"], c["robot"], c["lidar"]
@@ -100,7 +100,9 @@ class World:
             f"must be below env.lidar.range_max = {lid['range_max']}",
         )
         require(lid["noise_std"] >= 0, "env.lidar.noise_std", lid["noise_std"], "must be >= 0 m")
-        require(r["v_min"] <= r["v_max"], "env.robot.v_min", r["v_min"], f"must be <= v_max = {r['v_max']}")
+        require(is_real(r["v_max"]) and r["v_max"] > 0, "env.robot.v_max", r["v_max"], "must be a number > 0 m/s")
+        require(is_real(r["v_min"]) and r["v_min"] < r["v_max"], "env.robot.v_min", r["v_min"],
+                f"must be a number below v_max = {r['v_max']}")
         require(r["w_max"] > 0, "env.robot.w_max", r["w_max"], "must be > 0 rad/s")
         require(c["control_dt"] > 0, "env.control_dt", c["control_dt"], "must be > 0 s")
         require(
@@ -114,6 +116,8 @@ class World:
                 "must be one of " + ", ".join(PYBULLET_COLLISIONS))
         require(is_int(pb["mesh_segments"]) and pb["mesh_segments"] >= 8, "env.pybullet.mesh_segments",
                 pb["mesh_segments"], "must be an integer >= 8 (sides of a circle's mesh)")
+        require(is_real(o["radius"]) and o["radius"] > 0, "env.obstacles.radius", o["radius"], "must be a number > 0 m")
+        require(is_real(o["height"]) and o["height"] > 0, "env.obstacles.height", o["height"], "must be a number > 0 m")
         half = a["interior"] / 2
         for i, (x, y) in enumerate(o["positions"]):
             require(

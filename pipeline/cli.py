@@ -8,6 +8,7 @@ error in conf/), which Hydra would report in many lines with exit status 1.
 
 from __future__ import annotations
 
+import io
 import json
 import os
 import re
@@ -15,6 +16,7 @@ import sys
 from collections.abc import Callable
 from typing import Any
 
+from hydra.experimental.callback import Callback
 from omegaconf import DictConfig
 
 from pipeline.errors import EXIT_CODES, ConfigError
@@ -63,14 +65,62 @@ def composition_error(err: BaseException) -> ConfigError:
     return ConfigError(f"the command line is invalid: conf/ cannot be composed with it ({first[:300]}).")
 
 
+class MaskedStream(io.TextIOBase):
+    """A text stream that writes through `mask_uri`: what Hydra prints (a sweep's overrides, `--cfg job`, "Error
+    executing job with overrides: [...]") shows no credential, whatever the command line held."""
+
+    def __init__(self, stream: Any) -> None:
+        self.stream = stream
+
+    def write(self, text: str) -> int:
+        self.stream.write(mask_uri(text))
+        return len(text)
+
+    def flush(self) -> None:
+        self.stream.flush()
+
+    def isatty(self) -> bool:
+        return self.stream.isatty()
+
+    def fileno(self) -> int:
+        return self.stream.fileno()
+
+
+class MaskSweepConfig(Callback):
+    """Hydra callback (conf/config.yaml, hydra.callbacks): a sweep's multirun.yaml, which Hydra writes with the
+    command line's overrides before its first job, is rewritten through `mask_uri` as that job starts."""
+
+    def on_job_start(self, config: DictConfig, **kwargs: Any) -> None:
+        from hydra.core.hydra_config import HydraConfig
+
+        hydra_cfg = HydraConfig.get()
+        if str(hydra_cfg.mode) != "RunMode.MULTIRUN":
+            return
+        path = os.path.join(str(hydra_cfg.sweep.dir), "multirun.yaml")
+        try:
+            text = open(path).read()
+        except OSError:
+            return
+        if mask_uri(text) != text:
+            with open(path, "w") as fh:
+                fh.write(mask_uri(text))
+
+
 def hydra_main(main: Callable[[], None]) -> None:
-    """Run a stage's @hydra.main function; a config that cannot be composed is one sentence and exit 2."""
+    """Run a stage's @hydra.main function; a config that cannot be composed is one sentence and exit 2.
+
+    stdout and stderr pass through `mask_uri` meanwhile: Hydra's own output included, no credential is printed.
+    """
     from hydra.errors import HydraException
     from omegaconf.errors import OmegaConfBaseException
     from yaml import YAMLError
 
     os.environ["HYDRA_FULL_ERROR"] = "1"  # Hydra re-raises instead of printing its many-line report
+    streams = sys.stdout, sys.stderr
+    sys.stdout, sys.stderr = MaskedStream(streams[0]), MaskedStream(streams[1])
     try:
         main()
     except (HydraException, OmegaConfBaseException, YAMLError) as err:
         fail(composition_error(err), EXIT_CODES[ConfigError])
+    finally:
+        sys.stdout, sys.stderr = streams

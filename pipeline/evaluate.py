@@ -49,6 +49,7 @@ import envs  # noqa: E402
 from envs.config import CONF_DIR, _load_group_file, choose, is_int, require  # noqa: E402
 from envs.geometry import draw as draw_shapes  # noqa: E402
 from pipeline.cli import hydra_main, run_stage  # noqa: E402
+from pipeline.errors import NaNError  # noqa: E402
 from pipeline.lock import one_writer  # noqa: E402
 from pipeline.paths import check_writable, confine  # noqa: E402
 from pipeline.models import load_policy_model  # noqa: E402
@@ -396,7 +397,11 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     """Evaluate the run in evaluate.run_dir (default: this config's train.run_dir) from every start mode."""
     target, out, starts = validate(cfg)
     with one_writer(out, "evaluate.out_dir"):  # one evaluation writes a folder at a time
-        return _evaluate(cfg, target, out, starts)
+        try:
+            return _evaluate(cfg, target, out, starts)
+        except envs.NaNActionError:  # a diverged policy (or a model from the registry) that outputs NaN
+            raise NaNError(f"evaluation of {target.source} stopped: the policy's actions are NaN (it has diverged); "
+                           f"nothing was written to {out}.") from None
 
 
 def _evaluate(cfg: DictConfig, target: Target, out: Path, starts: dict[str, dict[str, Any]]) -> dict[str, Any]:

@@ -66,6 +66,11 @@ def log_policy_model(uri: str, run_id: str, onnx_path: Path, example: np.ndarray
     import mlflow
     import onnx
 
+    if name is not None:
+        # a run killed after "Created version" and resumed: its version stands, a second one would double it
+        existing = registered_version(uri, name, run_id)
+        if existing is not None:
+            return existing
     example = np.asarray(example, dtype=np.float32)
     # onnxruntime's CUDA provider is absent from its CPU wheel: name the CPU one so loading does not warn
     with on_store(uri):
@@ -78,6 +83,19 @@ def log_policy_model(uri: str, run_id: str, onnx_path: Path, example: np.ndarray
         # seeds of one variant register in parallel on one SQLite file: retry a "database is locked"
         version = retry(lambda: mlflow.register_model(info.model_uri, name, tags=tags))
     return str(version.version)
+
+
+def registered_version(uri: str, name: str, run_id: str) -> str | None:
+    """The version of registry entry `name` that run `run_id` registered, or None."""
+    from mlflow.exceptions import MlflowException
+    from mlflow.tracking import MlflowClient
+
+    try:
+        found = MlflowClient(tracking_uri=uri, registry_uri=uri).search_model_versions(
+            f"name = '{name}' and run_id = '{run_id}'")
+    except MlflowException:  # no such registered model yet
+        return None
+    return str(min(int(v.version) for v in found)) if found else None
 
 
 class OnnxPolicy:

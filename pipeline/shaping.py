@@ -30,6 +30,8 @@ from dataclasses import dataclass
 
 import torch
 
+from envs.config import is_int, is_real
+
 
 @dataclass
 class Steps:
@@ -202,8 +204,12 @@ class Shaping:
                 f"shaping {name!r} takes the parameters {list(keys)}; got {sorted(params)}"
                 f" (missing {sorted(missing)}, unknown {sorted(unknown)})."
             )
-        if "eta" in params and not 0.0 <= float(params["eta"]) <= 1.0:
+        if "eta" in params and not (is_real(params["eta"]) and 0.0 <= params["eta"] <= 1.0):
             raise ValueError(f"shaping.eta is {params['eta']!r}; allowed: a number in [0, 1].")
+        if "scale" in params and not is_real(params["scale"]):
+            raise ValueError(f"shaping.scale is {params['scale']!r}; allowed: a finite number.")
+        if "distance_index" in params and not (is_int(params["distance_index"]) and params["distance_index"] >= 0):
+            raise ValueError(f"shaping.distance_index is {params['distance_index']!r}; allowed: an integer >= 0.")
         self.name: str = name
         self.params: dict = params
         self.gamma: float = gamma

@@ -39,8 +39,23 @@ def metric_name(tag: str) -> str:
     return tag.lstrip("/")
 
 
-# scheme://user:password@ -> scheme://user:***@ (the password ends at the last "@" before the host)
-_CREDENTIALS = re.compile(r"(?P<head>[A-Za-z][A-Za-z0-9+.\-]*://[^\s:/@'\"]*):(?P<password>[^\s'\"]*)@")
+# scheme://user:password@host -> scheme://user:***@host. The password may hold quotes, spaces and "@": it ends
+# at the last "@" before the next URI ("://") or the end of the line that a host follows (a name, an IPv4 or
+# [IPv6] address, an optional port) and then the end of the URI (/, ?, #, a quote, a comma, a bracket,
+# whitespace or the end of the text). A text that only looks like one (http://host:5000/x ... bob@example.com)
+# is masked too: more hidden, never less.
+_CREDENTIALS = re.compile(
+    r"(?P<head>[A-Za-z][A-Za-z0-9+.\-]*://[^\s:/@'\"]*):(?P<password>(?:(?!://)[^\n])*)"
+    r"@(?=(?:[A-Za-z0-9.\-]+|\[[0-9A-Fa-f:.]+\])(?::\d*)?(?:[/?#'\",\])}\s]|$))"
+)
+# ?password=... (and pass, pwd, passwd, secret, token, sslpassword, api_key, access_token): the value, spaces and
+# quotes included, up to the next & or #, the end of the line, or a quote that closes the quoted URI (one that a
+# space, comma, bracket or the end follows)
+_QUERY_SECRETS = re.compile(
+    r"(?P<key>[?&;](?:password|pass|pwd|passwd|secret|token|sslpassword|api_key|access_token)=)"
+    r"(?P<value>(?:(?!['\"](?:[\s,\])}]|$))[^&#\n])*)",
+    re.IGNORECASE,
+)
 SQLITE_MAGIC = b"SQLite format 3\x00"
 POSTGRES_HINT = "install the driver with pip install -e '.[postgres]' (psycopg 3)"
 
@@ -50,7 +65,7 @@ def mask_uri(text: Any) -> str:
 
     The one masking function: whatever is printed, logged, saved or raised passes through it.
     """
-    return _CREDENTIALS.sub(r"\g<head>:***@", str(text))
+    return _QUERY_SECRETS.sub(r"\g<key>***", _CREDENTIALS.sub(r"\g<head>:***@", str(text)))
 
 
 def masked(obj: Any) -> Any:
@@ -95,6 +110,26 @@ def check_sqlite_file(db: Path, key: str, value: str) -> None:
         with open(db, "rb") as fh:
             head = fh.read(len(SQLITE_MAGIC))
         require(head in (b"", SQLITE_MAGIC), key, value, f"{db} is not an SQLite database")
+        if head:
+            check_sqlite_schema(db, key, value)
+
+
+def check_sqlite_schema(db: Path, key: str, value: str) -> None:
+    """Open `db` read-only and read its tables and MLflow's schema version (alembic_version): a file with a valid
+    header and a damaged body is refused here, before any stage writes, not by MLflow after it."""
+    import sqlite3
+
+    try:
+        con = sqlite3.connect(f"file:{db}?mode=ro", uri=True)
+        try:
+            tables = {row[0] for row in con.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+            if "alembic_version" in tables:
+                con.execute("SELECT version_num FROM alembic_version").fetchall()
+        finally:
+            con.close()
+    except sqlite3.DatabaseError as err:
+        raise ConfigError(f"{key} = {value!r} is invalid: {db} is a damaged SQLite database ({err}); restore it "
+                          "from a backup, or name another store.") from None
 
 
 def check_database(url: str, key: str) -> None:

@@ -52,6 +52,8 @@ EPISODE_METRICS = {"train/episode_return": "return", "train/episode_length": "le
 """MLflow metric (step = episode) -> episodes.csv column."""
 MOVING_AVERAGE = "train/return_ma20"
 """MLflow metric (step = episode): the 20-episode moving average of the return, the curve runs compare by."""
+MAX_ENVS = 65536
+"""The most envs one run steps at once (train.num_envs)."""
 RUN_PARAMS = ("env", "algo", "shaping", "train", "seed")
 """The config sections that define a run, logged as its MLflow params (config.yaml keeps the whole config)."""
 NOT_PARAMS = ("train.run_dir", "train.progress", "train.overwrite")
@@ -141,7 +143,10 @@ def validate(cfg: DictConfig) -> None:
     require(is_int(value) and value > 0, f"train.{key}", value, "must be an integer > 0")
     for k in ("num_envs", "checkpoint_every", "off_policy_chunk_steps", "torch_threads"):
         require(is_int(t[k]) and t[k] > 0, f"train.{k}", t[k], "must be an integer > 0")
-    require(is_int(cfg.seed), "seed", cfg.seed, "must be an integer")
+    # an env is ~1 kB of state per step and a runner keeps rollouts of it: beyond this, memory runs out first
+    require(t.num_envs <= MAX_ENVS, "train.num_envs", t.num_envs, f"must be at most {MAX_ENVS}")
+    # torch's generators take seeds below 2^64; evaluation adds its seed offsets (up to 300000) to the seed
+    require(is_int(cfg.seed) and 0 <= cfg.seed < 2**63, "seed", cfg.seed, "must be an integer in [0, 2^63)")
     choose(envs.BACKENDS, "backend", cfg.backend)
     _check_device(cfg.device)
     envs.World.from_cfg(cfg.env)

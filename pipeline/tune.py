@@ -41,7 +41,7 @@ from omegaconf import DictConfig, OmegaConf  # noqa: E402
 from optuna.trial import FrozenTrial, Trial, TrialState  # noqa: E402
 
 from envs import BACKENDS  # noqa: E402
-from envs.config import CONF_DIR, ConfigError, choose, is_int, require, to_dict  # noqa: E402
+from envs.config import CONF_DIR, ConfigError, choose, is_int, is_real, require, to_dict  # noqa: E402
 from pipeline import train  # noqa: E402
 from pipeline.cli import hydra_main, run_stage  # noqa: E402
 from pipeline.evaluate import metrics, rollout  # noqa: E402
@@ -197,12 +197,13 @@ def _check_counts(t: DictConfig) -> None:
     positive_int("tune.eval.episodes", t.eval.episodes)
     choose(BACKENDS, "tune.eval.backend", t.eval.backend)
     bound = 1 / (2 * t.eval.episodes)
-    require(0 <= t.objective.tie_break < bound, "tune.objective.tie_break", t.objective.tie_break,
+    require(is_int(t.eval.seed) and t.eval.seed >= 0, "tune.eval.seed", t.eval.seed, "must be an integer >= 0")
+    require(is_real(t.objective.tie_break) and 0 <= t.objective.tie_break < bound, "tune.objective.tie_break", t.objective.tie_break,
             f"must be in [0, {bound:g}) so the return cannot outweigh one episode's success")
-    require(t.objective.return_scale > 0, "tune.objective.return_scale", t.objective.return_scale,
+    require(is_real(t.objective.return_scale) and t.objective.return_scale > 0, "tune.objective.return_scale", t.objective.return_scale,
             "must be > 0")
     positive_int("tune.heartbeat.interval_s", t.heartbeat.interval_s)
-    require(t.heartbeat.grace_s > t.heartbeat.interval_s, "tune.heartbeat.grace_s", t.heartbeat.grace_s,
+    require(is_real(t.heartbeat.grace_s) and t.heartbeat.grace_s > t.heartbeat.interval_s, "tune.heartbeat.grace_s", t.heartbeat.grace_s,
             f"must exceed tune.heartbeat.interval_s = {t.heartbeat.interval_s}")
     require(is_int(t.heartbeat.max_retry) and t.heartbeat.max_retry >= 0, "tune.heartbeat.max_retry",
             t.heartbeat.max_retry, "must be an integer >= 0")

@@ -30,6 +30,7 @@ from pipeline.report.inputs import load, validate
 from pipeline.report.measures import MEASURES, PAPER_FIGURES, group_label, label, margin_text, measure
 from pipeline.report.mlflow_log import log_report
 from pipeline.report.summary import PRIMARY, SECONDARY, Summary, summarise
+from pipeline.tracking import check_uri
 
 __all__ = ["cells", "run", "write_report"]
 
@@ -166,16 +167,23 @@ def write_report(cfg: DictConfig, summary: Summary, runs, out: Path) -> dict[str
     return metrics
 
 
+STAGING = ".report-staging-"
+"""The prefix of the folder a report is written into before it is swapped in (a killed report's is removed)."""
+
+
 def run(cfg: DictConfig) -> dict[str, Any]:
     """Aggregate report.matrix's runs of this experiment into report.out_dir and an MLflow run."""
+    check_uri(cfg.tracking.uri)  # first: a damaged store is named as such, whatever else is missing
     matrix = cells(cfg)
     validate(cfg, matrix)
     runs = load(cfg, matrix)
     summary = summarise(cfg, runs)
     out = Path(cfg.report.out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    for left in out.glob(f"{STAGING}*"):  # a killed report's staging folder (ours by its name)
+        shutil.rmtree(left, ignore_errors=True)
     # write everything beside the target, then swap it in: an error leaves the previous report whole
-    with tempfile.TemporaryDirectory(dir=out) as tmp:
+    with tempfile.TemporaryDirectory(dir=out, prefix=STAGING) as tmp:
         staged = Path(tmp)
         metrics = write_report(cfg, summary, runs, staged)
         if (out / "results").exists():

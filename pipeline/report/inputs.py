@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import io
 import json
 import math
 from dataclasses import dataclass
@@ -13,7 +14,7 @@ import numpy as np
 import yaml
 from omegaconf import DictConfig
 
-from envs.config import is_int, require, to_dict
+from envs.config import ConfigError, is_int, is_real, require, to_dict
 from pipeline.cells import Cell
 from pipeline.params import first_difference
 from pipeline.paths import check_writable, confine
@@ -71,7 +72,7 @@ def validate(cfg: DictConfig, runs: list[Cell]) -> None:
     # the report writes only inside reports_dir (report.out_dir=../../etc is refused, as train's run dirs are)
     check_writable(confine(cfg, "report.out_dir", r.out_dir, "reports_dir"), "report.out_dir")
     require(is_int(r.window) and r.window >= 1, "report.window", r.window, "must be an integer >= 1")
-    require(_is_real(r.confidence) and 0 < r.confidence < 1, "report.confidence", r.confidence, "must be in (0, 1)")
+    require(is_real(r.confidence) and 0 < r.confidence < 1, "report.confidence", r.confidence, "must be in (0, 1)")
     require(is_int(r.rliable.reps) and r.rliable.reps >= 100, "report.rliable.reps",
             r.rliable.reps, "must be an integer >= 100")
     require(is_int(r.rliable.seed) and 0 <= r.rliable.seed < 2**32, "report.rliable.seed",
@@ -109,25 +110,21 @@ def validate(cfg: DictConfig, runs: list[Cell]) -> None:
     check_uri(cfg.tracking.uri)
 
 
-def _is_real(v: Any) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-
-
 def validate_verdict(v: DictConfig) -> None:
     """report.verdict: the primary question, the family-wise alpha, the margins and the power search."""
     keys = [m.key for m in MEASURES]
     require(str(v.primary.measure) in keys, "report.verdict.primary.measure", v.primary.measure,
             "must be one of " + ", ".join(keys))
-    require(_is_real(v.alpha) and 0 < v.alpha < 0.5, "report.verdict.alpha", v.alpha, "must be in (0, 0.5)")
+    require(is_real(v.alpha) and 0 < v.alpha < 0.5, "report.verdict.alpha", v.alpha, "must be in (0, 0.5)")
     for key, m in v.margins.items():
         require(key in keys, f"report.verdict.margins.{key}", to_dict(m), "names no measure (one of "
                 + ", ".join(keys) + ")")
-        require(_is_real(m.get("delta")) and m.delta > 0, f"report.verdict.margins.{key}.delta", m.get("delta"),
+        require(is_real(m.get("delta")) and m.delta > 0, f"report.verdict.margins.{key}.delta", m.get("delta"),
                 "must be a number > 0")
         require(isinstance(m.get("why"), str) and m.why.strip() != "", f"report.verdict.margins.{key}.why",
                 m.get("why"), "must say why this margin (the report prints it)")
     p = v.power
-    require(_is_real(p.target) and 0 < p.target < 1, "report.verdict.power.target", p.target, "must be in (0, 1)")
+    require(is_real(p.target) and 0 < p.target < 1, "report.verdict.power.target", p.target, "must be in (0, 1)")
     require(is_int(p.sims) and p.sims >= 10, "report.verdict.power.sims", p.sims, "must be an integer >= 10")
     grid = list(p.grid)
     require(len(grid) > 0 and all(is_int(n) and n >= 2 for n in grid) and grid == sorted(set(grid)),
@@ -207,14 +204,38 @@ def check_sources(cfg: DictConfig, cells: list[Cell]) -> None:
 
 
 def read_returns(run_dir: Path) -> np.ndarray:
-    """Episode returns of one train run, in episode order."""
-    with open(run_dir / "episodes.csv") as fh:
-        rows = sorted(csv.DictReader(fh), key=lambda row: int(row["episode"]))
-    return np.array([float(row["return"]) for row in rows])
+    """Episode returns of one train run, in episode order; a file cut short (a row without its newline, a missing
+    field, an episode skipped) is refused in one sentence, never read as a shorter or wrong curve."""
+    path = run_dir / "episodes.csv"
+    text = path.read_text()
+    returns: dict[int, float] = {}
+    try:
+        require(text.endswith("\n"), "train.run_dir", str(run_dir), f"{path} ends mid-row (a cut file)")
+        for row in csv.DictReader(io.StringIO(text)):
+            returns[int(row["episode"])] = float(row["return"])
+            require(math.isfinite(returns[int(row["episode"])]) and None not in row.values(), "train.run_dir",
+                    str(run_dir), f"{path} has a damaged row (episode {row['episode']})")
+    except (KeyError, TypeError, ValueError) as err:
+        if isinstance(err, ConfigError):
+            raise
+        require(False, "train.run_dir", str(run_dir), f"{path} is not an episodes.csv of lyapnav's train stage")
+    require(sorted(returns) == list(range(len(returns))), "train.run_dir", str(run_dir),
+            f"{path} skips episodes")
+    return np.array([returns[i] for i in range(len(returns))])
+
+
+def _refuse_constant(name: str) -> float:
+    raise ValueError(name)
 
 
 def read_eval(eval_dir: Path) -> dict[str, Any]:
-    return json.loads((eval_dir / "eval.json").read_text())
+    """eval.json, strict JSON: NaN or Infinity in it is refused (it would reach metrics.json as a bare NaN)."""
+    path = eval_dir / "eval.json"
+    try:
+        return json.loads(path.read_text(), parse_constant=_refuse_constant)
+    except ValueError as err:  # JSONDecodeError is one
+        raise ConfigError(f"evaluate.out_dir = {str(eval_dir)!r} is invalid: {path} is not strict JSON "
+                          f"({' '.join(str(err).split())[:120]}); rerun the evaluation.") from None
 
 
 def load(cfg: DictConfig, runs: list[Cell]) -> list[SeedRun]:

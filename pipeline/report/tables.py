@@ -246,4 +246,4 @@ def metrics(summary: Summary) -> dict[str, Any]:
 
 
 def write_metrics(path: Path, data: dict[str, Any]) -> None:
-    path.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
+    path.write_text(json.dumps(data, indent=2, sort_keys=True, allow_nan=False) + "\n")  # strict JSON

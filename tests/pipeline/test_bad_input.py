@@ -98,6 +98,24 @@ def text_file_as_store(finished, tmp):
     return [f"tracking.uri=sqlite:///{tmp / 'notes.db'}"]
 
 
+def damaged_store(tmp: Path) -> list[str]:
+    """mlflow.db with SQLite's header and a garbage body (issue 22, item 8)."""
+    import sqlite3
+
+    if not (tmp / "mlflow.db").exists():
+        con = sqlite3.connect(tmp / "mlflow.db")
+        con.execute("CREATE TABLE alembic_version (version_num TEXT)")
+        con.commit()
+        con.close()
+    data = (tmp / "mlflow.db").read_bytes()
+    (tmp / "mlflow.db").write_bytes(data[:100] + bytes(range(256)) * ((len(data) - 100) // 256 + 1))
+    return []
+
+
+def damaged_store_train(finished, tmp):
+    return damaged_store(tmp)
+
+
 def file_as_artifacts_dir(finished, tmp):
     (tmp / "afile").write_text("a file where a folder should be\n")
     return [f"artifacts_dir={tmp / 'afile' / 'artifacts'}"]
@@ -151,6 +169,42 @@ TRAIN = [
     ("our-run-without-resume", finished_run, [], "train.run_dir"),
     ("truncated-checkpoint", truncated_checkpoint, ["resume=true"], "resume = True"),
     ("pickled-checkpoint", pickled_checkpoint, ["resume=true"], "resume = True"),
+    # issue 22, item 7: each of these wrote a run and then raised, raised a traceback, or was accepted
+    ("potential-scale-nan", none, ["shaping=potential", "shaping.scale=nan"], "shaping.scale"),
+    ("v-max-0", none, ["env.robot.v_max=0"], "env.robot.v_max = 0"),
+    ("num-mini-batches-0", none, ["algo.algorithm.num_mini_batches=0"], "algo.algorithm.num_mini_batches = 0"),
+    ("learning-rate-nan", none, ["algo.algorithm.learning_rate=nan"], "algo.algorithm.learning_rate = nan"),
+    ("seed-2-to-the-64", none, ["seed=18446744073709551616"], "seed = 18446744073709551616"),
+    ("seed-negative", none, ["seed=-1"], "seed = -1"),
+    ("num-steps-per-env-1", none, ["algo.num_steps_per_env=1"], "algo.num_steps_per_env = 1"),
+    ("ddpg-batch-size-0", none, ["algo=ddpg", "algo.algorithm.batch_size=0"], "algo.algorithm.batch_size = 0"),
+    ("ddpg-noise-foo", none, ["algo=ddpg", "algo.algorithm.noise.type=foo"], "algo.algorithm.noise.type = 'foo'"),
+    ("num-envs-ten-million", none, ["train.num_envs=10000000"], "train.num_envs = 10000000"),
+    ("gamma-above-1", none, ["algo.algorithm.gamma=1.0001"], "algo.algorithm.gamma = 1.0001"),
+    ("ddpg-tau-2", none, ["algo=ddpg", "algo.algorithm.tau=2"], "algo.algorithm.tau = 2"),
+    ("obstacle-radius-negative", none, ["env.obstacles.radius=-0.15"], "env.obstacles.radius = -0.15"),
+    ("run-dir-is-artifacts-root", none, ["train.overwrite=true", "train.run_dir=${artifacts_dir}"], "train.run_dir"),
+    ("lambda-above-1", none, ["algo.algorithm.lam=1.5"], "algo.algorithm.lam = 1.5"),
+    ("clip-param-0", none, ["algo.algorithm.clip_param=0"], "algo.algorithm.clip_param = 0"),
+    ("epochs-0", none, ["algo.algorithm.num_learning_epochs=0"], "algo.algorithm.num_learning_epochs = 0"),
+    ("learning-rate-0", none, ["algo.algorithm.learning_rate=0"], "algo.algorithm.learning_rate = 0"),
+    ("learning-rate-inf", none, ["algo.algorithm.learning_rate=inf"], "algo.algorithm.learning_rate = inf"),
+    ("ddpg-buffer-size-0", none, ["algo=ddpg", "algo.algorithm.buffer_size=0"], "algo.algorithm.buffer_size = 0"),
+    ("ddpg-gamma-negative", none, ["algo=ddpg", "algo.algorithm.gamma=-0.1"], "algo.algorithm.gamma = -0.1"),
+    ("sac-tau-0", none, ["algo=sac", "algo.algorithm.tau=0"], "algo.algorithm.tau = 0"),
+    ("td3-learning-rate-nan", none, ["algo=td3", "algo.algorithm.learning_rate=nan"], "algo.algorithm.learning_rate"),
+    ("eta-nan", none, ["shaping.eta=nan"], "shaping.eta"),
+    ("potential-scale-inf", none, ["shaping=potential", "shaping.scale=inf"], "shaping.scale"),
+    ("potential-distance-index-negative", none, ["shaping=potential", "shaping.distance_index=-1"],
+     "shaping.distance_index"),
+    ("v-min-above-v-max", none, ["env.robot.v_min=0.5"], "env.robot.v_min = 0.5"),
+    ("w-max-0", none, ["env.robot.w_max=0"], "env.robot.w_max = 0"),
+    ("obstacle-height-0", none, ["env.obstacles.height=0"], "env.obstacles.height = 0"),
+    ("seed-true", none, ["seed=true"], "seed = True"),
+    ("num-envs-true", none, ["train.num_envs=true"], "train.num_envs = True"),
+    ("tracking-damaged-store", damaged_store_train, [], "tracking.uri"),
+    ("lyapunov-value-without-critic-hook", none, ["algo.algorithm.class_name=rsl_rl.algorithms:PPO",
+                                                  "shaping=lyapunov_value"], "shaping.name = 'lyapunov_value'"),
 ]
 
 
@@ -226,6 +280,14 @@ def finished_store(tmp: Path):
     return []
 
 
+def trained_then_damaged_store(tmp: Path):
+    """A finished smoke run (the default algo and shaping), then its store damaged: evaluate must not write."""
+    from pipeline import train
+
+    train.run(composed(tmp))
+    return damaged_store(tmp)
+
+
 def _variant_run(cfg):
     from pipeline import variant
 
@@ -281,6 +343,19 @@ OTHERS = [
     ("tune-run-dir-leaves-artifacts", tune.run, None, ["tune.run_dir=/tmp/lyapnav-trials"], "tune.run_dir"),
     ("tune-out-dir-leaves-reports", tune.run, None, ["tune.out_dir=/etc/lyapnav"], "tune.out_dir"),
     ("tune-eta-abc", tune.run, None, ["tune.enqueue=[{eta: abc}]"], "tune.enqueue[0].eta"),
+    # issue 22, item 7
+    ("tune-eval-seed-abc", tune.run, None, ["tune.eval.seed=abc"], "tune.eval.seed = 'abc'"),
+    ("tune-grace-inf", tune.run, None, ["tune.heartbeat.grace_s=inf"], "tune.heartbeat.grace_s = inf"),
+    ("tune-return-scale-abc", tune.run, None, ["tune.objective.return_scale=abc"],
+     "tune.objective.return_scale = 'abc'"),
+    ("tune-tie-break-abc", tune.run, None, ["tune.objective.tie_break=abc"], "tune.objective.tie_break = 'abc'"),
+    ("tune-max-retry-true", tune.run, None, ["tune.heartbeat.max_retry=true"], "tune.heartbeat.max_retry = True"),
+    ("report-window-true", _report_run, None, ["report.window=true"], "report.window = True"),
+    ("report-rliable-seed-true", _report_run, None, ["report.rliable.seed=true"], "report.rliable.seed = True"),
+    ("build-world-radius-negative", build_world.run, None, ["env.obstacles.radius=-0.15"], "env.obstacles.radius"),
+    ("build-world-v-max-nan", build_world.run, None, ["env.robot.v_max=nan"], "env.robot.v_max = nan"),
+    ("evaluate-damaged-store", _evaluate_run, trained_then_damaged_store, [], "tracking.uri"),
+    ("report-damaged-store", _report_run, damaged_store, [], "tracking.uri"),
 ]
 
 
@@ -303,8 +378,8 @@ def test_policy_io_loads_a_real_policy(finished):
     assert tuple(policy(torch.zeros(3, 26)).shape) == (3, 2)
 
 
-def test_the_table_has_40_cases():
-    assert len(TRAIN) + len(OTHERS) >= 40
+def test_the_table_has_100_cases():
+    assert len(TRAIN) + len(OTHERS) >= 100
 
 
 def test_hydra_errors_are_one_sentence_from_the_command_line(tmp_path):

@@ -207,6 +207,37 @@ def test_mask_uri_masks_every_uri_in_a_text():
     assert mask_uri(text) == "error: postgresql://alice:***@127.0.0.1:1/db and http://bob:***@h:5000/x, sqlite:///a.db"
 
 
+@pytest.mark.parametrize("uri, shown", [
+    # issue 22, item 2: a password as a query parameter, in any quoting, and passwords with quotes, spaces and "@"
+    (f"postgresql://127.0.0.1:55432/optuna?user=alice&password={SECRET}", "?user=alice&password=***"),
+    (f"postgresql://127.0.0.1/db?sslmode=require&PWD={SECRET}&x=1", "&PWD=***&x=1"),
+    (f"postgresql://h/db?token={SECRET}#frag", "?token=***#frag"),
+    (f"mysql://u:it's {SECRET}@h:3306/db", "mysql://u:***@h:3306/db"),
+    (f'redis://u:"{SECRET} @x"@[::1]:6379/0', "redis://u:***@[::1]:6379/0"),
+])
+def test_mask_uri_masks_query_secrets_and_odd_passwords(uri, shown):
+    for text in (uri, f"error: tracking.uri = '{uri}' is invalid: no server.", f"['tune.storage={uri}', 'seed=1']",
+                 f'storage: "{uri}"'):
+        out = mask_uri(text)
+        assert SECRET not in out and shown in out, out
+    assert mask_uri(f"a = '{uri}' is invalid: x.").endswith("' is invalid: x."), mask_uri(f"a = '{uri}' is invalid.")
+
+
+def test_hydra_prints_and_writes_no_password_for_a_sweep_or_cfg_job(tmp_path):
+    """A -m sweep over bad input (no server) and --cfg job: Hydra's own lines and multirun.yaml, masked."""
+    uri = f"tracking.uri='postgresql://127.0.0.1:1/db?user=alice&password={SECRET}'"
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    for flags, extra in ((["-m"], ["seed=0,1"]), (["--cfg", "job"], [])):
+        proc = subprocess.run([sys.executable, "-m", "pipeline.train", *flags, "experiment=smoke", uri, *extra],
+                              cwd=tmp_path,
+                              env=env, capture_output=True, text=True, timeout=120)
+        assert SECRET not in proc.stdout + proc.stderr and "password=***" in proc.stdout + proc.stderr, proc.stderr
+    assert proc.returncode == 0  # --cfg job printed the config
+    written = [p for p in tmp_path.rglob("*") if p.is_file()]
+    assert any(p.name == "multirun.yaml" for p in written)
+    assert not [p for p in written if SECRET.encode() in p.read_bytes()]
+
+
 def test_no_password_in_any_output_file_stdout_stderr_or_mlflow(planted):
     tmp, _, printed = planted
     assert "postgresql://alice:***@" in printed  # the failing stores were named, masked
@@ -319,3 +350,35 @@ def test_overwrite_with_run_dir_at_the_artifacts_root_is_refused(tmp_path):
         train.run(composed(tmp_path, "algo=ddpg", "train.overwrite=true", f"train.run_dir={tmp_path / 'artifacts'}"))
     assert sorted(p.relative_to(tmp_path) for p in (tmp_path / "artifacts").rglob("*")) == before
     assert Path(first["run_dir"], "policy.pt").exists()
+
+
+def test_nan_actions_in_evaluation_are_one_sentence_exit_3_and_nothing_written(tmp_path, capsys):
+    from pipeline import evaluate
+
+    class NaNPolicy(torch.nn.Module):
+        def forward(self, obs: torch.Tensor) -> torch.Tensor:
+            return torch.full((obs.shape[0], 2), float("nan"))
+
+    cfg = composed(tmp_path, "algo=ddpg", "tracking.model=none")
+    run_dir = Path(train.run(cfg)["run_dir"])
+    torch.jit.script(NaNPolicy()).save(str(run_dir / "policy.pt"))  # a diverged policy, as a model could be
+    out = evaluate.eval_dir(cfg, run_dir)
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as exit_info:
+        run_stage(evaluate.run, cfg)
+    err = capsys.readouterr().err.strip()
+    assert exit_info.value.code == 3 and err.startswith("error: ") and "\n" not in err and "NaN" in err, err
+    assert not out.exists()
+
+
+def test_a_run_resumed_after_its_model_was_registered_keeps_one_version(tmp_path):
+    # what a kill right after "Created version 1" leaves: the final checkpoint and the version; resume=true then
+    # writes the outputs again, and must find that version rather than add a second
+    cfg = composed(tmp_path, "algo=ddpg")
+    first = train.run(cfg)
+    again = train.run(composed(tmp_path, "algo=ddpg", "resume=true"))
+    assert first["model_version"] == again["model_version"] == "1" and again["run_id"] == first["run_id"]
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    versions = MlflowClient(tracking_uri=uri, registry_uri=uri).search_model_versions(
+        f"name = 'lyapnav-ddpg-{cfg.shaping.name}'")
+    assert [str(v.version) for v in versions] == ["1"]

@@ -360,3 +360,33 @@ def test_a_sequential_block_without_every_verdict_is_refused_before_any_write(ru
                                           r"ddpg-lyapunov, ppo-lyapunov"):
         report.run(runs)
     assert not (tmp_path / "reports").exists()
+
+
+# --- issue 22, item 10: cut or non-strict inputs refused, a killed report's staging folder cleared ---------------
+
+def test_an_episodes_csv_cut_mid_row_is_refused_and_nothing_written(runs, tmp_path):
+    path = report.cells(runs)[0].run_dir / "episodes.csv"
+    text = path.read_text()
+    path.write_text(text[: text.rindex(",") - 2])  # the last row cut inside its wall time
+    with pytest.raises(ConfigError, match=r"^train.run_dir = .* is invalid: .*episodes.csv ends mid-row"):
+        report.run(runs)
+    path.write_text(text.replace("\n3,", "\n", 1))  # a whole row lost: episode 3 skipped
+    with pytest.raises(ConfigError, match="skips episodes|damaged row|not an episodes.csv"):
+        report.run(runs)
+    assert not (tmp_path / "reports").exists()
+
+
+def test_an_eval_json_with_nan_is_refused_and_nothing_written(runs, tmp_path):
+    path = report.cells(runs)[0].eval_dir / "eval.json"
+    path.write_text(path.read_text().replace('"spl": ', '"spl": NaN, "x": ', 1))
+    with pytest.raises(ConfigError, match=r"^evaluate.out_dir = .* is invalid: .*eval.json is not strict JSON"):
+        report.run(runs)
+    assert not (tmp_path / "reports").exists()
+
+
+def test_a_killed_reports_staging_folder_is_removed_by_the_next_report(runs):
+    out = Path(runs.report.out_dir)
+    (out / f"{report.STAGING}abc123").mkdir(parents=True)  # as a SIGKILL mid-write leaves it
+    (out / "notes").mkdir()  # not ours: stays
+    report.run(runs)
+    assert not list(out.glob(f"{report.STAGING}*")) and (out / "notes").is_dir() and (out / "report.md").is_file()
