@@ -36,7 +36,6 @@ from pipeline.algorithms.td3 import (
     TwinCritic,
     clipped_double_q,
     lookahead_obs,
-    td_target,
     twin_critic_step,
 )
 
@@ -75,25 +74,6 @@ def soft_value(
 ) -> torch.Tensor:
     """Soft state value V(s) = min(Q1, Q2)(s, a) - alpha * log pi(a|s), a ~ pi(.|s)."""
     return clipped_double_q(q1, q2) - alpha * log_prob
-
-
-def soft_target(
-    rewards: torch.Tensor,
-    terminated: torch.Tensor,
-    q1_next: torch.Tensor,
-    q2_next: torch.Tensor,
-    log_prob_next: torch.Tensor,
-    alpha: torch.Tensor | float,
-    gamma: float,
-) -> torch.Tensor:
-    """Soft TD target y = r + gamma * (1 - terminated) * (min(Q1', Q2')(s', a') - alpha * log pi(a'|s')).
-
-    a' ~ pi(.|s') is sampled by the caller.
-
-    ``SAC.update`` computes exactly this as ``td_target(r, terminated, soft_value(...))``, with the value
-    shaping (if any) applied to the soft value between the two.
-    """
-    return td_target(rewards, terminated, soft_value(q1_next, q2_next, log_prob_next, alpha), gamma)
 
 
 def temperature_loss(

@@ -81,21 +81,6 @@ def td_target(
     return rewards + gamma * (1.0 - terminated) * next_values
 
 
-def clipped_double_q_target(
-    rewards: torch.Tensor,
-    terminated: torch.Tensor,
-    q1_next: torch.Tensor,
-    q2_next: torch.Tensor,
-    gamma: float,
-) -> torch.Tensor:
-    """TD3's target y = r + gamma * (1 - terminated) * min(Q1'(s', a~'), Q2'(s', a~')).
-
-    ``TD3.update`` computes exactly this as ``td_target(r, terminated, clipped_double_q(...))``, with the
-    value shaping (if any) applied to the clipped value between the two.
-    """
-    return td_target(rewards, terminated, clipped_double_q(q1_next, q2_next), gamma)
-
-
 def twin_critic_loss(
     shaping: Shaping,
     q: torch.Tensor,

@@ -19,11 +19,10 @@ from pipeline.algorithms.sac import (
     SAC,
     NoNoise,
     SquashedGaussianActor,
-    soft_target,
     squashed_log_prob,
     temperature_loss,
 )
-from pipeline.algorithms.td3 import TD3, TwinCritic, clipped_double_q_target, smoothed_target_actions
+from pipeline.algorithms.td3 import TD3, TwinCritic, smoothed_target_actions
 from pipeline.policy_io import export_onnx
 from pipeline.recorder import EpisodeLog, EpisodeRecorder
 from pipeline.runners.holdback import HoldBack, env_step
@@ -136,25 +135,6 @@ def test_smoothed_target_actions_hand_computed() -> None:
         torch.tensor([[1.5, -0.4]]), torch.tensor([[0.7, -0.1]]), 0.5, 2.0, -2.0, 2.0
     )
     torch.testing.assert_close(scaled, torch.tensor([[2.0, -0.6]]))
-
-
-def test_clipped_double_q_target_hand_computed() -> None:
-    rewards = torch.tensor([1.0, 2.0, -1.0])
-    terminated = torch.tensor([0.0, 1.0, 0.0])
-    q1_next, q2_next = torch.tensor([3.0, 5.0, -2.0]), torch.tensor([4.0, 1.0, -3.0])
-    # min(Q1', Q2') = [3, 1, -3]; y = [1 + 0.9 * 3, 2 (terminated: no bootstrap), -1 + 0.9 * -3]
-    target = clipped_double_q_target(rewards, terminated, q1_next, q2_next, 0.9)
-    torch.testing.assert_close(target, torch.tensor([3.7, 2.0, -3.7]))
-
-
-def test_soft_target_hand_computed() -> None:
-    rewards, terminated = torch.tensor([1.0, 0.5]), torch.tensor([0.0, 1.0])
-    q1_next, q2_next = torch.tensor([2.0, 4.0]), torch.tensor([3.0, 1.0])
-    log_prob_next = torch.tensor([-1.5, 0.7])
-    # soft value = min(Q1', Q2') - alpha * log pi = [2 + 0.2 * 1.5, 1 - 0.2 * 0.7] = [2.3, 0.86]
-    # y = [1 + 0.9 * 2.3, 0.5 (terminated)] = [3.07, 0.5]
-    target = soft_target(rewards, terminated, q1_next, q2_next, log_prob_next, 0.2, 0.9)
-    torch.testing.assert_close(target, torch.tensor([3.07, 0.5]))
 
 
 def test_temperature_loss_and_gradient_sign() -> None:
