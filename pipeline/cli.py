@@ -101,9 +101,10 @@ class MaskSweepConfig(Callback):
             text = open(path).read()
         except OSError:
             return
-        if mask_uri(text) != text:
+        masked_text = mask_uri(text)
+        if masked_text != text:
             with open(path, "w") as fh:
-                fh.write(mask_uri(text))
+                fh.write(masked_text)
 
 
 def hydra_main(main: Callable[[], None]) -> None:

@@ -18,6 +18,8 @@ from typing import Any
 import torch
 from tensordict import TensorDict
 
+from rsl_rl.utils import resolve_callable
+
 from envs.config import require
 from pipeline.shaping import Shaping, Steps, reward_level
 
@@ -37,6 +39,19 @@ def check_support(alg_class: type, shaping: Shaping) -> None:
     require(not shaping.shapes_values or getattr(alg_class, "value_shaping", False), "shaping.name", shaping.name,
             f"it shapes the critic's estimates, and {alg_class.__module__}:{alg_class.__name__} declares no "
             f"critic hook (value_shaping = True); allowed with it: {rewards_only}")
+
+
+def bind(train_cfg: dict) -> tuple[type, Shaping, dict]:
+    """What a runner builds its algorithm from, checked: the class ``algorithm.class_name`` names, the train cfg's
+    shaping bound to the algorithm's gamma (refused by `check_support` if it needs a critic hook the class lacks),
+    and the algorithm section, given ``shaping`` as the hook's argument where the class declares one."""
+    alg_class = resolve_callable(train_cfg["algorithm"]["class_name"])
+    shaping = Shaping(train_cfg["shaping"], train_cfg["algorithm"].get("gamma", 0.99))
+    check_support(alg_class, shaping)
+    algorithm = dict(train_cfg["algorithm"])
+    if getattr(alg_class, "value_shaping", False):
+        algorithm["shaping"] = train_cfg["shaping"]
+    return alg_class, shaping, algorithm
 
 
 def env_step(

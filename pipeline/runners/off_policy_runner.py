@@ -22,14 +22,13 @@ from typing import Any, Protocol
 import torch
 from omegaconf import DictConfig
 from rsl_rl.env import VecEnv
-from rsl_rl.utils import check_nan, resolve_callable, resolve_obs_groups
+from rsl_rl.utils import check_nan, resolve_obs_groups
 from tensordict import TensorDict
 
 from envs.config import is_int, require
 from pipeline.algorithms import build_train_cfg
-from pipeline.runners.holdback import HoldBack, check_support, env_step, flat_obs
+from pipeline.runners.holdback import HoldBack, bind, env_step, flat_obs
 from pipeline.runners.stage_logger import StageLogger
-from pipeline.shaping import Shaping
 
 
 class OffPolicyAlgorithm(Protocol):
@@ -85,10 +84,8 @@ class OffPolicyRunner:
     def for_stage(cls, env: VecEnv, cfg: DictConfig, device: str) -> OffPolicyRunner:
         """The runner for the composed config `cfg` (algo + shaping), advanced train.off_policy_chunk_steps vector
         steps at a time by the train stage."""
-        runner = cls(env, build_train_cfg(cfg.algo, cfg.shaping), device=device,
-                     chunk_steps=int(cfg.train.off_policy_chunk_steps))
-        runner.logger = StageLogger(runner.cfg, env.num_envs, device, log_dir=str(cfg.train.run_dir))
-        return runner
+        return cls(env, build_train_cfg(cfg.algo, cfg.shaping), device=device,
+                   chunk_steps=int(cfg.train.off_policy_chunk_steps), log_dir=str(cfg.train.run_dir))
 
     @property
     def losses(self) -> dict[str, float]:
@@ -103,11 +100,12 @@ class OffPolicyRunner:
         for key, low in (("updates_per_step", 1), ("num_warmup_steps", 0)):
             value = cfg.get(key, low)
             require(is_int(value) and value >= low, f"algo.{key}", value, f"must be an integer >= {low}")
-        alg_class = resolve_callable(cfg["algorithm"]["class_name"])
-        check_support(alg_class, Shaping(cfg["shaping"], cfg["algorithm"].get("gamma", 0.99)))
+        bind(cfg)
         return cfg
 
-    def __init__(self, env: VecEnv, train_cfg: dict, device: str = "cpu", chunk_steps: int = 1) -> None:
+    def __init__(
+        self, env: VecEnv, train_cfg: dict, device: str = "cpu", chunk_steps: int = 1, log_dir: str | None = None
+    ) -> None:
         """Construct the runner and the algorithm named by ``train_cfg["algorithm"]["class_name"]``.
 
         The algorithm gets the shaping config (``algorithm.shaping``) only if it declares a critic hook
@@ -116,11 +114,7 @@ class OffPolicyRunner:
         self.env, self.cfg, self.device = env, train_cfg, device
         self.chunk = int(chunk_steps) * env.num_envs
         obs = self.env.get_observations()
-        alg_class = resolve_callable(self.cfg["algorithm"]["class_name"])
-        shaping = Shaping(self.cfg["shaping"], self.cfg["algorithm"].get("gamma", 0.99))
-        check_support(alg_class, shaping)
-        if getattr(alg_class, "value_shaping", False):
-            self.cfg["algorithm"]["shaping"] = self.cfg["shaping"]
+        alg_class, shaping, self.cfg["algorithm"] = bind(self.cfg)
         self.cfg["obs_groups"] = resolve_obs_groups(obs, self.cfg["obs_groups"], ["actor", "critic"])
         self.obs_groups = list(self.cfg["obs_groups"]["actor"])
         self.alg = alg_class.construct_algorithm(obs, self.env, self.cfg, self.device)
@@ -135,12 +129,14 @@ class OffPolicyRunner:
         """Gradient updates so far."""
         self.iteration = 0
         """Chunks so far: the step of the logger's metrics, as rsl_rl's iteration is."""
-        self.logger = StageLogger(self.cfg, self.env.num_envs, device)
+        # the one logging path (rsl_rl's Logger seam); for_stage names its folder and the stage its writer
+        self.logger = StageLogger(self.cfg, self.env.num_envs, device, log_dir=log_dir)
 
     def advance(self) -> None:
         """One chunk: train.off_policy_chunk_steps vector steps of acting, storing and updating, then one log."""
         stop_steps = self.env_steps + self.chunk
         obs = self.env.get_observations().to(self.device)
+        state = flat_obs(obs, self.obs_groups).to(self.device)  # s_t; each step's s_{t+1} is the next one's s_t
         self.alg.train_mode()
         loss_sums: dict[str, torch.Tensor] = {}
         num_losses, steps_before, learn_time, start = 0, self.env_steps, 0.0, time.perf_counter()
@@ -149,12 +145,13 @@ class OffPolicyRunner:
             with torch.no_grad():
                 act = self.alg.act_random if self.env_steps < self.num_warmup_steps else self.alg.act
                 actions = act(obs)
-                state = flat_obs(obs, self.obs_groups).to(self.device)
                 obs, rewards, dones, extras = self.env.step(actions.to(self.env.device))
                 if self.cfg.get("check_for_nan", True):
                     check_nan(obs, rewards, dones)
                 obs, rewards, dones = obs.to(self.device), rewards.to(self.device), dones.to(self.device)
-                step = env_step(state, actions, flat_obs(obs, self.obs_groups), rewards, dones, extras)
+                returned = flat_obs(obs, self.obs_groups)
+                step = env_step(state, actions, returned, rewards, dones, extras)
+                state = returned
                 shaped = self.holdback.push(step)
                 if shaped is not None:
                     self.alg.store(shaped[0])

@@ -21,9 +21,8 @@ from rsl_rl.utils import check_nan, resolve_callable
 
 from envs.config import is_int, require, to_dict
 from pipeline.algorithms import build_train_cfg
-from pipeline.runners.holdback import TERMINAL_OBS_GROUP, HoldBack, check_support, env_step
+from pipeline.runners.holdback import TERMINAL_OBS_GROUP, HoldBack, bind, env_step
 from pipeline.runners.stage_logger import StageLogger
-from pipeline.shaping import Shaping
 
 
 class OnPolicyRunner(RslOnPolicyRunner):
@@ -56,8 +55,7 @@ class OnPolicyRunner(RslOnPolicyRunner):
             per_rollout = num_envs * (steps - 1)
             algo["algorithm"]["num_mini_batches"] = max(1, per_rollout // int(size))
         cfg = build_train_cfg(algo, shaping_cfg)
-        alg_class = resolve_callable(cfg["algorithm"]["class_name"])
-        check_support(alg_class, Shaping(cfg["shaping"], cfg["algorithm"].get("gamma", 0.99)))
+        bind(cfg)
         for part in ("actor", "critic"):
             model = resolve_callable(cfg.get(part, {}).get("class_name", "rsl_rl.models:MLPModel"))
             # a recurrent model's hidden state would be reset one step late under the hold-back
@@ -69,12 +67,7 @@ class OnPolicyRunner(RslOnPolicyRunner):
         """rsl_rl's runner over a storage of ``num_steps_per_env - 1`` steps, the algorithm given the shaping
         only as a critic hook (``value_shaping = True``)."""
         self.rollout_steps = int(train_cfg["num_steps_per_env"])
-        alg_class = resolve_callable(train_cfg["algorithm"]["class_name"])
-        self.shaping = Shaping(train_cfg["shaping"], train_cfg["algorithm"].get("gamma", 0.99))
-        check_support(alg_class, self.shaping)
-        algorithm = dict(train_cfg["algorithm"])
-        if getattr(alg_class, "value_shaping", False):
-            algorithm["shaping"] = train_cfg["shaping"]
+        _, self.shaping, algorithm = bind(train_cfg)
         cfg = {k: v for k, v in train_cfg.items() if k != "shaping"}
         # log_dir=None: rsl_rl's own Logger, replaced below, must not touch the run dir
         super().__init__(env, {**cfg, "algorithm": algorithm, "num_steps_per_env": self.rollout_steps - 1},
