@@ -223,6 +223,10 @@ class NavVecEnv(VecEnv):
 
     def set_state(self, state: dict[str, Any]) -> None:
         """Put every env where `state` (from `state()`) says, engine bodies included."""
+        with torch.inference_mode():  # an env stepped in inference mode (rsl_rl's rollout, the adapters) holds
+            self._set_state(state)   # inference tensors, which only accept in-place copies there
+
+    def _set_state(self, state: dict[str, Any]) -> None:
         for k in self.PER_ENV:
             have, want = tuple(state[k].shape), tuple(getattr(self, k).shape)
             require(have == want, "checkpoint env state", f"{k} {have}", f"must have shape {want} (this config)")

@@ -29,6 +29,17 @@ def test_a_restored_env_steps_as_the_original(world: str, backend: str) -> None:
         original.close(), restored.close()
 
 
+def test_an_env_stepped_in_inference_mode_takes_a_state() -> None:
+    # rsl_rl's rollout and the gym / SB3 adapters step the env under torch.inference_mode
+    cfg = load_env_cfg()
+    original, restored = envs.make(cfg, 2, seed=1), envs.make(cfg, 2, seed=2)
+    with torch.inference_mode():
+        restored.step(torch.zeros(2, 2))
+    restored.set_state(original.state())
+    actions = torch.full((2, 2), 0.5)
+    assert torch.equal(original.step(actions)[0]["policy"], restored.step(actions)[0]["policy"])
+
+
 def test_a_state_of_another_size_is_refused_in_one_sentence() -> None:
     cfg = load_env_cfg()
     state = envs.make(cfg, 3, seed=0).state()
