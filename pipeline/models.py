@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 from contextlib import contextmanager
+from importlib import metadata
 from pathlib import Path
 from typing import Any
 
@@ -23,6 +24,9 @@ from pipeline.tracking import retry, mask_uri
 MODES = {"register": "log the model and register it as lyapnav-<algo>-<shaping>", "log": "log it only",
          "none": "neither"}
 ARTIFACT = "policy"
+REQUIREMENTS = ("mlflow", "numpy", "onnx", "onnxruntime")
+"""What loading the model imports: its requirements.txt pins these at their installed versions. MLflow would infer
+the same list by importing the model in a subprocess, ~3.4 s a logged model."""
 """The model's name in its run: runs:/<run_id>/policy."""
 
 
@@ -77,6 +81,7 @@ def log_policy_model(uri: str, run_id: str, onnx_path: Path, example: np.ndarray
         info = mlflow.onnx.log_model(
             onnx.load(str(onnx_path)), name=ARTIFACT, run_id=run_id, signature=signature(example.shape[1], num_actions),
             input_example=example, save_as_external_data=False, onnx_execution_providers=["CPUExecutionProvider"],
+            pip_requirements=[f"{package}=={metadata.version(package)}" for package in REQUIREMENTS],
         )
         if name is None:
             return None

@@ -53,10 +53,12 @@ def export_onnx(policy: torch.nn.Module, num_obs: int, path: str | os.PathLike) 
                 contextlib.redirect_stdout(io.StringIO()):
             warnings.simplefilter("ignore")
             staged = Path(tmp) / path.name
+            # the TorchScript exporter: ~15 ms a policy after its first; dynamo's rebuilds its operator registry
+            # on every call (~1.8 s, ~5 s the first), a fixed cost of every train run
             torch.onnx.export(
                 policy, (torch.zeros(2, num_obs),), str(staged), input_names=["obs"], output_names=["actions"],
-                opset_version=18, dynamo=True, external_data=False, verbose=False,
-                dynamic_shapes=({0: torch.export.Dim("batch")},), artifacts_dir=tmp,
+                opset_version=18, dynamo=False, dynamic_axes={"obs": {0: "batch"}, "actions": {0: "batch"}},
+                verbose=False,
             )
             os.replace(staged, path)
     finally:

@@ -16,8 +16,19 @@ cell fails; the user sees one line per finished cell: which cell, how many are d
 
 from __future__ import annotations
 
-import importlib
 import multiprocessing as mp
+import multiprocessing.forkserver
+
+WORKER_MODULES = ["pipeline.train", "pipeline.evaluate"]
+"""What the workers' forkserver imports before it forks any worker: both stages (they share torch and mlflow)."""
+
+if __name__ == "__main__":
+    # Start the workers' forkserver before this process's own imports: its ~7 s of imports then run beside
+    # ours on another core instead of after them (every variant stage of `dvc repro` pays them once)
+    mp.set_forkserver_preload(WORKER_MODULES)
+    multiprocessing.forkserver.ensure_running()
+
+import importlib
 import os
 import sys
 import tempfile
@@ -108,9 +119,8 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     stage, jobs, seeds = validate(cfg)
     markers = finished_markers(stage, cfg)  # resolved once: the folders do not move while cells run
     variant = f"{cfg.algo.name}-{cfg.shaping.name}"
-    module_name = STAGES[stage][0]
     ctx = mp.get_context("forkserver")
-    ctx.set_forkserver_preload([module_name])
+    ctx.set_forkserver_preload(WORKER_MODULES)  # a no-op where __main__ already started the server
     t0 = time.perf_counter()
     results: dict[int, dict[str, Any]] = {}
     print(f"[{stage} {variant}] {len(seeds)} seeds on {jobs} worker(s)", file=sys.stderr, flush=True)

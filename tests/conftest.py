@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import os
+import shutil
+import sys
+
 import pytest
 import torch
 
@@ -22,6 +26,37 @@ def env_cfg():
     return envs.load_env_cfg()
 
 
+@pytest.fixture(scope="session")
+def _migrated_store(tmp_path_factory):
+    """An empty MLflow SQLite store, created once per test process by the stage's own code."""
+    from pipeline import tracking
+
+    path = tmp_path_factory.mktemp("store-template") / "mlflow.db"
+    tracking._create_sqlite_store(f"sqlite:///{path}")
+    return path
+
+
+@pytest.fixture(autouse=True)
+def _fresh_stores_copy_one_migrated_store(request, monkeypatch):
+    # MLflow builds a new SQLite store by running every schema migration (2-5 s); in this process a new store
+    # is a copy of one it migrated, put in place as the stage puts a store it made (staged, then renamed).
+    # Processes a test starts still migrate their own, so the stage's creation stays tested.
+    if "pipeline.tracking" not in sys.modules:  # a test that never tracks: nothing to speed up
+        return
+    tracking = sys.modules["pipeline.tracking"]
+    template = request.getfixturevalue("_migrated_store")
+
+    def create(uri: str) -> None:
+        if not uri.startswith("sqlite:///") or tracking._sqlite_path(uri).exists():
+            return
+        db = tracking._sqlite_path(uri)
+        staged = db.with_name(db.name + ".creating")
+        shutil.copyfile(template, staged)
+        os.replace(staged, db)
+
+    monkeypatch.setattr(tracking, "_create_sqlite_store", create)
+
+
 def make_env(cfg, n=NUM_ENVS, backend="batched", seed=0, **overrides):
     """envs.make with dotted-key overrides, e.g. make_env(cfg, **{"max_episode_steps": 5})."""
     from omegaconf import OmegaConf
@@ -34,9 +69,7 @@ def make_env(cfg, n=NUM_ENVS, backend="batched", seed=0, **overrides):
 
 def stage_cli(module: str, cwd, *overrides: str, timeout: int = 300):
     """Run `python -m <module> <overrides>` in `cwd` as a user would (this checkout on PYTHONPATH)."""
-    import os
     import subprocess
-    import sys
     from pathlib import Path
 
     root = Path(__file__).resolve().parents[1]

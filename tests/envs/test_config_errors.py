@@ -53,7 +53,6 @@ def _build_world(tmp_path, *overrides):
 
 BAD_WORLDS = [("env.lidar.beams=0", "env.lidar.beams"),
               ("env.obstacles.positions=[[2.0,0.0]]", "env.obstacles.positions[0]"),
-              ("env=stage9", "env"),
               ("env.obstacles.shapes=[{kind:circle,x:0.7,y:0.6,radius:0.15}]", "env.obstacles.shapes[0]"),
               ("env.obstacles.shapes=[{kind:circle,x:1.0,y:0.0,radius:0.1,motion:{type:teleport}}]",
                "env.obstacles.shapes[0].motion.type"),
@@ -63,14 +62,36 @@ BAD_WORLDS = [("env.lidar.beams=0", "env.lidar.beams"),
 
 
 @pytest.mark.parametrize("override, key", BAD_WORLDS)
-def test_build_world_rejects_bad_config_and_writes_nothing(tmp_path, override, key):
-    # the command line a user types, in its own process (in-process, Hydra's stdout logging would hold on to
-    # pytest's captured stream): exit 2, one line naming the key, nothing written
-    proc, out, fig = _build_world(tmp_path, override)
+def test_build_world_rejects_bad_config_and_writes_nothing(tmp_path, capsys, override, key):
+    # the stage in-process through run_stage, its exit path (composed as Hydra's main would: the command line
+    # itself is tested once below): exit 2, one line naming the key, nothing written
+    from hydra import compose, initialize_config_dir
+
+    from pipeline import build_world
+    from pipeline.cli import run_stage
+
+    out, fig = tmp_path / "world", tmp_path / "fig" / "world.png"
+    with initialize_config_dir(str(ROOT / "conf"), version_base="1.3"):
+        cfg = compose("config", overrides=[f"build_world.out_dir={out}", f"build_world.figure={fig}",
+                                           *override.split(" ")])
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as exit_:
+        run_stage(build_world.run, cfg)
+    err = capsys.readouterr().err
+    assert exit_.value.code == 2
+    lines = err.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: ") and key in lines[0], err
+    assert not out.exists() and not fig.exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
+
+
+def test_build_world_command_line_refuses_an_unknown_world_in_one_line(tmp_path):
+    # the command line a user types, in its own process (Hydra's own composition error, turned into one line)
+    proc, out, fig = _build_world(tmp_path, "env=stage9")
     assert proc.returncode == 2
     # one line from us (pybullet's C library prints its build time on import, outside our control)
     lines = [ln for ln in proc.stderr.splitlines() if not ln.startswith("pybullet build time")]
-    assert len(lines) == 1 and lines[0].startswith("error: ") and key in lines[0], proc.stderr
+    assert len(lines) == 1 and lines[0].startswith("error: ") and "env" in lines[0], proc.stderr
     assert not out.exists() and not fig.exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == []
 

@@ -6,7 +6,11 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import pytest
+
 from tests.conftest import stage_cli
+
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def _args(tmp: Path, *extra: str) -> list[str]:
@@ -51,7 +55,13 @@ def test_adaptive_trains_in_groups_decides_and_reports(tmp_path):
         (tmp_path / "reports/report.md").read_text()
 
 
-def test_adaptive_bad_input_is_one_sentence_and_writes_nothing(tmp_path):
+def test_adaptive_bad_input_is_one_sentence_and_writes_nothing(tmp_path, capsys):
+    # in-process through run_stage, the stage's own exit path (the CLI's is tested in test_bad_input)
+    from hydra import compose, initialize_config_dir
+
+    from pipeline import adaptive
+    from pipeline.cli import run_stage
+
     for extra, message in (
         ("adaptive.group=1", "error: adaptive.group = 1 is invalid: must be an integer >= 2"),
         ("adaptive.permutations=6", "error: adaptive.permutations = 6 is invalid: must be an integer > C(2 group, "
@@ -62,8 +72,13 @@ def test_adaptive_bad_input_is_one_sentence_and_writes_nothing(tmp_path):
         ("report.verdict.primary.group=randon", "error: report.verdict.primary.group = 'randon' is invalid: must be "
                                                 "one of the groups these runs have: origin, random, train"),
     ):
-        proc = stage_cli("pipeline.adaptive", tmp_path, *_args(tmp_path, extra), timeout=300)
-        assert proc.returncode == 2, proc.stderr[-2000:]
-        errors = [line for line in proc.stderr.splitlines() if line.startswith("error:")]
-        assert len(errors) == 1 and errors[0].startswith(message), proc.stderr[-2000:]
+        with initialize_config_dir(str(ROOT / "conf"), version_base="1.3"):
+            cfg = compose("config", overrides=_args(tmp_path, extra))
+        capsys.readouterr()
+        with pytest.raises(SystemExit) as exit_:
+            run_stage(adaptive.run, cfg)
+        err = capsys.readouterr().err
+        assert exit_.value.code == 2, err[-2000:]
+        errors = [line for line in err.splitlines() if line.startswith("error:")]
+        assert len(errors) == 1 and errors[0].startswith(message), err[-2000:]
         assert not any(tmp_path.iterdir()), sorted(p.name for p in tmp_path.iterdir())
