@@ -22,7 +22,6 @@ from envs.config import ConfigError
 from pipeline import train, tune
 from pipeline.cli import run_stage
 from pipeline.tracking import Tracker, mask_uri
-from tests.conftest import stage_cli
 from tests.pipeline.test_bad_input import composed
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -66,59 +65,42 @@ def assert_each_episode_once(tmp: Path, run_dir: Path, n: int) -> None:
 
 # --- item 4 + 5: a seeded schedule of SIGKILLs over one smoke run -------------------------------------------
 
-def _train_in_child(cfg_yaml: str, log_path: str) -> None:
-    """A forked worker: one train run of `cfg_yaml`, its output (the C level too) in `log_path`."""
-    from omegaconf import OmegaConf
-
-    with open(log_path, "a") as log:
-        os.dup2(log.fileno(), 1)
-        os.dup2(log.fileno(), 2)
-        train.run(OmegaConf.create(cfg_yaml))
-
-
 def test_sigkill_at_20_seeded_moments_loses_and_doubles_nothing(tmp_path):
-    # each attempt is a real process killed with SIGKILL, forked from a server that has imported the stage (as
-    # pipeline.variant's workers are): start-up is then the run's own (plan, restore, MLflow), not 8 s of imports
-    import multiprocessing as mp
-
-    from omegaconf import OmegaConf
-
     # one epoch of two mini-batches per rollout: the run is about its kills and checkpoints, not its updates
-    overrides = ["algo=ppo", "train.episodes=300", "train.checkpoint_every=2", "algo.algorithm.num_learning_epochs=1",
-                 "algo.algorithm.num_mini_batches=2"]
-    cfg = composed(tmp_path, *overrides)
-    resumed = OmegaConf.to_yaml(OmegaConf.merge(cfg, {"resume": True}))
-    ctx = mp.get_context("forkserver")
-    ctx.set_forkserver_preload(["pipeline.train"])
-    log = tmp_path / "attempts.log"
+    overrides = ["experiment=smoke", "algo=ppo", "train.progress=false", "train.episodes=300",
+                 "train.checkpoint_every=2", "algo.algorithm.num_learning_epochs=1", "algo.algorithm.num_mini_batches=2",
+                 f"artifacts_dir={tmp_path / 'artifacts'}", f"tracking.uri=sqlite:///{tmp_path / 'mlflow.db'}"]
+    cmd = [sys.executable, "-m", "pipeline.train", *overrides]
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
     rng = random.Random(10)
     kills = 0
-    ckpt = None
+
+    def checkpoint_mtime() -> int:
+        # the run's checkpoint.pt (0 before the first): its folder and files come and go while a process runs
+        try:
+            return max((p.stat().st_mtime_ns for p in (tmp_path / "artifacts").rglob("checkpoint.pt")), default=0)
+        except OSError:
+            return 0
+
     for attempt in range(20):
         # every 4th kill lands in start-up and restore (the first: before any checkpoint, an orphaned run);
         # the others land in training, at a random time after this process's first checkpoint
         early = attempt % 4 == 0
-        delay = rng.uniform(0.2, 2.5) if early else rng.uniform(0.0, 0.8)
-        proc = ctx.Process(target=_train_in_child, args=(resumed if attempt else OmegaConf.to_yaml(cfg), str(log)))
-        proc.start()
+        delay = rng.uniform(2.5, 6.0) if early else rng.uniform(0.0, 0.8)
+        proc = subprocess.Popen(cmd + (["resume=true"] if attempt else []), cwd=tmp_path, env=env,
+                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
         if not early:
-            ckpt = ckpt or next((tmp_path / "artifacts").rglob("checkpoint.pt"), None)
-            seen = ckpt.stat().st_mtime_ns if ckpt and ckpt.exists() else 0
-            deadline = time.time() + 60
-            while proc.is_alive() and time.time() < deadline:
-                ckpt = ckpt or next((tmp_path / "artifacts").rglob("checkpoint.pt"), None)
-                if ckpt and ckpt.exists() and ckpt.stat().st_mtime_ns != seen:
-                    break
+            seen, deadline = checkpoint_mtime(), time.time() + 60
+            while proc.poll() is None and time.time() < deadline and checkpoint_mtime() in (seen, 0):
                 time.sleep(0.02)
         time.sleep(delay)
-        if proc.is_alive():
-            proc.kill()
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGKILL)
             kills += 1
-        proc.join()
-        assert proc.exitcode in (0, -signal.SIGKILL), log.read_text()[-2000:]
-    final = stage_cli("pipeline.train", tmp_path, "experiment=smoke", "train.progress=false", *overrides,
-                      f"artifacts_dir={tmp_path / 'artifacts'}", f"tracking.uri=sqlite:///{tmp_path / 'mlflow.db'}",
-                      "resume=true")
+        _, err = proc.communicate()
+        assert proc.returncode in (0, -signal.SIGKILL), (attempt, err.decode()[-2000:])
+    final = subprocess.run(cmd + ["resume=true"], cwd=tmp_path, env=env, capture_output=True, text=True,
+                           timeout=300)
     assert final.returncode == 0, final.stderr[-2000:]
     assert kills >= 16, kills  # a few may land after a run had already finished
     run_dir = Path(json.loads(final.stdout.strip().splitlines()[-1])["run_dir"])
@@ -126,7 +108,8 @@ def test_sigkill_at_20_seeded_moments_loses_and_doubles_nothing(tmp_path):
     # and exact: the same episodes as the run never killed (issue 22, item 4)
     whole = tmp_path / "whole"
     whole.mkdir()
-    unkilled = train.run(composed(whole, *overrides))
+    unkilled = train.run(composed(whole, *[o for o in overrides[1:] if not o.startswith(("artifacts_dir=",
+                                                                                          "tracking.uri="))]))
     assert strip_wall_time(episodes_csv(run_dir)) == strip_wall_time(episodes_csv(Path(unkilled["run_dir"])))
 
 
