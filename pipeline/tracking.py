@@ -115,12 +115,16 @@ def check_sqlite_file(db: Path, key: str, value: str) -> None:
 
 
 def check_sqlite_schema(db: Path, key: str, value: str) -> None:
-    """Open `db` read-only and read its tables and MLflow's schema version (alembic_version): a file with a valid
-    header and a damaged body is refused here, before any stage writes, not by MLflow after it."""
+    """Open `db` and read its tables and MLflow's schema version (alembic_version): a file with a valid header and a
+    damaged body is refused here, before any stage writes, not by MLflow after it.
+
+    Opened for writing (mode=rw: never created) though only read: a writer killed mid-transaction leaves a hot
+    journal, which SQLite rolls back on opening and a read-only connection cannot ("attempt to write a readonly
+    database"): the store is whole, and the next MLflow connection would roll it back the same way."""
     import sqlite3
 
     try:
-        con = sqlite3.connect(f"file:{db}?mode=ro", uri=True)
+        con = sqlite3.connect(f"file:{db}?mode=rw", uri=True)
         try:
             tables = {row[0] for row in con.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
             if "alembic_version" in tables:

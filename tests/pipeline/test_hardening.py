@@ -113,6 +113,36 @@ def test_sigkill_at_20_seeded_moments_loses_and_doubles_nothing(tmp_path):
     assert strip_wall_time(episodes_csv(run_dir)) == strip_wall_time(episodes_csv(Path(unkilled["run_dir"])))
 
 
+def test_a_store_whose_writer_was_killed_mid_transaction_passes_the_check_and_is_rolled_back(tmp_path):
+    # the kill schedule met it: a SIGKILL inside an MLflow write leaves a hot journal; the store is whole once
+    # rolled back, which a read-only check could not do ("attempt to write a readonly database": refused as damaged)
+    import sqlite3
+
+    from pipeline.tracking import check_sqlite_schema
+
+    db = tmp_path / "mlflow.db"
+    con = sqlite3.connect(db)
+    con.executescript("CREATE TABLE alembic_version (version_num TEXT); INSERT INTO alembic_version VALUES ('x');"
+                      "CREATE TABLE t (v BLOB);")
+    con.commit()
+    con.close()
+    pid = os.fork()
+    if pid == 0:  # a writer that dies inside its transaction (pages spilled to the file, original ones journalled)
+        child = sqlite3.connect(db, isolation_level=None)
+        child.execute("PRAGMA cache_size=1")
+        child.execute("BEGIN")
+        for _ in range(200):
+            child.execute("INSERT INTO t VALUES (?)", (os.urandom(4000),))
+        os._exit(0)
+    os.waitpid(pid, 0)
+    assert (tmp_path / "mlflow.db-journal").exists()
+    check_sqlite_schema(db, "tracking.uri", f"sqlite:///{db}")
+    assert not (tmp_path / "mlflow.db-journal").exists()
+    con = sqlite3.connect(db)
+    assert con.execute("SELECT count(*) FROM t").fetchone() == (0,)  # the uncommitted rows are gone
+    con.close()
+
+
 def test_a_kill_before_the_first_checkpoint_is_continued_in_the_same_run(tmp_path, monkeypatch):
     class Killed(BaseException):
         pass
