@@ -24,10 +24,10 @@ from pipeline.tracking import retry, mask_uri
 MODES = {"register": "log the model and register it as lyapnav-<algo>-<shaping>", "log": "log it only",
          "none": "neither"}
 ARTIFACT = "policy"
+"""The model's name in its run: runs:/<run_id>/policy."""
 REQUIREMENTS = ("mlflow", "numpy", "onnx", "onnxruntime")
 """What loading the model imports: its requirements.txt pins these at their installed versions. MLflow would infer
 the same list by importing the model in a subprocess, ~3.4 s a logged model."""
-"""The model's name in its run: runs:/<run_id>/policy."""
 
 
 def registered_name(algo: str, shaping: str) -> str:
