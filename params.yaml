@@ -3,7 +3,7 @@ env:
   arena:
     interior: 3.7
     wall_thickness: 0.15
-    wall_height: 0.25
+    wall_height: 0.5
   obstacles:
     radius: 0.15
     height: 0.5
@@ -19,7 +19,8 @@ env:
     shapes: []
   goal:
     reach_distance: 0.2
-    respawn_on_reach: true
+    on_reach: respawn
+    on_failure: keep
     marker_size: 0.5
     first:
     - 0.6
@@ -48,6 +49,7 @@ env:
     spawn_clearance: 0.35
   lidar:
     beams: 24
+    layout: uniform
     range_min: 0.12
     range_max: 3.5
     noise_std: 0.0
@@ -181,6 +183,7 @@ report:
     - 8
     - 9
   sources: null
+  contrast: null
   variant_seeds: {}
   sequential: null
   out_dir: reports

@@ -18,6 +18,6 @@ class BatchedNavEnv(NavVecEnv):
 
     def _cast(self, ids: torch.Tensor | None) -> torch.Tensor:
         pose = self.pose if ids is None else self.pose[ids]
-        t = self.sim_time(ids) if self.caster.moving else None
+        t = self.motion_times(ids) if self.caster.moving else None
         layout = self.layout.tensors(ids) if self.layout is not None else None
         return self.caster.cast(self.lidar_origins(pose), self.beam_world_angles(pose), t, layout)

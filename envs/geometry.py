@@ -12,8 +12,10 @@ Every consumer reads the primitives from here and keys its own form by the primi
 sampling (`free` here), the render (envs.render) and the trajectory plot (`draw` here). Adding a kind is one
 entry per table, found by its name.
 
-A motion is a function of simulated time t (seconds since the env's last reset, as Gazebo's sim time restarts
-with ROBOTIS's reset_simulation): `pose_at(t)` gives the primitive's centre and yaw, for one t or a tensor of them.
+A motion is a function of simulated time t: `pose_at(t)` gives the primitive's centre and yaw, for one t or a tensor
+of them. Its `clock` says which time: "episode", seconds since the env's last reset (Gazebo's sim time restarts with
+ROBOTIS's reset_simulation, humble), or "world", seconds since the env was created, never reset (jazzy's obstacle
+plugins read std::chrono::steady_clock from when they loaded, and its reset_burger moves only the robot).
 """
 
 from __future__ import annotations
@@ -34,6 +36,7 @@ class Rotate:
 
     center: tuple[float, float]
     period_s: float
+    clock: str = "episode"
 
     def pose_at(self, x: float, y: float, yaw: float, t: torch.Tensor) -> tuple[torch.Tensor, ...]:
         a = t * (2 * math.pi / self.period_s)
@@ -56,6 +59,7 @@ class Waypoints:
 
     points: tuple[tuple[float, float], ...]
     speed: float
+    clock: str = "episode"
 
     def _legs(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         p = torch.tensor(self.points, dtype=torch.float64)
@@ -83,12 +87,22 @@ class Waypoints:
         return torch.linspace(0, self.period_s, 257, dtype=torch.float64)
 
 
+CLOCKS = ("episode", "world")
+"""What a motion's time counts from: the env's last reset, or its creation (see the module's docstring)."""
+
+
+def _clock(m: dict[str, Any], key: str) -> str:
+    c = m.get("clock", "episode")
+    require(c in CLOCKS, f"{key}.clock", c, "must be one of " + ", ".join(CLOCKS))
+    return c
+
+
 def _rotate(m: dict[str, Any], key: str) -> Rotate:
     c = m.get("center", [0.0, 0.0])
     require(isinstance(c, list | tuple) and len(c) == 2, f"{key}.center", c, "must be [x, y]")
     p = m.get("period_s")
     require(isinstance(p, int | float) and p != 0, f"{key}.period_s", p, "must be a non-zero number of seconds")
-    return Rotate((float(c[0]), float(c[1])), float(p))
+    return Rotate((float(c[0]), float(c[1])), float(p), _clock(m, key))
 
 
 def _waypoints(m: dict[str, Any], key: str) -> Waypoints:
@@ -98,7 +112,7 @@ def _waypoints(m: dict[str, Any], key: str) -> Waypoints:
     require(ok, f"{key}.points", pts, "must be a list of >= 2 points [x, y]")
     v = m.get("speed")
     require(isinstance(v, int | float) and v > 0, f"{key}.speed", v, "must be a speed > 0 m/s")
-    w = Waypoints(tuple((float(a), float(b)) for a, b in pts), float(v))
+    w = Waypoints(tuple((float(a), float(b)) for a, b in pts), float(v), _clock(m, key))
     require(float(w._legs()[2].sum()) > 0, f"{key}.points", pts, "must not all be the same point")
     return w
 
@@ -261,11 +275,13 @@ def check_shapes(shapes: tuple[Shape, ...], keys: list[str], half: float, outer:
                                   f"({a.kind} at ({a.x:g}, {a.y:g})); static primitives must not overlap.")
 
 
-def positions_at(shapes: tuple[Shape, ...], t: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """Centres and yaws of the moving `shapes` at per-env times t [N]: x, y, yaw each [N, M]."""
+def positions_at(shapes: tuple[Shape, ...], t: torch.Tensor | dict[str, torch.Tensor],
+                 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Centres and yaws of the moving `shapes` at per-env times t [N], one tensor for every clock or one per clock
+    ({"episode": [N], "world": [N]}, an env's `motion_times`): x, y, yaw each [N, M]."""
     xs, ys, yaws = [], [], []
     for s in shapes:
-        x, y, yaw = s.motion.pose_at(s.x, s.y, s.yaw, t)
+        x, y, yaw = s.motion.pose_at(s.x, s.y, s.yaw, t[s.motion.clock] if isinstance(t, dict) else t)
         xs.append(x), ys.append(y), yaws.append(yaw)
     return torch.stack(xs, 1), torch.stack(ys, 1), torch.stack(yaws, 1)
 

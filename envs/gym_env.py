@@ -23,7 +23,8 @@ class TurtleBot3NavEnv(gymnasium.Env):
     respawn), `truncated` at the timeout (env.max_episode_steps), as the VecEnv's `time_outs` says.
 
     The core resets itself on an ending step, as the VecEnv does: `reset()` right after one starts the episode
-    it reset to (the spawn and a sampled goal), so episode after episode matches `envs.make(cfg, 1, backend)`.
+    it reset to (the spawn and its goal: a new one, or after a failure under env.goal.on_failure=keep the same),
+    so episode after episode matches `envs.make(cfg, 1, backend)`.
     Any other `reset()`, and `reset(seed=)` (which reseeds the core's generator, `env.gen`, first), restarts
     from the spawn and the first goal.
     """

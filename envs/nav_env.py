@@ -26,6 +26,18 @@ class NaNActionError(ValueError):
     """An action was NaN: the policy that produced it has diverged."""
 
 
+def beam_angles(beams: int, layout: str, dtype: torch.dtype = torch.float32) -> torch.Tensor:
+    """Beam k's angle from the robot's heading (rad, counter-clockwise, k = 0 straight ahead). [beams]
+
+    uniform: k * 2 pi / beams, evenly round the circle. gazebo: Gazebo Classic's ray sensor spreads `samples` rays
+    from min_angle to max_angle inclusive, angle_k = min + k (max - min) / (samples - 1); ROBOTIS's
+    turtlebot3_burger.gazebo.xacro (turtlebot3 noetic) scans 0 -> 6.28319 rad, so k * 2 pi / (beams - 1) and the
+    last beam points where the first does (6.28319 is 2 pi to 3e-6 rad, below a float32's resolution there).
+    """
+    step = 2 * math.pi / (beams - 1 if layout == "gazebo" else beams)
+    return torch.arange(beams, dtype=dtype) * step
+
+
 def observation_size(cfg) -> int:
     """Length of an observation: the LiDAR beams, distance and heading to the goal, and (obstacle_info)
     distance and angle of the nearest obstacle."""
@@ -37,8 +49,8 @@ class NavVecEnv(VecEnv):
 
     num_actions = 2
     #: the attributes holding one row per env ([N, ...] tensors): the state adapters may read or set env by env
-    PER_ENV = ("pose", "goal", "ranges", "d0", "d_prev", "episode_length_buf", "sim_steps", "ep_return",
-               "ep_goals", "obs")
+    PER_ENV = ("pose", "goal", "ranges", "d0", "d_prev", "episode_length_buf", "sim_steps", "world_steps",
+               "ep_return", "ep_goals", "obs")
 
     def __init__(self, world: World, num_envs: int, seed: int = 0, device: str = "cpu"):
         require(is_int(num_envs) and num_envs > 0, "num_envs", num_envs, "must be an integer > 0")
@@ -52,15 +64,18 @@ class NavVecEnv(VecEnv):
         self.range_min, self.range_max = float(lid["range_min"]), float(lid["range_max"])
         self.noise_std, self.mount = float(lid["noise_std"]), float(lid["mount_offset"])
         self.collision_range, self.reach = float(c["collision_range"]), float(g["reach_distance"])
-        self.respawn_goal = bool(g["respawn_on_reach"])
+        # env.goal.on_reach: respawn (a new goal, the episode goes on: ROBOTIS noetic) | end (ROS 2's stages);
+        # env.goal.on_failure: keep the goal after a collision or a timeout (noetic) | new (ROS 2's
+        # task_failed_callback). Reaching a goal that ends the episode always draws a new one.
+        self.respawn_goal = g["on_reach"] == "respawn"
+        self.keep_goal_on_failure = g["on_failure"] == "keep"
         self.obstacle_info = bool(c["observation"]["obstacle_info"])
         self.num_obs = observation_size(c)
         self.reward = Reward(c["reward"])
         self.gen = torch.Generator(device=self.device).manual_seed(int(seed))
 
         kw = {"device": self.device, "dtype": torch.float32}
-        # beam k points at yaw + k * 2*pi / beams (counter-clockwise, k = 0 straight ahead)
-        self.beam_angles = torch.arange(self.beams, **kw) * (2 * math.pi / self.beams)
+        self.beam_angles = beam_angles(self.beams, lid["layout"]).to(self.device)
         self.spawn = torch.tensor(r["spawn"], **kw)
         self.first_goal = torch.tensor(g["first"], **kw)
         self.goal_grid = torch.tensor(world.goal_grid, **kw)  # [M, 2]
@@ -87,6 +102,8 @@ class NavVecEnv(VecEnv):
         self.episode_length_buf = torch.zeros(n, dtype=torch.long, device=self.device)
         # control steps since each env's last reset: its simulated time (moving obstacles) is sim_steps * dt
         self.sim_steps = torch.zeros(n, dtype=torch.long, device=self.device)
+        # control steps since the env was created, never reset: the "world" clock of a motion (envs/geometry.py)
+        self.world_steps = torch.zeros(n, dtype=torch.long, device=self.device)
         self.ep_return = torch.zeros(n, **kw)
         self.ep_goals = torch.zeros(n, **kw)
         self.obs = torch.zeros(n, self.num_obs, **kw)
@@ -126,9 +143,17 @@ class NavVecEnv(VecEnv):
         steps = self.sim_steps if ids is None else self.sim_steps[ids]
         return steps.to(torch.float32) * self.dt
 
-    def reset_to(self, poses: torch.Tensor, goals: torch.Tensor, steps: torch.Tensor | None = None) -> TensorDict:
-        """Put env i at pose poses[i] = (x, y, yaw) with goal goals[i], at simulated step steps[i] (default 0:
-        the moving obstacles where a reset puts them); returns the observations there."""
+    def motion_times(self, ids: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+        """Each motion clock's time (s, float64) for the envs `ids`: "episode" (sim_time) and "world" (since the env
+        was created). [N] or [len(ids)] each"""
+        world = self.world_steps if ids is None else self.world_steps[ids]
+        return {"episode": self.sim_time(ids).double(), "world": (world.to(torch.float32) * self.dt).double()}
+
+    def reset_to(self, poses: torch.Tensor, goals: torch.Tensor, steps: torch.Tensor | None = None,
+                 world_steps: torch.Tensor | None = None) -> TensorDict:
+        """Put env i at pose poses[i] = (x, y, yaw) with goal goals[i], at simulated step steps[i] of its episode
+        (default 0: the moving obstacles where a reset puts them) and world_steps[i] of its world clock (default:
+        where it is; motions with clock=world read it); returns the observations there."""
         poses = torch.as_tensor(poses, dtype=torch.float32, device=self.device)
         goals = torch.as_tensor(goals, dtype=torch.float32, device=self.device)
         n = self.num_envs
@@ -138,6 +163,8 @@ class NavVecEnv(VecEnv):
         self.goal.copy_(goals)
         self.episode_length_buf.zero_()
         self.sim_steps.copy_(torch.zeros(n, dtype=torch.long) if steps is None else torch.as_tensor(steps))
+        if world_steps is not None:
+            self.world_steps.copy_(torch.as_tensor(world_steps))
         self.ep_return.zero_()
         self.ep_goals.zero_()
         self._place(None)
@@ -162,6 +189,7 @@ class NavVecEnv(VecEnv):
         w = a[:, 1] * self.w_max
         self._integrate(v, w)
         self.sim_steps += 1
+        self.world_steps += 1
         self._place(None)
         self.ranges = self._read_lidar(None)
 
@@ -192,7 +220,7 @@ class NavVecEnv(VecEnv):
                 "collision": collision[ended].float(),
             }
             self._respawn_goals(respawn.nonzero().squeeze(1))
-            self._reset_envs(ended)
+            self._reset_envs(ended, reached[ended])
         extras = {
             "time_outs": time_outs,
             "goal_reached": reached,
@@ -228,6 +256,7 @@ class NavVecEnv(VecEnv):
 
     def _set_state(self, state: dict[str, Any]) -> None:
         for k in self.PER_ENV:
+            require(k in state, "checkpoint env state", sorted(state), f"lacks {k} (written by an older lyapnav)")
             have, want = tuple(state[k].shape), tuple(getattr(self, k).shape)
             require(have == want, "checkpoint env state", f"{k} {have}", f"must have shape {want} (this config)")
             getattr(self, k).copy_(state[k])
@@ -277,9 +306,11 @@ class NavVecEnv(VecEnv):
             d, heading = self._goal_geometry(pose, goal)
         parts = [ranges, heading.unsqueeze(1), d.unsqueeze(1)]
         if self.obstacle_info:
-            # ROBOTIS's extra state: the minimum range and the bearing of its beam (radians, robot frame)
-            m, k = ranges.min(1)
-            parts += [m.unsqueeze(1), wrap_angle(self.beam_angles[k]).unsqueeze(1)]
+            # ROBOTIS's extra state (noetic environment_stage_2.py): the minimum range and np.argmin(scan_range),
+            # the index 0..beams-1 of its beam, as a number (the first of equal minima, as np.argmin)
+            m = ranges.amin(1)
+            k = (ranges == m[:, None]).to(torch.uint8).argmax(1)
+            parts += [m.unsqueeze(1), k.to(ranges.dtype).unsqueeze(1)]
         return torch.cat(parts, 1)
 
     def sample_goals(self, previous: torch.Tensor, ids: torch.Tensor | None = None) -> torch.Tensor:
@@ -309,14 +340,27 @@ class NavVecEnv(VecEnv):
         self.d_prev[ids] = d
         self.obs[ids] = self._observe(self.pose[ids], self.goal[ids], self.ranges[ids], d, heading)
 
-    def _reset_envs(self, ids: torch.Tensor) -> None:
+    def _keeps_goal(self, ids: torch.Tensor, reached: torch.Tensor) -> torch.Tensor:
+        """Which of the envs `ids`, whose episodes just ended (`reached`: at the goal), keep their goal into the next
+        one: failures under on_failure=keep whose goal is still clear of their (new) layout. [len(ids)] bool"""
+        keep = ~reached if self.keep_goal_on_failure else torch.zeros_like(reached)
+        if self.layout is not None and bool(keep.any()):
+            clear = self.layout.free(ids.cpu(), self.goal[ids].cpu()[:, None], self.goal_clearance)[:, 0]
+            keep &= clear.to(self.device)
+        return keep
+
+    def _reset_envs(self, ids: torch.Tensor, reached: torch.Tensor | None = None) -> None:
+        """A new episode for the envs `ids`: a new goal (or, where `reached` [len(ids)] is False and
+        env.goal.on_failure = keep, the same one), the spawn pose, the counters at 0. reached None: new goals."""
         if ids.numel() == 0:
             return
         if self.layout is not None:  # a new episode, a new layout (its own generator: the task's draws stay put)
             self.layout.draw(ids.cpu())
             self._update_goal_ok(ids)
             self._relayout(ids)
-        self.goal[ids] = self.sample_goals(self.goal[ids], ids)
+        new = ids if reached is None else ids[~self._keeps_goal(ids, reached)]
+        if new.numel():
+            self.goal[new] = self.sample_goals(self.goal[new], new)
         self.pose[ids] = self._spawn_poses(len(ids), ids) if self.random_spawn else self.spawn
         self.episode_length_buf[ids] = 0
         self.sim_steps[ids] = 0

@@ -19,10 +19,10 @@ from envs.nav_env import NavVecEnv
 
 def observation_space(env: NavVecEnv) -> gymnasium.spaces.Box:
     """One env's observation bounds: ranges [0, range_max], heading [-pi, pi], distance up to the arena's
-    diagonal (then, with obstacle_info, the min range and its bearing)."""
+    diagonal (then, with obstacle_info, the min range and its beam's index 0..beams-1)."""
     r, pi, diag = env.range_max, np.pi, 2 * np.sqrt(2) * env.world.half
-    high = np.array([r] * env.beams + [pi, diag] + [r, pi] * env.obstacle_info, np.float32)
-    low = np.array([0.0] * env.beams + [-pi, 0.0] + [0.0, -pi] * env.obstacle_info, np.float32)
+    high = np.array([r] * env.beams + [pi, diag] + [r, env.beams - 1] * env.obstacle_info, np.float32)
+    low = np.array([0.0] * env.beams + [-pi, 0.0] + [0.0, 0.0] * env.obstacle_info, np.float32)
     return gymnasium.spaces.Box(low, high, dtype=np.float32)
 
 

@@ -95,7 +95,7 @@ class PybulletNavEnv(NavVecEnv):
         reset = self.client.resetBasePositionAndOrientation
         if self.world.moving:
             ids_t = None if ids is None else ids
-            mx, my, myaw = (v.numpy() for v in positions_at(self.world.moving, self.sim_time(ids_t).double()))
+            mx, my, myaw = (v.numpy() for v in positions_at(self.world.moving, self.motion_times(ids_t)))
         for j, i in enumerate(idx):
             x, y, yaw = pose[i]
             ox, oy = self.offsets[i]

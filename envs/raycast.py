@@ -69,9 +69,10 @@ class AnalyticCaster:
         self.static = {k: [t.to(**self.kw) for t in v] for k, v in forms.items()}
         self.moving = list(world.moving)
 
-    def cast(self, origins: torch.Tensor, angles: torch.Tensor, t: torch.Tensor | None = None,
+    def cast(self, origins: torch.Tensor, angles: torch.Tensor, t: torch.Tensor | dict[str, torch.Tensor] | None = None,
              layout: dict[str, torch.Tensor] | None = None) -> torch.Tensor:
-        """origins [N, 2], angles [N, B] (world frame), t [N] simulated times (needed with moving obstacles),
+        """origins [N, 2], angles [N, B] (world frame), t [N] simulated times, or one per motion clock (an env's
+        motion_times; needed with moving obstacles),
         layout: per-env random obstacles (envs.layout.LayoutSampler.tensors) -> distances [N, B], in
         [0, range_max]. A ray that starts inside a circle reads 0."""
         ux, uy = torch.cos(angles).unsqueeze(-1), torch.sin(angles).unsqueeze(-1)  # [N, B, 1]
@@ -81,7 +82,8 @@ class AnalyticCaster:
         if self.moving:
             if t is None:
                 raise ValueError("cast() needs the envs' simulated times t: this world has moving obstacles.")
-            x, y, yaw = positions_at(self.moving, t.to(torch.float64))  # [N, M]
+            t = {k: v.to(torch.float64) for k, v in t.items()} if isinstance(t, dict) else t.to(torch.float64)
+            x, y, yaw = positions_at(self.moving, t)  # [N, M]
             per_env = _forms(self.moving, x, y, yaw)
             # [N, K] -> [N, 1, K]: one layout per env, broadcast over its beams
             groups.append({k: [v.to(**self.kw).unsqueeze(1) for v in vs] for k, vs in per_env.items()})

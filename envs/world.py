@@ -29,6 +29,12 @@ class Box:
     h: float
 
 
+# env.lidar.layout: the beams' angles (envs.nav_env.beam_angles)
+LIDAR_LAYOUTS = ("uniform", "gazebo")
+# what ends an episode's goal: on_reach (respawn a new one and go on | end the episode), on_failure (after a
+# collision or a timeout: keep the goal | draw a new one)
+GOAL_RULES = {"on_reach": ("respawn", "end"), "on_failure": ("keep", "new")}
+
 # env.pybullet's collision forms (envs/urdf.py) and the values of a config that names none
 PYBULLET_COLLISIONS = ("convex", "mesh")
 PYBULLET_DEFAULTS = {"collision": "convex", "mesh_segments": 256}
@@ -100,6 +106,12 @@ class World:
             f"must be below env.lidar.range_max = {lid['range_max']}",
         )
         require(lid["noise_std"] >= 0, "env.lidar.noise_std", lid["noise_std"], "must be >= 0 m")
+        require(lid.get("layout") in LIDAR_LAYOUTS, "env.lidar.layout", lid.get("layout"),
+                "must be one of " + ", ".join(LIDAR_LAYOUTS))
+        require(lid["layout"] != "gazebo" or lid["beams"] >= 2, "env.lidar.beams", lid["beams"],
+                "must be >= 2 with env.lidar.layout=gazebo (its first and last beam share an angle)")
+        for key, allowed in GOAL_RULES.items():
+            require(g.get(key) in allowed, f"env.goal.{key}", g.get(key), "must be one of " + ", ".join(allowed))
         require(is_real(r["v_max"]) and r["v_max"] > 0, "env.robot.v_max", r["v_max"], "must be a number > 0 m/s")
         require(is_real(r["v_min"]) and r["v_min"] < r["v_max"], "env.robot.v_min", r["v_min"],
                 f"must be a number below v_max = {r['v_max']}")

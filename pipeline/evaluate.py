@@ -75,7 +75,7 @@ def rollout(
     Returns per-episode tensors: success, collision, timeout, steps, path length, straight-line
     distance start -> goal, return; and the [T, episodes, 2] paths.
     """
-    overrides = {"goal": {"respawn_on_reach": False}, "robot": {"randomize_spawn": bool(random_start)}}
+    overrides = {"goal": {"on_reach": "end"}, "robot": {"randomize_spawn": bool(random_start)}}
     env = envs.make(OmegaConf.merge(env_cfg, overrides), episodes, backend=backend, seed=seed)
     env.reset()  # the start poses: the spawn, or random free poses drawn from this evaluation's seed
     # origin: no previous goal to keep away from (uniform over the grid); random: keep away from the start

@@ -14,6 +14,9 @@ arena:
 obstacles:
   positions: []
 goal:
+  # a new layout every episode: a failed episode's goal could lie in the next layout's obstacles, so each episode
+  # draws its own (ROS 2's rule; the env redraws a kept goal that is not clear anyway)
+  on_failure: new
   first: [0.6, 0.0]
   grid: {low: -2.0, high: 2.0, step: 0.1}
   obstacle_clearance: null   # goals keep env.layout.goal_clearance from each env's own obstacles instead

@@ -1,4 +1,6 @@
-# ROBOTIS "stage 1": the same square arena with no obstacles.
+# ROBOTIS "stage 1": the same square arena with no obstacles (turtlebot3_simulations noetic,
+# worlds/turtlebot3_stage_1.world: turtlebot3_square only). Everything else is stage 2's, from the same noetic files
+# (turtlebot3_machine_learning noetic environment_stage_1.py has stage 2's thresholds and episode rules).
 defaults:
   - turtlebot3_stage2
   - _self_

@@ -15,6 +15,10 @@ matrix:
 # experiment's report.matrix.seed (conf/experiment/pooled.yaml); their seeds must not overlap, and their runs'
 # configs may differ in nothing but the seed
 sources: null
+# contrast report: {key: <dotted config key>, baseline: <experiment>, treatment: <experiment>}, two experiments
+# that trained and evaluated this matrix differing in that key and nothing else but the seed; the report tests the
+# treatment against the baseline per variant with the verdicts below (conf/experiment/lidar_layout.yaml)
+contrast: null
 # per variant (<algo>-<shaping>), seeds instead of matrix.seed: experiment=adaptive stops adding seeds to a decided
 # comparison, so its variants end with different counts
 variant_seeds: {}

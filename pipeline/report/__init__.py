@@ -20,11 +20,11 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 
 from envs.config import to_dict
 
-from pipeline.report import figures, markdown, tables
+from pipeline.report import contrast, figures, markdown, tables
 from pipeline.cells import cells, sources
 from pipeline.report.inputs import load, validate
 from pipeline.report.measures import MEASURES, PAPER_FIGURES, group_label, label, margin_text, measure
@@ -172,23 +172,39 @@ STAGING = ".report-staging-"
 
 
 def run(cfg: DictConfig) -> dict[str, Any]:
-    """Aggregate report.matrix's runs of this experiment into report.out_dir and an MLflow run."""
+    """Aggregate report.matrix's runs of this experiment (or, with report.contrast, of its two arms) into
+    report.out_dir and an MLflow run."""
     check_uri(cfg.tracking.uri)  # first: a damaged store is named as such, whatever else is missing
+    if OmegaConf.select(cfg, "report.contrast") is not None:
+        out, metrics, write = contrast.run(cfg)
+        _swap_in(out, write)
+        return {"report": str(out / "report.md"), **log_report(cfg, out, metrics)}
     matrix = cells(cfg)
     validate(cfg, matrix)
     runs = load(cfg, matrix)
     summary = summarise(cfg, runs)
     out = Path(cfg.report.out_dir)
+    metrics: dict[str, Any] = {}
+
+    def write(folder: Path) -> None:
+        metrics.update(write_report(cfg, summary, runs, folder))
+
+    _swap_in(out, write)
+    return {"report": str(out / "report.md"), "variants": sorted(summary.variants), **log_report(cfg, out, metrics)}
+
+
+def _swap_in(out: Path, write) -> None:
+    """`write(folder)` fills a staging folder beside `out`, then its report.md, metrics.json and results/ replace
+    out's: an error leaves the previous report whole."""
     out.mkdir(parents=True, exist_ok=True)
     for left in out.glob(f"{STAGING}*"):  # a killed report's staging folder (ours by its name)
         shutil.rmtree(left, ignore_errors=True)
     # write everything beside the target, then swap it in: an error leaves the previous report whole
     with tempfile.TemporaryDirectory(dir=out, prefix=STAGING) as tmp:
         staged = Path(tmp)
-        metrics = write_report(cfg, summary, runs, staged)
+        write(staged)
         if (out / "results").exists():
             shutil.rmtree(out / "results")
         shutil.move(str(staged / "results"), out / "results")
         for f in ("metrics.json", "report.md"):
             os.replace(staged / f, out / f)
-    return {"report": str(out / "report.md"), "variants": sorted(summary.variants), **log_report(cfg, out, metrics)}

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import csv
 import io
 import json
@@ -12,7 +13,7 @@ from typing import Any
 
 import numpy as np
 import yaml
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 
 from envs.config import ConfigError, is_int, is_real, require, to_dict
 from pipeline.cells import Cell
@@ -66,8 +67,9 @@ def reward_scale(cfg: DictConfig) -> RewardScale:
     return scale
 
 
-def validate(cfg: DictConfig, runs: list[Cell]) -> None:
-    """Every check a user can fail, before anything is read in full or written."""
+def validate(cfg: DictConfig, runs: list[Cell], differ_in: str | None = None) -> None:
+    """Every check a user can fail, before anything is read in full or written (`differ_in`: a contrast report's
+    key, see check_sources)."""
     r = cfg.report
     # the report writes only inside reports_dir (report.out_dir=../../etc is refused, as train's run dirs are)
     check_writable(confine(cfg, "report.out_dir", r.out_dir, "reports_dir"), "report.out_dir")
@@ -106,7 +108,7 @@ def validate(cfg: DictConfig, runs: list[Cell]) -> None:
         starts.append(list(e["starts"]))
     check_primary(cfg, [s for s in starts[0] if all(s in other for other in starts)] + ["train"])
     check_sequential(cfg, runs)
-    check_sources(cfg, runs)
+    check_sources(cfg, runs, differ_in)
     check_uri(cfg.tracking.uri)
 
 
@@ -172,35 +174,60 @@ def _run_config(cell: Cell) -> dict[str, Any]:
     return out
 
 
-def check_sources(cfg: DictConfig, cells: list[Cell]) -> None:
+def _without(conf: dict[str, Any], dotted: str | None) -> dict[str, Any]:
+    """A run's config with the dotted key taken out (a copy): what two arms of a contrast may differ in."""
+    if dotted is None:
+        return conf
+    out = copy.deepcopy(conf)
+    *path, last = dotted.split(".")
+    node = out
+    for k in path:
+        node = node.get(k) if isinstance(node, dict) else None
+    if isinstance(node, dict):
+        node.pop(last, None)
+    return out
+
+
+def run_value(cell: Cell, dotted: str) -> Any:
+    """The value of a dotted key in the config `cell` was trained with ("<missing>" where it has none)."""
+    node: Any = _run_config(cell)
+    for k in dotted.split("."):
+        node = node.get(k, "<missing>") if isinstance(node, dict) else "<missing>"
+    return node
+
+
+def check_sources(cfg: DictConfig, cells: list[Cell], differ_in: str | None = None) -> None:
     """A pooled report's sources must be one study on other seeds: every run has the config (RUN_KEYS) and
     evaluation settings of its variant's first run in the first source, and that run's reward is this report's
-    (the training-return normalisation reads it)."""
+    (the training-return normalisation reads it). A contrast report's two arms (`differ_in`: report.contrast.key)
+    may differ in that key too, and nothing else."""
     names = list(dict.fromkeys(c.experiment for c in cells))
     if len(names) < 2:
         return
+    where, allowed = (("report.contrast", f"a contrast's arms may differ only in {differ_in} and their seeds")
+                      if differ_in else ("report.sources", "pooled sources may differ only in their seeds"))
     refs: dict[str, tuple[Cell, dict[str, Any]]] = {}
     for c in cells:
         if c.experiment == names[0] and c.variant not in refs:
-            refs[c.variant] = (c, _run_config(c))
-    sources = to_dict(cfg.report.sources)
+            refs[c.variant] = (c, _without(_run_config(c), differ_in))
+    sources = to_dict(OmegaConf.select(cfg, where))
     for ref, conf in refs.values():
         diff = first_difference(conf["env"].get("reward") if isinstance(conf["env"], dict) else None,
                                 to_dict(cfg.env.reward), "env.reward")
         if diff:
             key, got, want = diff
-            require(False, "report.sources", sources, f"{names[0]}'s {ref.variant} runs were trained with {key} = "
+            require(False, where, sources, f"{names[0]}'s {ref.variant} runs were trained with {key} = "
                     f"{got!r}, this report's config has {want!r}; report them with their own env and reward")
     for c in cells:
         ref, conf = refs[c.variant]
         if c is ref:
             continue
-        diff = first_difference(_run_config(c), conf)
+        diff = first_difference(_without(_run_config(c), differ_in), conf)
         if diff:
             key, got, want = diff
-            require(False, "report.sources", sources,
+            require(False, where, sources,
                     f"{c.experiment}'s {c.variant} seed {c.seed} differs from {names[0]}'s in {key} ({got!r} vs "
-                    f"{want!r}); pooled sources may differ only in their seeds")
+                    f"{want!r}); {allowed}")
 
 
 def read_returns(run_dir: Path) -> np.ndarray:

@@ -5,6 +5,7 @@ their aggregates, and each shaping's comparison with the baseline: P(improvement
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -127,9 +128,11 @@ def _pairs(variants: dict[str, Variant]) -> list[tuple[str, str]]:
             if v.shaping != BASELINE and f"{v.algo}-{BASELINE}" in variants]
 
 
-def _family(cfg: DictConfig, comparisons: list[Comparison], values: dict, name: str) -> list[Comparison]:
+def family(cfg: DictConfig, comparisons: list[Comparison], xy: Callable[[Comparison], tuple[np.ndarray, np.ndarray]],
+           name: str) -> list[Comparison]:
     """One family's verdicts (Holm at report.verdict.alpha over its questions), shift intervals at its first step's
-    level, and the seeds each inconclusive question would need."""
+    level, and the seeds each inconclusive question would need. `xy(c)`: the question's per-seed values, treated
+    (shaped) and baseline."""
     v = cfg.report.verdict
     alpha, members = float(v.alpha), [c for c in comparisons if c.family == name]
     if not members:
@@ -137,7 +140,7 @@ def _family(cfg: DictConfig, comparisons: list[Comparison], values: dict, name: 
     level = alpha / len(members)  # Holm's first step: the strictest any question of the family meets
     out = []
     for c, (verdict, adj_d, adj_e) in zip(members, hypotheses.family([c.test for c in members], alpha)):
-        x, y = values[(c.group, c.measure.key, c.algo, c.shaping)], values[(c.group, c.measure.key, c.algo, BASELINE)]
+        x, y = xy(c)
         pairs = np.subtract.outer(x, y)
         needed = None
         if verdict == hypotheses.INCONCLUSIVE:
@@ -160,6 +163,19 @@ def margin(cfg: DictConfig, measure: Measure) -> float:
     return 0.0 if m is None else float(m.delta)
 
 
+def compare(cfg: DictConfig, algo: str, treated: str, group: str, m: Measure, x: np.ndarray, y: np.ndarray,
+            ax: stats.Aggregate, ay: stats.Aggregate, names: tuple[str, str]) -> Comparison:
+    """One question, undecided yet (`family` decides it): the treated arm's per-seed values x against the
+    baseline's y, their aggregates ax, ay; `names` (treated, baseline) seed P(improvement)'s resampling."""
+    r = cfg.report
+    delta = margin(cfg, m)
+    imp = stats.improvement(x, y, m.higher_is_better, int(r.rliable.reps), float(r.confidence), int(r.rliable.seed),
+                            *names, group, m.key)
+    return Comparison(algo, treated, group, m, imp, (len(x), len(y)), ax.iqm - ay.iqm,
+                      hypotheses.test(x, y, m.higher_is_better, delta),
+                      PRIMARY if is_primary(cfg, group, m) else SECONDARY, delta)
+
+
 def summarise(cfg: DictConfig, runs: list[SeedRun]) -> Summary:
     r = cfg.report
     conf, reps, seed = float(r.confidence), int(r.rliable.reps), int(r.rliable.seed)
@@ -173,18 +189,15 @@ def summarise(cfg: DictConfig, runs: list[SeedRun]) -> Summary:
             values.update({(group, m.key, v.algo, v.shaping): per[n] for n, v in variants.items()})
             aggs = {n: stats.aggregate(x, reps, conf, seed, n, group, m.key) for n, x in per.items()}
             scores.append(Scores(group, m, per, aggs))
-            delta = margin(cfg, m)
             for n, base in pairs:
                 v = variants[n]
-                imp = stats.improvement(per[n], per[base], m.higher_is_better, reps, conf, seed, n, base, group,
-                                        m.key)
-                comparisons.append(Comparison(
-                    v.algo, v.shaping, group, m, imp, (len(per[n]), len(per[base])),
-                    aggs[n].iqm - aggs[base].iqm, hypotheses.test(per[n], per[base], m.higher_is_better, delta),
-                    PRIMARY if is_primary(cfg, group, m) else SECONDARY, delta,
-                ))
+                comparisons.append(compare(cfg, v.algo, v.shaping, group, m, per[n], per[base], aggs[n], aggs[base],
+                                           (n, base)))
+    def xy(c: Comparison) -> tuple[np.ndarray, np.ndarray]:
+        return values[(c.group, c.measure.key, c.algo, c.shaping)], values[(c.group, c.measure.key, c.algo, BASELINE)]
+
     decided = {(c.algo, c.shaping, c.group, c.measure.key): c
-               for name in (PRIMARY, SECONDARY) for c in _family(cfg, comparisons, values, name)}
+               for name in (PRIMARY, SECONDARY) for c in family(cfg, comparisons, xy, name)}
     if r.sequential:
         # a sequential study's seeds were chosen by its interim decisions: the fixed design's tests do not hold
         # for its primaries, AdaStop's decisions do (pipeline.adaptive)

@@ -52,21 +52,22 @@ def _seeds(n: tuple[int, int]) -> str:
     return f"{n[0]} vs {n[1]}"
 
 
-def verdict_text(c) -> str:
+def verdict_text(c, subject: str = "shaping") -> str:
     """A comparison's verdict as the report writes it: the margin of an equivalence, the seeds an inconclusive
-    question would need."""
+    question would need; a difference names the treatment, `subject` ("shaping better", "gazebo worse")."""
     margin = margin_text(c.measure, c.margin)
+    said = {hypotheses.BETTER: f"{subject} better", hypotheses.WORSE: f"{subject} worse"}.get(c.verdict, c.verdict)
     if c.verdict == hypotheses.EQUIVALENT:
         return f"equivalent within ±{margin}"
     if c.within_margin:  # both tests rejected: a real difference, smaller than the margin
-        return f"{c.verdict}, by less than ±{margin}"
+        return f"{said}, by less than ±{margin}"
     if c.verdict == hypotheses.INCONCLUSIVE and math.isnan(c.p_difference_adj):
         return "inconclusive (AdaStop: undecided at its last interim)"
     if c.verdict == hypotheses.INCONCLUSIVE:
         need = c.seeds_needed
         return "inconclusive (" + (f"~{need} seeds a side for 80% power" if need else "over the power grid's seeds") \
             + ")"
-    return c.verdict
+    return said
 
 
 def _p(x: float) -> str:
@@ -125,32 +126,35 @@ def pct(level: float) -> str:
     return f"{100 * level:.4g}%"
 
 
-def verdict_table(summary: Summary, family: str, confidence: float) -> Table:
+def verdict_table(summary: Summary, family: str, confidence: float, arms: tuple[str, str] | None = None) -> Table:
     """One family's questions: means, the shift and its interval, P(improvement), both tests' Holm-adjusted
-    p-values, the verdict and the seeds an inconclusive one would need."""
+    p-values, the verdict and the seeds an inconclusive one would need. `arms` (treatment, baseline) names a contrast
+    report's two arms (its comparisons' algo is the variant); None: shaping against none."""
     rows, csv_rows = [], []
+    treated, base = arms or ("shaped", "unshaped")
     for c in (c for c in summary.comparisons if c.family == family):
         imp, m, t = c.improvement, c.measure, c.test
         lo, hi = c.shift_ci
         margin = f"±{margin_text(m, c.margin)}" if c.margin > 0 else "none"
-        rows.append([algo_label(c.algo), f"{c.shaping} vs none", f"{m.label} {group_label(c.group)}",
+        who, what = (c.algo, f"{arms[0]} vs {arms[1]}") if arms else (algo_label(c.algo), f"{c.shaping} vs none")
+        rows.append([who, what, f"{m.label} {group_label(c.group)}",
                      f"{m.diff(t.mean_diff)}", f"{m.diff(c.shift)} [{_bound(lo, m.diff)}, {_bound(hi, m.diff)}]",
                      f"{imp.p:.2f} {fmt_ci(imp.ci, '{:.2f}'.format)}", _p(c.p_difference_adj),
-                     f"{_p(c.p_equivalence_adj)} ({margin})", f"**{verdict_text(c)}**", _seeds(c.seeds)])
+                     f"{_p(c.p_equivalence_adj)} ({margin})", f"**{verdict_text(c, arms[0] if arms else 'shaping')}**", _seeds(c.seeds)])
         csv_rows.append([c.algo, c.shaping, c.group, m.key, c.family, num(t.mean_diff), num(c.shift), num(lo),
                          num(hi), num(imp.p), *(num(x) for x in imp.ci or (None, None)), num(t.p_difference),
                          num(c.p_difference_adj), num(t.p_equivalence), num(c.p_equivalence_adj), num(c.margin),
                          c.verdict, c.seeds_needed, *c.seeds])
     return Table(
         f"verdicts_{family}",
-        ["algorithm", "shaping", "measure", "mean shaped - unshaped",
+        ["variant" if arms else "algorithm", "arms" if arms else "shaping", "measure", f"mean {treated} - {base}",
          f"shift [{pct(1 - 2 * summary.alpha / max(len(rows), 1))} interval]",
          f"P(improvement) [{int(100 * confidence)}% CI]", "p difference (Holm)", "p equivalence (Holm, margin)",
          "verdict", "seeds"],
         rows,
         ["algo", "shaping", "group", "measure", "family", "mean_diff", "shift", "shift_ci_low", "shift_ci_high",
          "p_improvement", "p_ci_low", "p_ci_high", "p_difference", "p_difference_holm", "p_equivalence",
-         "p_equivalence_holm", "margin", "verdict", "seeds_needed", "seeds_shaped", "seeds_unshaped"],
+         "p_equivalence_holm", "margin", "verdict", "seeds_needed", f"seeds_{treated}", f"seeds_{base}"],
         csv_rows,
     )
 

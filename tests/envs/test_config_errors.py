@@ -22,6 +22,13 @@ BAD = [
     ({"lidar.range_min": 4.0}, "env.lidar.range_min = 4.0 is invalid: must be below env.lidar.range_max"),
     ({"obstacles.positions": [[0.6, 0.6], [1.8, 0.0]]}, "env.obstacles.positions[1] = [1.8, 0.0] is invalid"),
     ({"reward.terms.goal.fn": "bonus"}, "env.reward.terms.goal.fn = 'bonus' is invalid: must be one of"),
+    ({"lidar.layout": "fan"}, "env.lidar.layout = 'fan' is invalid: must be one of uniform, gazebo"),
+    ({"lidar.layout": "gazebo", "lidar.beams": 1}, "env.lidar.beams = 1 is invalid: must be >= 2 with"),
+    ({"goal.on_reach": "stop"}, "env.goal.on_reach = 'stop' is invalid: must be one of respawn, end"),
+    ({"goal.on_failure": True}, "env.goal.on_failure = True is invalid: must be one of keep, new"),
+    ({"obstacles.shapes": [{"kind": "circle", "x": 1.0, "y": 0.0, "radius": 0.1,
+                            "motion": {"type": "rotate", "period_s": 40, "clock": "wall"}}]},
+     "env.obstacles.shapes[0].motion.clock = 'wall' is invalid: must be one of episode, world"),
 ]
 
 

@@ -10,7 +10,8 @@ from envs.config import ConfigError, load_env_cfg
 
 
 @pytest.mark.parametrize("backend", ["batched", "pybullet"])
-@pytest.mark.parametrize("world", ["turtlebot3_stage2", "randomized", "turtlebot3_stage3"])
+# stage 4's obstacles run on the world clock (never reset): the state must carry it too
+@pytest.mark.parametrize("world", ["turtlebot3_stage2", "randomized", "turtlebot3_stage3", "turtlebot3_stage4"])
 def test_a_restored_env_steps_as_the_original(world: str, backend: str) -> None:
     cfg = load_env_cfg(world)
     original, restored = envs.make(cfg, 3, backend, seed=1), envs.make(cfg, 3, backend, seed=2)
@@ -44,4 +45,14 @@ def test_a_state_of_another_size_is_refused_in_one_sentence() -> None:
     cfg = load_env_cfg()
     state = envs.make(cfg, 3, seed=0).state()
     with pytest.raises(ConfigError, match=r"checkpoint env state = 'pose \(3, 3\)' is invalid: must have shape \(2, 3\)"):
+        envs.make(cfg, 2, seed=0).set_state(state)
+
+
+def test_a_state_without_the_world_clock_is_refused_in_one_sentence() -> None:
+    # a checkpoint written before env.obstacles motions had a world clock
+    cfg = load_env_cfg("turtlebot3_stage4")
+    state = envs.make(cfg, 2, seed=0).state()
+    del state["world_steps"]
+    with pytest.raises(ConfigError, match=r"^checkpoint env state = \[.*\] is invalid: lacks world_steps \(written "
+                                          r"by an older lyapnav\)\.$"):
         envs.make(cfg, 2, seed=0).set_state(state)

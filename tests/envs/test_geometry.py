@@ -10,6 +10,7 @@ import torch
 
 import envs
 from envs.geometry import Rotate, Shape, Waypoints, free
+from envs.nav_env import beam_angles
 from tests.conftest import make_env
 
 BACKENDS = ["batched", "pybullet"]
@@ -73,6 +74,32 @@ def test_moving_obstacles_hand_computed(env_cfg, backend):
     assert float(r[0]) == pytest.approx(0.85, abs=2e-3)
 
 
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_a_world_clock_runs_on_through_episode_resets(env_cfg, backend):
+    # a cylinder r 0.15 at (1, 0) turning once per 40 s; timeouts every 25 steps. After 50 steps standing at the
+    # origin the episode clock is back at 0 (the obstacle at (1, 0): beam 0 reads 0.85) and the world clock at
+    # 10 s (the obstacle at (0, 1): beam 6 reads 0.85, beam 0 the wall)
+    for clock, ahead, left in (("episode", 0.85, 1.85), ("world", 1.85, 0.85)):
+        spin = {"kind": "circle", "x": 1.0, "y": 0.0, "radius": 0.15,
+                "motion": {"type": "rotate", "center": [0.0, 0.0], "period_s": 40.0, "clock": clock}}
+        env = make_env(env_cfg, 1, backend, **{"obstacles.positions": [], "obstacles.shapes": [spin],
+                                               "max_episode_steps": 25})
+        env.reset()
+        for _ in range(50):
+            obs, *_ = env.step(torch.tensor([[-1.0, 0.0]]))
+        assert (int(env.sim_steps[0]), int(env.world_steps[0])) == (0, 50)
+        r = obs["policy"][0]
+        assert float(r[0]) == pytest.approx(ahead, abs=2e-3), clock
+        assert float(r[6]) == pytest.approx(left, abs=2e-3), clock
+
+
+@pytest.mark.parametrize("n_stage", [1, 2, 3, 4])
+def test_walls_are_half_a_metre_high_in_every_stage(n_stage):
+    # turtlebot3_square/model.sdf (noetic, stages 1-2): size 4 0.15 0.5; turtlebot3_dqn_world (ROS 2): 0.5 too
+    world = envs.World.from_cfg(stage(n_stage))
+    assert {w.h for w in world.walls} == {0.5}
+
+
 def test_motions_as_functions_of_time():
     t = torch.tensor([0.0, 10.0, 20.0, 40.0], dtype=torch.float64)
     x, y, yaw = Rotate((0.0, 0.0), 40.0).pose_at(1.0, 0.0, 0.0, t)
@@ -99,7 +126,7 @@ def _grazing(world, pose, t, reach, beams=24, margin=0.01, min_sin=0.2) -> torch
     """Beams that pass within `margin` of a circle's edge or a box's corner before they end (`reach` [N, beams],
     the longer engine's readings), or meet a box face at less than asin(min_sin) = 11.5 deg: pybullet may flip
     hit/miss there, or (its collision margin, ~1 mm across the face) read a shallow hit up to 1 cm along the beam."""
-    ang = pose[:, 2:3] + torch.arange(beams) * (2 * math.pi / beams)
+    ang = pose[:, 2:3] + beam_angles(beams, world.cfg["lidar"]["layout"])  # the world's layout (env.lidar.layout)
     ux, uy = torch.cos(ang), torch.sin(ang)
     mask = torch.zeros_like(ang, dtype=torch.bool)
 
@@ -145,9 +172,11 @@ def _random_free_poses(world, n, steps, gen):
     return torch.cat(poses)[:n]
 
 
-@pytest.mark.parametrize("n_stage", [1, 2, 3, 4])
-def test_engines_agree_in_every_stage(n_stage):
+@pytest.mark.parametrize("n_stage, layout", [(1, "uniform"), (2, "uniform"), (3, "uniform"), (4, "uniform"),
+                                             (2, "gazebo"), (4, "gazebo")])
+def test_engines_agree_in_every_stage(n_stage, layout):
     n, cfg = 520, stage(n_stage)
+    cfg.lidar.layout = layout
     world = envs.World.from_cfg(cfg)
     gen = torch.Generator().manual_seed(11 + n_stage)
     step = int(torch.randint(0, 1000, (1,), generator=gen))  # one simulated time per stage, the same on both
@@ -156,7 +185,8 @@ def test_engines_agree_in_every_stage(n_stage):
     ranges = {}
     for backend in BACKENDS:
         env = envs.make(cfg, n, backend=backend)
-        ranges[backend] = env.reset_to(pose, torch.zeros(n, 2), steps=steps)["policy"][:, :24]
+        # both clocks at `step` (stage 4's obstacles run on the world clock, stage 3's on the episode's)
+        ranges[backend] = env.reset_to(pose, torch.zeros(n, 2), steps=steps, world_steps=steps)["policy"][:, :24]
     keep = ~_grazing(world, pose, steps.float() * DT, torch.maximum(ranges["batched"], ranges["pybullet"]))
     diff = (ranges["batched"] - ranges["pybullet"]).abs()[keep]
     left_out = int((~keep).sum())
@@ -176,16 +206,18 @@ def test_engines_agree_while_obstacles_move():
     out = {}
     for backend in BACKENDS:
         env = envs.make(cfg, n, backend=backend)
-        env.reset_to(pose, torch.zeros(n, 2), steps=torch.arange(n) * 100)
+        env.reset_to(pose, torch.zeros(n, 2), steps=torch.arange(n) * 100, world_steps=torch.arange(n) * 100)
         stop = torch.tensor([[-1.0, 0.0]]).repeat(n, 1)  # stand still: only the obstacles move
         for _ in range(20):
             obs, *_ = env.step(stop)
-        out[backend] = (obs["policy"][:, :24], env.sim_steps.clone(), env.pose.clone())
-    # the clocks advance together (an env that collides restarts its clock at 0 in both engines)
+        out[backend] = (obs["policy"][:, :24], env.sim_steps.clone(), env.pose.clone(), env.world_steps.clone())
+    # the clocks advance together (an env that collides restarts its episode clock at 0 in both engines; stage 4's
+    # obstacles run on the world clock, which no reset touches)
     assert torch.equal(out["batched"][1], out["pybullet"][1])
-    assert int((out["batched"][1] == torch.arange(n) * 100 + 20).sum()) >= n // 2
+    assert torch.equal(out["batched"][3], torch.arange(n) * 100 + 20)
+    assert torch.equal(out["pybullet"][3], out["batched"][3])
     assert torch.equal(out["batched"][2], out["pybullet"][2])
-    keep = ~_grazing(world, out["batched"][2], out["batched"][1].float() * DT,
+    keep = ~_grazing(world, out["batched"][2], out["batched"][3].float() * DT,
                      torch.maximum(out["batched"][0], out["pybullet"][0]))
     diff = (out["batched"][0] - out["pybullet"][0]).abs()[keep]
     assert diff.max() < 5e-3
@@ -217,7 +249,8 @@ def test_mesh_collision_agrees_on_every_beam(where):
         pose, steps = _random_free_poses(world, n, [step], gen), torch.full((n,), step)
         env = {b: make_env(cfg, n, b, **MESH) for b in BACKENDS}
         worlds, cut = [world], [slice(0, n)]
-    ranges = {b: e.reset_to(pose, torch.zeros(n, 2), steps=steps.long())["policy"][:, :24] for b, e in env.items()}
+    ranges = {b: e.reset_to(pose, torch.zeros(n, 2), steps=steps.long(), world_steps=steps.long())["policy"][:, :24]
+              for b, e in env.items()}
     reach = torch.maximum(ranges["batched"], ranges["pybullet"])
     tangent = torch.cat([_grazing(w, pose[c], steps[c] * DT, reach[c], margin=1e-4, min_sin=0.0)
                          for w, c in zip(worlds, cut, strict=True)])

@@ -52,8 +52,8 @@ def test_episode_terminates_on_collision_with_terminal_obs():
 
 @pytest.mark.parametrize("backend, stage, overrides", [
     ("batched", "turtlebot3_stage2", {"max_episode_steps": 40, "robot.randomize_spawn": True}),
-    # reaching a goal ends the episode
-    ("batched", "turtlebot3_stage2", {"max_episode_steps": 40, "goal.respawn_on_reach": False}),
+    # reaching a goal ends the episode, and a failure draws a new goal (ROS 2's rules)
+    ("batched", "turtlebot3_stage2", {"max_episode_steps": 40, "goal.on_reach": "end", "goal.on_failure": "new"}),
     ("pybullet", "turtlebot3_stage4", {"max_episode_steps": 80}),  # boxes and two moving cylinders
 ])
 def test_gym_env_is_the_vecenv_at_one_env(backend, stage, overrides):

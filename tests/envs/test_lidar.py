@@ -7,6 +7,7 @@ import math
 import pytest
 import torch
 
+import envs
 from tests.conftest import make_env
 
 BACKENDS = ["batched", "pybullet"]
@@ -33,6 +34,22 @@ def test_origin_facing_x(env_cfg, backend):
     assert r[6] == pytest.approx(HALF, abs=2e-3)
     for k in (9, 15, 21):
         assert r[k] == pytest.approx(0.6 * math.sqrt(2) - R, abs=2e-3)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_gazebo_layout_spreads_the_beams_over_two_pi_inclusive(backend):
+    # Gazebo Classic: angle_k = min + k (max - min) / (samples - 1), 24 samples over 0 -> 2 pi: step 2 pi / 23.
+    # In the empty arena (stage 1) from the centre, beam k at angle a < 45 deg reads the wall x = 1.85 at 1.85 / cos a
+    cfg = envs.load_env_cfg("turtlebot3_stage1")
+    step = 2 * math.pi / 23
+    r, _ = ranges_at(cfg, backend, (0.0, 0.0, 0.0), **{"lidar.layout": "gazebo"})
+    assert r[1] == pytest.approx(HALF / math.cos(step), abs=2e-3)  # 1.9214 m; uniform's 15 deg reads 1.9153
+    assert r[2] == pytest.approx(HALF / math.cos(2 * step), abs=2e-3)
+    assert r[6] == pytest.approx(HALF / math.sin(6 * step), abs=2e-3)  # 93.9 deg: the wall y = 1.85
+    assert r[0] == pytest.approx(HALF, abs=2e-3) and r[23] == pytest.approx(HALF, abs=2e-3)  # beam 23 on beam 0
+    u, _ = ranges_at(cfg, backend, (0.0, 0.0, 0.0), **{"lidar.layout": "uniform"})
+    assert u[1] == pytest.approx(HALF / math.cos(math.radians(15)), abs=2e-3)
+    assert u[23] == pytest.approx(HALF / math.cos(math.radians(15)), abs=2e-3)  # -15 deg
 
 
 @pytest.mark.parametrize("backend", BACKENDS)

@@ -60,11 +60,80 @@ def test_goal_reached_respawns_and_episode_goes_on(env_cfg):
 
 
 def test_single_goal_episodes_end_on_reaching(env_cfg):
-    env = make_env(env_cfg, 1, **{"goal.respawn_on_reach": False})
+    env = make_env(env_cfg, 1, **{"goal.on_reach": "end"})
     env.reset_to(torch.tensor([[0.0, 0.0, 0.0]]), torch.tensor([[0.22, 0.0]]))
     _, _, done, extras = env.step(FORWARD)
     assert bool(done[0]) and not bool(extras["time_outs"][0])
     assert float(extras["episode"]["goals"][0]) == 1.0
+
+
+NEAR_CYLINDER = [[0.6 - 0.15 - 0.16, 0.6, 0.0]]  # one FORWARD step from a collision with the cylinder (0.6, 0.6)
+
+
+@pytest.mark.parametrize("backend", ["batched", "pybullet"])
+@pytest.mark.parametrize("on_failure", ["keep", "new"])
+def test_a_collision_keeps_or_redraws_the_goal(env_cfg, backend, on_failure):
+    env = make_env(env_cfg, 1, backend, **{"goal.on_failure": on_failure})
+    env.reset_to(torch.tensor(NEAR_CYLINDER), torch.tensor([[-1.0, -1.0]]))
+    _, _, done, extras = env.step(FORWARD)
+    assert bool(done[0]) and bool(extras["collision"][0])
+    # keep (ROBOTIS noetic's reset: the goal only changes when reached); new: a draw the respawn rule keeps
+    # |dx| >= 1 or |dy| >= 1 from (-1, -1), so never (-1, -1) itself
+    assert torch.equal(env.goal[0], torch.tensor([-1.0, -1.0])) == (on_failure == "keep")
+    # the next episode starts at the spawn and chases that goal: its distance is in the observation
+    assert float(env.obs[0, 25]) == pytest.approx(float(torch.hypot(*env.goal[0])), abs=1e-6)
+    assert float(env.d0[0]) == pytest.approx(float(torch.hypot(*env.goal[0])), abs=1e-6)
+
+
+@pytest.mark.parametrize("on_failure", ["keep", "new"])
+def test_a_timeout_keeps_or_redraws_the_goal(env_cfg, on_failure):
+    env = make_env(env_cfg, NUM_ENVS, **{"max_episode_steps": 3, "goal.on_failure": on_failure})
+    goals = torch.tensor([[-1.0, -1.0], [1.0, 1.0], [1.2, -0.2], [-0.2, 1.2]])
+    env.reset_to(torch.zeros(NUM_ENVS, 3), goals)
+    for _ in range(3):
+        _, _, done, extras = env.step(STOP.repeat(NUM_ENVS, 1))
+    assert bool(extras["time_outs"].all())
+    assert torch.equal(env.goal, goals) == (on_failure == "keep")
+
+
+@pytest.mark.parametrize("on_failure", ["keep", "new"])
+def test_reaching_a_goal_that_ends_the_episode_always_draws_the_next(env_cfg, on_failure):
+    env = make_env(env_cfg, 1, **{"goal.on_reach": "end", "goal.on_failure": on_failure})
+    env.reset_to(torch.tensor([[0.0, 0.0, 0.0]]), torch.tensor([[0.22, 0.0]]))
+    _, _, done, extras = env.step(FORWARD)
+    assert bool(done[0]) and bool(extras["goal_reached"][0])
+    assert not torch.equal(env.goal[0], torch.tensor([0.22, 0.0]))  # a grid goal (0.22 is not on the grid)
+    assert torch.allclose(env.pose[0], torch.zeros(3))  # back at the spawn (ROS 2's reset)
+
+
+def test_respawn_on_reach_goes_on_with_a_new_goal(env_cfg):
+    env = make_env(env_cfg, 1, **{"goal.on_reach": "respawn"})
+    env.reset_to(torch.tensor([[0.0, 0.0, 0.0]]), torch.tensor([[0.22, 0.0]]))
+    _, _, done, extras = env.step(FORWARD)
+    assert bool(extras["goal_reached"][0]) and not bool(done[0])
+    assert not torch.equal(env.goal[0], torch.tensor([0.22, 0.0]))
+    assert float(env.pose[0, 0]) == pytest.approx(0.044, abs=1e-6)  # the robot stays where it got to
+
+
+@pytest.mark.parametrize("stage, rules", [(1, ("respawn", "keep")), (2, ("respawn", "keep")),
+                                          (3, ("end", "new")), (4, ("end", "new"))])
+def test_each_stage_ends_episodes_as_its_source_does(stage, rules):
+    # noetic (stages 1-2, the paper's): a reached goal respawns, a failure keeps the goal; humble / jazzy
+    # dqn_environment.py and dqn_gazebo.py (stages 3-4): done at the goal, task_failed_callback draws a new one
+    g = envs.load_env_cfg(f"turtlebot3_stage{stage}").goal
+    assert (g.on_reach, g.on_failure) == rules
+
+
+@pytest.mark.parametrize("yaw, beam", [(0.0, 3), (math.pi / 2, 21)])
+def test_obstacle_info_is_robotis_min_range_and_its_beam_index(env_cfg, yaw, beam):
+    # from (0.3, 0.3) the cylinder (0.6, 0.6) is nearest, at 45 deg world: beam 3 facing +x, beam 21 (-45 deg)
+    # facing +y; ROBOTIS's obstacle_angle is np.argmin(scan_range), that index, not a bearing
+    env = make_env(env_cfg, 1, **{"observation.obstacle_info": True})
+    obs = env.reset_to(torch.tensor([[0.3, 0.3, yaw]]), torch.tensor([[1.0, -1.0]]))["policy"][0]
+    assert obs.shape == (28,)
+    assert float(obs[26]) == pytest.approx(0.3 * math.sqrt(2) - 0.15, abs=2e-3)
+    assert float(obs[26]) == float(obs[:24].min())
+    assert float(obs[27]) == beam
 
 
 def test_timeout_is_a_time_out_not_a_termination(env_cfg):

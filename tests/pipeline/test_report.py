@@ -64,8 +64,9 @@ def eval_json(c, success: float) -> dict:
                                               "random": start(success - 0.1, 200000 + c.seed)}}
 
 
-def fake_runs(cfg) -> None:
-    """episodes.csv with return_e = e + seed (+ 10 for PPO), eval.json, a trajectories_<start>.png per start."""
+def fake_runs(cfg, success_shift: float = 0.0) -> None:
+    """episodes.csv with return_e = e + seed (+ 10 for PPO), eval.json (SUCCESS + success_shift), a
+    trajectories_<start>.png per start."""
     png = ROOT / "reports/figures/world.png"
     for c in report.cells(cfg):
         c.run_dir.mkdir(parents=True)
@@ -74,7 +75,7 @@ def fake_runs(cfg) -> None:
             w = csv.writer(fh)
             w.writerow(["episode", "env_steps", "return", "length", "goals", "collision", "wall_time"])
             w.writerows([e, 10 * (e + 1), e + c.seed + offset, 10, 0, 0, 0.1 * e] for e in range(EPISODES))
-        success = SUCCESS[(c.algo, c.shaping)][c.seed % len(SEEDS)]
+        success = SUCCESS[(c.algo, c.shaping)][c.seed % len(SEEDS)] + success_shift
         # what train writes: the whole config of the cell (a pooled report compares them)
         cell = with_values(cfg, {"algo.name": c.algo, "shaping.name": c.shaping, "seed": c.seed})
         (c.run_dir / "config.yaml").write_text(OmegaConf.to_yaml(cell, resolve=True))
@@ -295,6 +296,74 @@ def test_generalisation_table_from_evaluations_in_other_worlds(tmp_path):
     assert "## Generalisation: worlds never trained in" in md
     assert "| randomized | turtlebot3_stage4 | from the ROBOTIS origin | PPO with RS | 3 | 50.0%" in md
     assert (out / "results/trajectories_ppo-none_origin.turtlebot3_stage4_median.png").is_file()
+
+
+SIX = [0, 1, 2, 3, 4, 5]
+
+
+@pytest.fixture
+def two_arms(tmp_path):
+    """experiment=lidar_uniform and lidar_gazebo (PPO without shaping, env.lidar.layout their only difference) on
+    seeds 0-5, hand-made: the gazebo arm's success rates 0.25 above the uniform arm's, seed by seed."""
+    for arm, shift in (("uniform", 0.0), ("gazebo", 0.25)):
+        fake_runs(make_cfg(tmp_path, f"experiment=lidar_{arm}", seeds=SIX), shift)
+    return tmp_path
+
+
+def test_a_contrast_report_decides_between_two_experiments_with_the_reports_verdicts(two_arms):
+    cfg = make_cfg(two_arms, "experiment=lidar_layout", seeds=SIX)
+    out = Path(cfg.report.out_dir)
+    assert out == two_arms / "reports/lidar_layout"
+    report.run(cfg)
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["contrast"] == {"key": "env.lidar.layout", "baseline": "uniform", "treatment": "gazebo"}
+    v = metrics["verdicts"]["ppo-none/random/success_rate"]
+    # 6 vs 6 seeds, every gazebo one (0.65..0.85) above every uniform one (0.4..0.6): 2 of C(12, 6) = 924 orderings
+    # as extreme, two-sided; the only primary, so Holm leaves it
+    assert v["family"] == "primary" and v["verdict"] == "gazebo better"
+    assert v["p_difference_holm"] == pytest.approx(2 / 924, abs=1e-6)
+    # the Hodges-Lehmann shift: the median of the 36 pairwise differences 0.25 + {-0.2, ..., 0.2}
+    assert v["shift"] == pytest.approx(0.25, abs=1e-6)
+    assert metrics["verdicts"]["ppo-none/train/return_auc"]["family"] == "secondary"
+    md = (out / "report.md").read_text()
+    assert "Baseline `env.lidar.layout=uniform` (experiment `lidar_uniform`), treatment `env.lidar.layout=gazebo` " \
+           "(experiment `lidar_gazebo`)" in md
+    assert "| ppo-none | gazebo vs uniform | success rate from random free start poses | +25.0 pp |" in md
+    with open(out / "results/means.csv") as fh:
+        means = {(r["group"], r["measure"]): r for r in csv.DictReader(fh)}
+    row = means[("random", "success_rate")]
+    assert float(row["mean_uniform"]) == pytest.approx(0.5) and float(row["mean_gazebo"]) == pytest.approx(0.75)
+    with open(out / "results/seeds.csv") as fh:
+        assert sum(1 for r in csv.DictReader(fh) if r["group"] == "random" and r["measure"] == "success_rate") == 12
+
+
+def test_contrast_arms_that_differ_in_another_key_are_refused_before_any_write(two_arms):
+    cfg = make_cfg(two_arms, "experiment=lidar_layout", seeds=SIX)
+    cell = next(c for c in report.cells(with_values(cfg, {"experiment_name": "lidar_gazebo"})) if c.seed == 4)
+    doc = OmegaConf.load(cell.run_dir / "config.yaml")
+    doc.train.episodes = 500
+    (cell.run_dir / "config.yaml").write_text(OmegaConf.to_yaml(doc))
+    with pytest.raises(ConfigError) as err:
+        report.run(cfg)
+    assert str(err.value).startswith("report.contrast = ")
+    assert str(err.value).endswith(
+        "is invalid: lidar_gazebo's ppo-none seed 4 differs from lidar_uniform's in train.episodes (500 vs 1000); "
+        "a contrast's arms may differ only in env.lidar.layout and their seeds.")
+    assert not (two_arms / "reports/lidar_layout").exists()
+
+
+def test_contrast_arms_that_do_not_differ_in_the_key_are_refused(two_arms):
+    fake_runs(make_cfg(two_arms, "experiment=paper", "report.matrix.algo=[ppo]", "report.matrix.shaping=[none]",
+                       seeds=SIX))
+    cfg = make_cfg(two_arms, "experiment=lidar_layout", "report.contrast.treatment=paper", seeds=SIX)
+    with pytest.raises(ConfigError, match=r"^report.contrast.key = 'env.lidar.layout' is invalid: is 'uniform' in both "
+                                          r"arms; the two experiments must differ in it"):
+        report.run(cfg)
+    for bad, match in (("report.contrast.treatment=lidar_uniform", "must be another experiment than the baseline"),
+                       ("~report.contrast.treatment", "must be {key: <dotted config key>, baseline:")):
+        with pytest.raises(ConfigError, match=match):
+            report.run(make_cfg(two_arms, "experiment=lidar_layout", bad, seeds=SIX))
+    assert not (two_arms / "reports/lidar_layout").exists()
 
 
 POOLED = "report.sources=[{experiment:paper,seed:[0,1,2]},{experiment:replication,seed:[3,4,5]}]"

@@ -1,0 +1,3 @@
+# experiment=lidar_layout: the LiDAR layout contrast (both arms train this matrix): PPO without shaping, ten seeds
+algo: [ppo]
+shaping: [none]
