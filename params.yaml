@@ -62,7 +62,7 @@ env:
     obstacle_info: false
   pybullet:
     env_spacing: 5.0
-    collision: convex
+    collision: mesh
     mesh_segments: 256
   layout:
     randomize: false

@@ -37,7 +37,7 @@ GOAL_RULES = {"on_reach": ("respawn", "end"), "on_failure": ("keep", "new")}
 
 # env.pybullet's collision forms (envs/urdf.py) and the values of a config that names none
 PYBULLET_COLLISIONS = ("convex", "mesh")
-PYBULLET_DEFAULTS = {"collision": "convex", "mesh_segments": 256}
+PYBULLET_DEFAULTS = {"collision": "mesh", "mesh_segments": 256}
 
 
 def _pybullet(cfg: dict[str, Any]) -> dict[str, Any]:

@@ -390,7 +390,11 @@ def evaluate_start(
         title += f"\nfailed episodes only: {shown} of the run's {len(failed)} failures ({kinds})"
         draw_trajectories(world, r, paths, failed[:count], failures_file(png), title)
     values = {k.removeprefix("eval/"): (None if math.isnan(v) else v) for k, v in m.items()}
-    return {"episode_seed": seed, "random_start": start["random_start"], "world": str(env_cfg.name), **values}
+    # how pybullet's obstacles collided (env.pybullet.collision): its numbers depend on it, so a pooled report
+    # compares it between sources (None on the batched engine, which has one form)
+    form = world.pybullet_collision if e.backend == "pybullet" else None
+    return {"episode_seed": seed, "random_start": start["random_start"], "world": str(env_cfg.name),
+            "pybullet_collision": form, **values}
 
 
 def run(cfg: DictConfig) -> dict[str, Any]:

@@ -77,11 +77,12 @@ observation:
 
 pybullet:
   env_spacing: 5.0       # m between the arenas of envs sharing one client
-  # how the obstacles collide with rays: convex = URDF solids (a cylinder becomes pybullet's convex hull, a box
-  # a box; the engine of the committed reports) | mesh = static triangle meshes of their side faces, as the
-  # walls: exact for boxes, a `mesh_segments`-gon for circles (0.3 mm from a true circle at 256), with no
-  # collision margin, and a faster pybullet step (benchmarks/env_throughput.py --collision convex mesh)
-  collision: convex
+  # how the obstacles collide with rays: mesh = static triangle meshes of their side faces, as the walls: exact
+  # for boxes, a `mesh_segments`-gon for circles (0.3 mm from a true circle at 256), with no collision margin, so
+  # it agrees with the batched engine on every beam but exact tangents, and a faster pybullet step | convex = URDF
+  # solids (a cylinder becomes pybullet's convex hull, a box a box; the engine of the reports before mesh became
+  # the default), whose collision margin misreads grazing beams (benchmarks/env_throughput.py --collision convex mesh)
+  collision: mesh
   mesh_segments: 256
 
 layout:                  # envs/layout.py: random obstacles per env, drawn anew at every episode reset

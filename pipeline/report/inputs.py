@@ -157,7 +157,7 @@ def check_primary(cfg: DictConfig, groups: list[str]) -> None:
 RUN_KEYS = ("env", "algo", "shaping", "train", "backend")
 NOT_RUN_KEYS = ("train.run_dir", "train.progress", "train.overwrite")
 # what an evaluation is, per start mode in eval.json; its episode seed is offset + seed
-EVAL_KEYS = ("episodes", "backend")
+EVAL_KEYS = ("episodes", "backend", "pybullet_collision")
 
 
 def _run_config(cell: Cell) -> dict[str, Any]:

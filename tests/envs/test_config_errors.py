@@ -106,7 +106,9 @@ def test_build_world_command_line_refuses_an_unknown_world_in_one_line(tmp_path)
 def test_build_world_writes_world(tmp_path):
     proc, out, fig = _build_world(tmp_path)
     assert proc.returncode == 0, proc.stderr
-    assert {p.name for p in out.iterdir()} == {"walls.urdf", "walls.obj", "obstacles.urdf", "goal.urdf", "robot.urdf", "world.json"}
+    # obstacles.obj: the obstacles' collision mesh (env.pybullet.collision = mesh, the default)
+    assert {p.name for p in out.iterdir()} == {"walls.urdf", "walls.obj", "obstacles.urdf", "obstacles.obj", "goal.urdf",
+                                               "robot.urdf", "world.json"}
     assert fig.stat().st_size > 20_000
     import json
 

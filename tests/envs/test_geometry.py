@@ -14,8 +14,9 @@ from envs.nav_env import beam_angles
 from tests.conftest import make_env
 
 BACKENDS = ["batched", "pybullet"]
-# the engines the hand-computed readings hold for: pybullet in both collision forms (env.pybullet.collision)
-ENGINES = {"batched": ("batched", {}), "pybullet": ("pybullet", {}),
+# the engines the hand-computed readings hold for: pybullet in both collision forms (env.pybullet.collision; mesh is
+# the default)
+ENGINES = {"batched": ("batched", {}), "pybullet-convex": ("pybullet", {"pybullet.collision": "convex"}),
            "pybullet-mesh": ("pybullet", {"pybullet.collision": "mesh"})}
 MESH = {"pybullet.collision": "mesh"}
 DT = 0.2  # control step of every stage (s)
@@ -176,7 +177,9 @@ def _random_free_poses(world, n, steps, gen):
                                              (2, "gazebo"), (4, "gazebo")])
 def test_engines_agree_in_every_stage(n_stage, layout):
     n, cfg = 520, stage(n_stage)
-    cfg.lidar.layout = layout
+    # pybullet's convex solids, whose collision margin the grazing rule allows for (the default mesh form is held
+    # to every beam below, test_mesh_collision_agrees_on_every_beam)
+    cfg.lidar.layout, cfg.pybullet.collision = layout, "convex"
     world = envs.World.from_cfg(cfg)
     gen = torch.Generator().manual_seed(11 + n_stage)
     step = int(torch.randint(0, 1000, (1,), generator=gen))  # one simulated time per stage, the same on both
@@ -199,6 +202,7 @@ def test_engines_agree_in_every_stage(n_stage, layout):
 def test_engines_agree_while_obstacles_move():
     """Stepping (not resetting): the moving bodies follow the same per-env clocks in both engines."""
     cfg = stage(4)
+    cfg.pybullet.collision = "convex"  # the margin the grazing rule allows for; mesh: the test below
     n = 8
     world = envs.World.from_cfg(cfg)
     gen = torch.Generator().manual_seed(3)
@@ -223,7 +227,7 @@ def test_engines_agree_while_obstacles_move():
     assert diff.max() < 5e-3
 
 
-@pytest.mark.parametrize("where", ["stage2", "stage4", "layouts"])
+@pytest.mark.parametrize("where", ["stage2", "stage4", "layouts", "stage2-gazebo"])
 def test_mesh_collision_agrees_on_every_beam(where):
     """env.pybullet.collision = mesh: no collision margin, so no grazing rule but exact tangents (a beam within
     0.1 mm of a circle's edge or a box corner), and within 0.5 mm of the batched caster (a 256-gon's sagitta
@@ -243,7 +247,8 @@ def test_mesh_collision_agrees_on_every_beam(where):
                   for i in range(n)]
         cut = [slice(i, i + 1) for i in range(n)]
     else:  # the world's own obstacles from the URDFs' meshes, moving ones at one random time (stage 4)
-        cfg = stage(int(where[-1]))
+        cfg = stage(int(where[5]))
+        cfg.lidar.layout = "gazebo" if where.endswith("gazebo") else "uniform"
         world = envs.World.from_cfg(cfg)
         step = int(torch.randint(0, 1000, (1,), generator=gen))
         pose, steps = _random_free_poses(world, n, [step], gen), torch.full((n,), step)

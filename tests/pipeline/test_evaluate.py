@@ -40,6 +40,7 @@ def test_eval_json_holds_every_start_mode_as_strict_json(smoke_pipeline):  # noq
         assert doc["backend"] == "pybullet" and set(doc["starts"]) == {"origin", "random"}
         for name, m in doc["starts"].items():
             assert KEYS <= set(m) and m["episodes"] == 8 and m["random_start"] == (name == "random")
+            assert m["pybullet_collision"] == "mesh"  # the default collision form, recorded for pooled reports
             # rates add up: every single-goal episode ends in exactly one way
             assert abs(m["success_rate"] + m["collision_rate"] + m["timeout_rate"] - 1) < 1e-6
             assert (out / f"trajectories_{name}.png").stat().st_size > 0
@@ -189,3 +190,17 @@ def test_failures_figure_exactly_when_an_episode_failed(tmp_path):
             assert (m["success_rate"] < 1) == fails  # the policies do what they are here for
             assert (out / f"trajectories_{start}.png").stat().st_size > 0
             assert (out / f"failures_{start}.png").is_file() == fails
+
+
+def test_eval_engines_benchmark_times_every_engine_on_the_stages_episodes(smoke_pipeline, capsys):  # noqa: F811
+    # benchmarks/eval_engines.py on one smoke run: each (engine, start mode) once, and mesh against itself agrees
+    from benchmarks import eval_engines
+
+    run_dir = smoke_pipeline / "artifacts/runs/tiny" / CELLS[0]
+    eval_engines.main(["--run-dirs", str(run_dir), "--repeats", "1", "--episodes", "6"])
+    rows = [line.split(" | ") for line in capsys.readouterr().out.splitlines() if line.startswith("| pybullet")
+            or line.startswith("| batched")]
+    assert [(r[0], r[1]) for r in rows] == [(f"| {e}", s) for s in ("origin", "random")
+                                          for e in ("pybullet convex", "pybullet mesh", "batched")]
+    assert all(float(r[2]) >= 0 for r in rows) and float(rows[0][2]) > 0  # pybullet convex: a measurable time
+    assert {(r[4], r[5]) for r in rows if r[0] == "| pybullet mesh"} == {("6 / 6", "6 / 6 |")}
