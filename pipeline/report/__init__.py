@@ -9,7 +9,8 @@ artifacts of an MLflow run named "report". The same inputs give the same bytes.
 
 Modules: inputs (cells, episodes.csv, eval.json), measures (the MEASURES table and labels), stats (thin
 over rliable), summary (all the numbers), figures, tables (CSV, metrics.json), markdown (report.md from
-report.md.j2), mlflow_log.
+report.md.j2), mlflow_log; contrast: with report.contrast, the same verdicts between two experiments that differ
+in one config key, instead of between shapings.
 """
 
 from __future__ import annotations
