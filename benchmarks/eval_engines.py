@@ -48,9 +48,9 @@ def main(argv: list[str] | None = None) -> None:
     wall: dict[tuple[str, str], list[float]] = {}
     agree: dict[tuple[str, str], list[int]] = {}
     episodes = 0
+    base = params.config([])  # evaluate's settings as the stage has them (the run's config holds no evaluate)
     for run_dir in map(Path, args.run_dirs):
         cfg = OmegaConf.create(yaml.safe_load((run_dir / "config.yaml").read_text()))
-        base = params.config([])  # evaluate's settings as the stage has them (the run's config holds no evaluate)
         policy = load_policy(run_dir / "policy.pt")
         for start, s in _starts(base).items():
             seed, n = s["seed_offset"] + int(cfg.seed), int(args.episodes or base.evaluate.episodes)

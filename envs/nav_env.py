@@ -307,9 +307,9 @@ class NavVecEnv(VecEnv):
         parts = [ranges, heading.unsqueeze(1), d.unsqueeze(1)]
         if self.obstacle_info:
             # ROBOTIS's extra state (noetic environment_stage_2.py): the minimum range and np.argmin(scan_range),
-            # the index 0..beams-1 of its beam, as a number (the first of equal minima, as np.argmin)
-            m = ranges.amin(1)
-            k = (ranges == m[:, None]).to(torch.uint8).argmax(1)
+            # the index 0..beams-1 of its beam, as a number (torch's min returns the first of equal minima, as
+            # np.argmin does)
+            m, k = ranges.min(1)
             parts += [m.unsqueeze(1), k.to(ranges.dtype).unsqueeze(1)]
         return torch.cat(parts, 1)
 
@@ -349,16 +349,16 @@ class NavVecEnv(VecEnv):
             keep &= clear.to(self.device)
         return keep
 
-    def _reset_envs(self, ids: torch.Tensor, reached: torch.Tensor | None = None) -> None:
+    def _reset_envs(self, ids: torch.Tensor, reached: torch.Tensor) -> None:
         """A new episode for the envs `ids`: a new goal (or, where `reached` [len(ids)] is False and
-        env.goal.on_failure = keep, the same one), the spawn pose, the counters at 0. reached None: new goals."""
+        env.goal.on_failure = keep, the same one), the spawn pose, the counters at 0."""
         if ids.numel() == 0:
             return
         if self.layout is not None:  # a new episode, a new layout (its own generator: the task's draws stay put)
             self.layout.draw(ids.cpu())
             self._update_goal_ok(ids)
             self._relayout(ids)
-        new = ids if reached is None else ids[~self._keeps_goal(ids, reached)]
+        new = ids[~self._keeps_goal(ids, reached)]
         if new.numel():
             self.goal[new] = self.sample_goals(self.goal[new], new)
         self.pose[ids] = self._spawn_poses(len(ids), ids) if self.random_spawn else self.spawn

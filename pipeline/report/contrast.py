@@ -61,8 +61,8 @@ def _check_values(key: str, by_arm: dict[str, list[Cell]]) -> tuple[Any, Any]:
     return values["baseline"], values["treatment"]
 
 
-Scores = list[tuple[str, Measure, dict[str, np.ndarray], dict[str, stats.Aggregate]]]
-"""Per (group, measure): per-seed values and aggregates keyed "<variant> <arm's name>"."""
+Scores = list[tuple[str, Measure, dict[tuple[str, str], np.ndarray], dict[tuple[str, str], stats.Aggregate]]]
+"""Per (group, measure): per-seed values and aggregates keyed (variant, arm), arm one of ARMS."""
 
 
 def summarise(cfg: DictConfig, runs: dict[str, list[SeedRun]], names: tuple[str, str]) -> tuple[Summary, Scores]:
@@ -73,22 +73,23 @@ def summarise(cfg: DictConfig, runs: dict[str, list[SeedRun]], names: tuple[str,
     treated, base = names
     everything = runs["baseline"] + runs["treatment"]
     variants = list(dict.fromkeys(x.cell.variant for x in everything))
+    label = {"baseline": base, "treatment": treated}
     values, comparisons = {}, []
     scores: Scores = []
     for group, measures in measure_groups(everything).items():
         for m in measures:
             per, aggs = {}, {}
             for v in variants:
-                for arm, label in (("baseline", base), ("treatment", treated)):
+                for arm in ARMS:
                     x = np.array([m.per_seed(s, group) for s in runs[arm] if s.cell.variant == v])
-                    name = f"{v} {label}"
-                    values[(group, m.key, v, arm)] = per[name] = x
-                    aggs[name] = stats.aggregate(x, reps, conf, seed, name, group, m.key)
+                    per[(v, arm)] = values[(group, m.key, v, arm)] = x
+                    # "<variant> <arm's name>" seeds the aggregate's resampling
+                    aggs[(v, arm)] = stats.aggregate(x, reps, conf, seed, f"{v} {label[arm]}", group, m.key)
             scores.append((group, m, per, aggs))
             for v in variants:
-                comparisons.append(compare(cfg, v, treated, group, m, values[(group, m.key, v, "treatment")],
-                                           values[(group, m.key, v, "baseline")], aggs[f"{v} {treated}"],
-                                           aggs[f"{v} {base}"], (f"{v} {treated}", f"{v} {base}")))
+                comparisons.append(compare(cfg, v, treated, group, m, per[(v, "treatment")], per[(v, "baseline")],
+                                           aggs[(v, "treatment")], aggs[(v, "baseline")],
+                                           (f"{v} {treated}", f"{v} {base}")))
 
     def xy(c: Comparison) -> tuple[np.ndarray, np.ndarray]:
         return values[(c.group, c.measure.key, c.algo, "treatment")], values[(c.group, c.measure.key, c.algo, "baseline")]
@@ -103,13 +104,13 @@ def _means_table(scores: Scores, names: tuple[str, str], confidence: float) -> t
     treated, base = names
     rows, csv_rows = [], []
     for group, m, per, aggs in scores:
-        for v in dict.fromkeys(k.rsplit(" ", 1)[0] for k in per):
-            b, t = aggs[f"{v} {base}"], aggs[f"{v} {treated}"]
+        for v in dict.fromkeys(v for v, _ in per):
+            b, t = aggs[(v, "baseline")], aggs[(v, "treatment")]
             rows.append([v, f"{m.label} {group_label(group)}",
                          f"{m.value(b.mean)} {tables.fmt_ci(b.mean_ci, m.value)}",
-                         f"{m.value(t.mean)} {tables.fmt_ci(t.mean_ci, m.value)}", f"{len(per[f'{v} {base}'])}"])
+                         f"{m.value(t.mean)} {tables.fmt_ci(t.mean_ci, m.value)}", f"{len(per[(v, 'baseline')])}"])
             csv_rows.append([v, group, m.key, tables.num(b.mean), tables.num(b.iqm), tables.num(t.mean),
-                             tables.num(t.iqm), len(per[f"{v} {base}"]), len(per[f"{v} {treated}"])])
+                             tables.num(t.iqm), len(per[(v, "baseline")]), len(per[(v, "treatment")])])
     return tables.Table(
         "means",
         ["variant", "measure", f"{base}: mean [{int(100 * confidence)}% CI]",
@@ -119,14 +120,15 @@ def _means_table(scores: Scores, names: tuple[str, str], confidence: float) -> t
 
 
 def _seed_table(runs: dict[str, list[SeedRun]], scores: Scores, names: tuple[str, str]) -> tables.Table:
+    label = dict(zip(ARMS, names[::-1], strict=True))
     rows = []
     for group, m, per, _ in scores:
-        for arm, label in zip(ARMS, names[::-1], strict=True):
-            for name, x in per.items():
-                if name.endswith(f" {label}"):
-                    v = name.rsplit(" ", 1)[0]
+        for arm in ARMS:
+            for (v, a), x in per.items():
+                if a == arm:
                     seeds = [s.cell.seed for s in runs[arm] if s.cell.variant == v]
-                    rows += [[v, label, s, group, m.key, tables.num(float(val))] for s, val in zip(seeds, x, strict=True)]
+                    rows += [[v, label[arm], s, group, m.key, tables.num(float(val))]
+                             for s, val in zip(seeds, x, strict=True)]
     return tables.Table("seeds", [], [], ["variant", "arm", "seed", "group", "measure", "value"], rows)
 
 

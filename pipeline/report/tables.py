@@ -132,6 +132,7 @@ def verdict_table(summary: Summary, family: str, confidence: float, arms: tuple[
     report's two arms (its comparisons' algo is the variant); None: shaping against none."""
     rows, csv_rows = [], []
     treated, base = arms or ("shaped", "unshaped")
+    subject = arms[0] if arms else "shaping"  # the side a difference is named for
     for c in (c for c in summary.comparisons if c.family == family):
         imp, m, t = c.improvement, c.measure, c.test
         lo, hi = c.shift_ci
@@ -140,7 +141,7 @@ def verdict_table(summary: Summary, family: str, confidence: float, arms: tuple[
         rows.append([who, what, f"{m.label} {group_label(c.group)}",
                      f"{m.diff(t.mean_diff)}", f"{m.diff(c.shift)} [{_bound(lo, m.diff)}, {_bound(hi, m.diff)}]",
                      f"{imp.p:.2f} {fmt_ci(imp.ci, '{:.2f}'.format)}", _p(c.p_difference_adj),
-                     f"{_p(c.p_equivalence_adj)} ({margin})", f"**{verdict_text(c, arms[0] if arms else 'shaping')}**", _seeds(c.seeds)])
+                     f"{_p(c.p_equivalence_adj)} ({margin})", f"**{verdict_text(c, subject)}**", _seeds(c.seeds)])
         csv_rows.append([c.algo, c.shaping, c.group, m.key, c.family, num(t.mean_diff), num(c.shift), num(lo),
                          num(hi), num(imp.p), *(num(x) for x in imp.ci or (None, None)), num(t.p_difference),
                          num(c.p_difference_adj), num(t.p_equivalence), num(c.p_equivalence_adj), num(c.margin),

@@ -338,7 +338,7 @@ def test_layouts_are_seeded_per_stream_and_redrawn_per_episode():
     assert [a.layout.shapes(i) for i in range(4)] == [b.layout.shapes(i) for i in range(4)]
     assert all(a.layout.shapes(i) != held.layout.shapes(i) for i in range(4))
     first = a.layout.shapes(0)
-    a._reset_envs(torch.tensor([0]))
+    a._reset_envs(torch.tensor([0]), torch.tensor([True]))  # an episode ended at its goal: a new layout and goal
     assert a.layout.shapes(0) != first and a.layout.shapes(1) == b.layout.shapes(1)
     # counts in the configured ranges, every goal an env may get clear of its obstacles
     for i in range(4):
