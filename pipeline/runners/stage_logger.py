@@ -80,7 +80,7 @@ class StageLogger(Logger):
             w.add_scalar(f"Loss/{key}", value, it)
         w.add_scalar("Loss/learning_rate", float(learning_rate), it)
         if action_std is not None:
-            w.add_scalar("Policy/mean_std", float(action_std.mean()), it)
+            w.add_scalar("Policy/mean_std", float(action_std.detach().mean()), it)
         steps = steps if steps is not None else int(self.cfg["num_steps_per_env"]) * self.num_envs
         w.add_scalar("Perf/total_fps", steps / max(collect_time + learn_time, 1e-9), it)
         w.add_scalar("Perf/collection_time", collect_time, it)
