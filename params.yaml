@@ -310,6 +310,8 @@ evaluate:
 variant:
   stage: train
   jobs: null
+  launcher: local
+  ray_address: null
 adaptive:
   group: 5
   interims: 5

@@ -48,7 +48,10 @@ evaluate:
 
 variant:                   # python -m pipeline.variant: one stage for every seed of report.matrix.seed
   stage: train             # train | evaluate
-  jobs: null               # worker processes; null: one per core
+  jobs: null               # worker processes; null: one per core (launcher ray: one per CPU of the cluster)
+  launcher: local          # local: forked workers on this machine | ray: one task per cell on a Ray cluster
+                           # (pip install -e ".[cluster]"; README, "More than one machine")
+  ray_address: null        # launcher ray: the cluster; null: $RAY_ADDRESS, else auto (`ray start --head` here)
 
 adaptive:                  # python -m pipeline.adaptive: seeds in groups until every primary question is decided
   group: 5                 # seeds per variant per interim (interim k: first_seed + k * group, ...)

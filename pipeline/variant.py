@@ -12,6 +12,12 @@ Every cell is validated before any worker starts, so bad input writes nothing. W
 forkserver that has already imported the stage (torch, mlflow, pybullet: seconds per process otherwise).
 A worker's own output (library banners, exporter chatter) goes to a scratch log that is shown only if the
 cell fails; the user sees one line per finished cell: which cell, how many are done, and an ETA.
+
+``variant.launcher=ray`` sends the cells to a Ray cluster instead (``pip install -e ".[cluster]"``; the address is
+``variant.ray_address``, else ``$RAY_ADDRESS``, else ``auto``: the ``ray start --head`` on this machine): one
+task per cell, one CPU each, run in this command's working directory, so every node needs the project at the
+same absolute path (a shared file system) and a tracking store they all reach (an MLflow server). The cells,
+their checks, their dirs, their numbers and the progress lines are the local pool's.
 """
 
 from __future__ import annotations
@@ -29,20 +35,23 @@ if __name__ == "__main__":
     multiprocessing.forkserver.ensure_running()
 
 import importlib
+import importlib.util
 import os
+import socket
 import sys
 import tempfile
 import time
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, Executor, Future, ProcessPoolExecutor, wait
 from pathlib import Path
 from typing import Any
 
 import hydra
 from omegaconf import DictConfig, OmegaConf
 
-from envs.config import CONF_DIR, choose, is_int, require
+from envs.config import CONF_DIR, ConfigError, choose, is_int, require
 from pipeline.cells import Cell, cells, with_values
 from pipeline.cli import hydra_main, run_stage
+from pipeline.tracking import mask_uri
 
 # stage -> (module with run, the file whose presence marks a finished cell, in the cell's output dir, the module's
 # check of one cell: its config and its output dir, reading only)
@@ -51,6 +60,8 @@ STAGES = {
     "evaluate": ("pipeline.evaluate", "eval.json", "validate"),
 }
 DONE_WORD = {"train": "trained", "evaluate": "evaluated"}
+LAUNCHERS = {"local": "forked workers on this machine's cores", "ray": "one task per cell on a Ray cluster"}
+"""variant.launcher: where the cells run."""
 
 
 def marker(stage: str, cell: Cell) -> Path:
@@ -63,13 +74,18 @@ def finished_markers(stage: str, cfg: DictConfig) -> list[Path]:
     return [marker(stage, c) for c in cells(cfg)]
 
 
-def validate(cfg: DictConfig) -> tuple[str, int, list[int]]:
-    """(stage, jobs, seeds), every seed's cell checked by its stage's own validation; raises ConfigError."""
+def validate(cfg: DictConfig) -> tuple[str, int | None, list[int]]:
+    """(stage, jobs, seeds), every seed's cell checked by its stage's own validation; raises ConfigError. jobs is
+    None on Ray with variant.jobs null: as many cells at once as the cluster has CPUs."""
     v = cfg.variant
     stage = str(v.stage)
     choose(STAGES, "variant.stage", stage)
-    jobs = v.jobs if v.jobs is not None else os.cpu_count() or 1
-    require(is_int(jobs) and jobs > 0, "variant.jobs", v.jobs,
+    launcher = str(v.get("launcher", "local"))
+    choose(LAUNCHERS, "variant.launcher", launcher)
+    require(launcher != "ray" or importlib.util.find_spec("ray") is not None, "variant.launcher", launcher,
+            'it needs Ray, which is not installed: pip install -e ".[cluster]"')
+    jobs = v.jobs if v.jobs is not None or launcher == "ray" else os.cpu_count() or 1
+    require(jobs is None or (is_int(jobs) and jobs > 0), "variant.jobs", v.jobs,
             "must be an integer > 0, or null for every core")
     seeds = list(cfg.report.matrix.seed)
     require(len(seeds) > 0, "report.matrix.seed", seeds, "must list at least one seed")
@@ -80,7 +96,7 @@ def validate(cfg: DictConfig) -> tuple[str, int, list[int]]:
         # the cell's dir too (train.plan: a foreign folder, a previous run without resume), so no seed starts
         # before a later one is refused
         getattr(module, STAGES[stage][2])(with_values(cfg, {"seed": s}))
-    return stage, min(jobs, len(seeds)), seeds
+    return stage, None if jobs is None else min(jobs, len(seeds)), seeds
 
 
 def _run_cell(stage: str, cfg_yaml: str, log_path: str) -> dict[str, Any]:
@@ -104,6 +120,61 @@ def _run_cell(stage: str, cfg_yaml: str, log_path: str) -> dict[str, Any]:
             os.close(saved[1])
 
 
+def _ray_cell(cwd: str, stage: str, cfg_yaml: str) -> dict[str, Any]:
+    """A Ray task: one cell in the driver's working directory (relative artifacts_dir and SQLite paths mean what
+    they mean there), its output in a scratch log on the node whose tail rides on the error if the cell fails."""
+    os.chdir(cwd)
+    with tempfile.TemporaryDirectory(prefix="lyapnav-cell-") as scratch:
+        log = Path(scratch) / "cell.log"
+        try:
+            return _run_cell(stage, cfg_yaml, str(log))
+        except Exception as err:
+            err.add_note(_tail(log))
+            raise
+
+
+class RayPool(Executor):
+    """Ray as a concurrent.futures Executor for `run`'s loop: submit(fn, stage, yaml, log) starts `_ray_cell` as a
+    one-CPU task and returns its ObjectRef's Future (the local log path is the driver's, unused there)."""
+
+    def __init__(self, address: str) -> None:
+        import ray
+
+        def refuse(why: str) -> ConfigError:
+            return ConfigError(f"variant.ray_address = {mask_uri(address)!r} is invalid: {why}; start a cluster "
+                               "with `ray start --head`, or set RAY_ADDRESS to its address.")
+
+        host, _, port = address.removeprefix("ray://").rpartition(":")
+        if host and port.isdigit():
+            # Ray retries an address where nothing listens for minutes: a plain connect answers in seconds
+            try:
+                socket.create_connection((host, int(port)), timeout=5).close()
+            except OSError as err:
+                raise refuse(f"nothing answers there ({err.strerror or type(err).__name__})") from None
+        try:
+            # log_to_driver off: a cell's output stays in its scratch log, as in the local pool
+            ray.init(address=address, log_to_driver=False, logging_level="WARNING")
+        except ConnectionError as err:  # no cluster at "auto", or one that refuses this client (its auth token)
+            raise refuse(f"no Ray cluster there accepts this client ({' '.join(str(err).split())[:160]})") from None
+        self.ray, self.task = ray, ray.remote(num_cpus=1)(_ray_cell)
+
+    def cpus(self) -> int:
+        """The cluster's CPUs: how many one-CPU cells run at once."""
+        return max(int(self.ray.cluster_resources().get("CPU", 1)), 1)
+
+    def submit(self, fn, stage: str, cfg_yaml: str, log_path: str) -> Future:  # noqa: ARG002 (fn: _run_cell)
+        return self.task.remote(os.getcwd(), stage, cfg_yaml).future()
+
+    def shutdown(self, wait: bool = True, *, cancel_futures: bool = False) -> None:
+        # the driver leaves: Ray ends the tasks it owns (a failed cell's siblings stop, as the local pool's do)
+        self.ray.shutdown()
+
+
+def _cause(err: BaseException) -> BaseException:
+    """A Ray task's error as the cell raised it (ConfigError, NaNError: the CLI's exit codes), else `err`."""
+    return getattr(err, "cause", None) or err
+
+
 def _minutes(seconds: float) -> str:
     m, s = divmod(int(round(seconds)), 60)
     return f"{m}m{s:02d}s"
@@ -119,13 +190,13 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     stage, jobs, seeds = validate(cfg)
     markers = finished_markers(stage, cfg)  # resolved once: the folders do not move while cells run
     variant = f"{cfg.algo.name}-{cfg.shaping.name}"
-    ctx = mp.get_context("forkserver")
-    ctx.set_forkserver_preload(WORKER_MODULES)  # a no-op where __main__ already started the server
     t0 = time.perf_counter()
     results: dict[int, dict[str, Any]] = {}
-    print(f"[{stage} {variant}] {len(seeds)} seeds on {jobs} worker(s)", file=sys.stderr, flush=True)
-    with tempfile.TemporaryDirectory(prefix="lyapnav-logs-") as logs, \
-            ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
+    with tempfile.TemporaryDirectory(prefix="lyapnav-logs-") as logs, _pool(cfg, jobs) as pool:
+        if jobs is None:
+            jobs = min(pool.cpus(), len(seeds))
+        where = "Ray task(s)" if isinstance(pool, RayPool) else "worker(s)"
+        print(f"[{stage} {variant}] {len(seeds)} seeds on {jobs} {where}", file=sys.stderr, flush=True)
         pending: dict[Future, tuple[int, float]] = {}
         queue = list(seeds)
         durations: list[float] = []
@@ -145,7 +216,8 @@ def run(cfg: DictConfig) -> dict[str, Any]:
                 if err is not None:
                     for other in pending:
                         other.cancel()
-                    log = _tail(Path(logs) / f"s{seed}.log")
+                    err = _cause(err)
+                    log = "\n".join(getattr(err, "__notes__", [])) or _tail(Path(logs) / f"s{seed}.log")
                     print(f"[{stage} {variant}] s{seed} failed; its last output:\n{log}", file=sys.stderr, flush=True)
                     raise err
                 results[seed] = fut.result()
@@ -165,6 +237,15 @@ def run(cfg: DictConfig) -> dict[str, Any]:
                       f"matrix: {done}/{len(markers)} cells {DONE_WORD[stage]}", file=sys.stderr, flush=True)
     return {"stage": stage, "variant": variant, "jobs": jobs, "wall_time_s": round(time.perf_counter() - t0, 1),
             "cells": [results[s] for s in seeds]}
+
+
+def _pool(cfg: DictConfig, jobs: int | None) -> Executor:
+    """The cells' executor: forked workers of this machine (variant.launcher=local) or a Ray cluster's tasks."""
+    if str(cfg.variant.get("launcher", "local")) == "ray":
+        return RayPool(str(cfg.variant.get("ray_address") or os.environ.get("RAY_ADDRESS") or "auto"))
+    ctx = mp.get_context("forkserver")
+    ctx.set_forkserver_preload(WORKER_MODULES)  # a no-op where __main__ already started the server
+    return ProcessPoolExecutor(max_workers=jobs, mp_context=ctx)
 
 
 @hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name="config")

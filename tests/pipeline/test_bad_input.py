@@ -333,6 +333,7 @@ OTHERS = [
      "report.out_dir = '/etc/lyapnav'"),
     ("variant-unknown-stage", _variant_run, None, ["variant.stage=report"], "variant.stage = 'report'"),
     ("variant-jobs-0", _variant_run, None, ["variant.jobs=0"], "variant.jobs = 0"),
+    ("variant-unknown-launcher", _variant_run, None, ["variant.launcher=slurm"], "variant.launcher = 'slurm'"),
     ("tune-n-trials-0", tune.run, None, ["tune.n_trials=0"], "tune.n_trials = 0"),
     ("tune-inverted-range", tune.run, None, ["tune.space.eta.low=0.9", "tune.space.eta.high=0.1"],
      "tune.space.eta.low"),

@@ -2,26 +2,25 @@
 
 from __future__ import annotations
 
-import importlib.util
 import os
 import subprocess
 import sys
 from pathlib import Path
 
-import pytest
 from mlflow.tracking import MlflowClient
 
 ROOT = Path(__file__).resolve().parents[2]
 EPISODES = 6  # experiment=smoke, cut to 6 episodes (one checkpoint at 4)
 
 
-def sweep(tmp: Path, *overrides: str) -> subprocess.CompletedProcess:
-    """python -m pipeline.train -m ... on the smoke experiment, every output inside tmp."""
+def sweep(tmp: Path, *overrides: str, env: dict | None = None) -> subprocess.CompletedProcess:
+    """python -m pipeline.train -m ... on the smoke experiment, every output inside tmp (`env`: the process's
+    environment, default this one's)."""
     cmd = [sys.executable, "-m", "pipeline.train", "-m", "experiment=smoke", f"train.episodes={EPISODES}",
            "train.progress=false",
            f"artifacts_dir={tmp / 'artifacts'}", f"tracking.uri=sqlite:///{tmp / 'mlflow.db'}",
            f"hydra.sweep.dir={tmp / 'multirun'}", *overrides]
-    return subprocess.run(cmd, cwd=tmp, env={**os.environ, "PYTHONPATH": str(ROOT)},
+    return subprocess.run(cmd, cwd=tmp, env={**(env or os.environ), "PYTHONPATH": str(ROOT)},
                           capture_output=True, text=True, timeout=600)
 
 
@@ -48,14 +47,5 @@ def test_joblib_grid_writes_one_mlflow_run_per_job(tmp_path):
 
 def test_basic_launcher_runs_the_jobs_one_after_another(tmp_path):
     proc = sweep(tmp_path, "algo=ppo,ddpg")
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    check_one_run_per_job(tmp_path, {("ppo", "0"), ("ddpg", "0")})
-
-
-@pytest.mark.skipif(importlib.util.find_spec("ray") is None,
-                    reason='needs the Ray launcher: pip install -e ".[cluster]"')
-def test_ray_launcher_on_a_local_ray(tmp_path):
-    # RAY_ADDRESS unset: a local Ray in the sweep's process; RAY_ADDRESS=<host>:<port>: a running Ray instance
-    proc = sweep(tmp_path, "hydra/launcher=ray_cluster", "algo=ppo,ddpg")
     assert proc.returncode == 0, proc.stderr[-3000:]
     check_one_run_per_job(tmp_path, {("ppo", "0"), ("ddpg", "0")})

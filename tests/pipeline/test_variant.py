@@ -52,6 +52,7 @@ def test_evaluate_stage_runs_every_seed(tmp_path):
         ("variant.stage=report", "variant.stage"),
         ("variant.jobs=0", "variant.jobs"),
         ("variant.jobs=two", "variant.jobs"),
+        ("variant.launcher=slurm", "variant.launcher"),
         ("report.matrix.seed=[]", "report.matrix.seed"),
         ("report.matrix.seed=[0,-1]", "report.matrix.seed"),
         ("train.episodes=0", "train.episodes"),  # a cell's own check runs before any worker starts
@@ -78,3 +79,13 @@ def test_every_cells_dir_is_checked_before_any_cell_starts(tmp_path):
                                      "train run created")
     assert not (foreign.parent / "s2").exists() and not (tmp_path / "mlflow.db").exists()
     assert (foreign / "notes.txt").read_text() == "mine"
+
+
+def test_the_ray_launcher_without_ray_installed_says_how_to_get_it(tmp_path, monkeypatch):
+    real = variant.importlib.util.find_spec
+    monkeypatch.setattr(variant.importlib.util, "find_spec", lambda name, *a: None if name == "ray" else real(name, *a))
+    with pytest.raises(ConfigError) as err:
+        variant.run(smoke_cfg(tmp_path, "variant.launcher=ray"))
+    assert str(err.value) == ("variant.launcher = 'ray' is invalid: it needs Ray, which is not installed: "
+                              'pip install -e ".[cluster]".')
+    assert not (tmp_path / "artifacts").exists() and not (tmp_path / "mlflow.db").exists()
