@@ -264,3 +264,16 @@ def test_verdict_power_from_a_reports_seeds_csv(tmp_path):
     assert all(c.endswith("%") for c in (fixed[1], fixed[2], fixed[5]))
     ddpg, ppo = (float(x.rstrip("%")) for x in fixed[3].split(" · "))
     assert ddpg >= 50.0 and 0.0 <= ppo <= 100.0 and float(fixed[4]) == 10.0
+
+
+def test_update_batching_tiny(capsys):
+    from benchmarks import update_batching
+
+    update_batching.main(["--seeds", "1", "2", "--updates", "4", "--ppo-steps", "500", "--ppo-rounds", "1"])
+    out = capsys.readouterr().out
+    rows = [line for line in out.splitlines() if line.startswith("| ") and line[2].isdigit()]
+    assert [r.split(" | ")[0] for r in rows] == ["| 1", "| 2"]
+    assert all(float(x) > 0 for r in rows for x in r.strip("| ").split(" | ")[1:])
+    for mode in ("fp32", "bf16"):
+        assert any(line.startswith(f"| {mode} |") and line.endswith("x |") for line in out.splitlines())
+    assert "fused Adam + Polyak over one seed's parameters" in out
