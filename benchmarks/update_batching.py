@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import statistics
 import sys
 import time
 from pathlib import Path
@@ -188,7 +189,7 @@ def main(argv: list[str] | None = None) -> None:
     print(f"\nPer seed-update, what stacking cannot share: fused Adam + Polyak over one seed's parameters "
           f"{p['adam_polyak']:.2f} ms, its matmuls at the rate above {p['matmul']:.2f} ms.\n")
     r = ppo(args.ppo_steps, args.ppo_rounds)
-    med = {k: sorted(v)[len(v) // 2] for k, v in r.items()}
+    med = {k: statistics.median(v) for k, v in r.items()}
     print(f"PPO update (paper config, mini-batch 512), ms per mini-batch, {args.ppo_rounds} alternating rounds:\n")
     print("| precision | ms / update (each round) | median | vs fp32 |")
     print("|---|---|---:|---:|")

@@ -82,8 +82,13 @@ def validate(cfg: DictConfig) -> tuple[str, int | None, list[int]]:
     choose(STAGES, "variant.stage", stage)
     launcher = str(v.get("launcher", "local"))
     choose(LAUNCHERS, "variant.launcher", launcher)
-    require(launcher != "ray" or importlib.util.find_spec("ray") is not None, "variant.launcher", launcher,
-            'it needs Ray, which is not installed: pip install -e ".[cluster]"')
+    if launcher == "ray":
+        require(importlib.util.find_spec("ray") is not None, "variant.launcher", launcher,
+                'it needs Ray, which is not installed: pip install -e ".[cluster]"')
+        address = ray_address(cfg)
+        # ray.init raises a bare ValueError for a malformed address: refused here, in one sentence
+        require(address == "auto" or _host_port(address) is not None, "variant.ray_address", mask_uri(address),
+                "must be auto, <host>:<port> or ray://<host>:<port> (null: $RAY_ADDRESS, else auto)")
     jobs = v.jobs if v.jobs is not None or launcher == "ray" else os.cpu_count() or 1
     require(jobs is None or (is_int(jobs) and jobs > 0), "variant.jobs", v.jobs,
             "must be an integer > 0, or null for every core")
@@ -120,6 +125,17 @@ def _run_cell(stage: str, cfg_yaml: str, log_path: str) -> dict[str, Any]:
             os.close(saved[1])
 
 
+def ray_address(cfg: DictConfig) -> str:
+    """The Ray cluster of variant.launcher=ray: variant.ray_address, else $RAY_ADDRESS, else auto."""
+    return str(cfg.variant.get("ray_address") or os.environ.get("RAY_ADDRESS") or "auto")
+
+
+def _host_port(address: str) -> tuple[str, int] | None:
+    """(host, port) of a "[ray://]host:port" address, else None."""
+    host, _, port = address.removeprefix("ray://").rpartition(":")
+    return (host, int(port)) if host and port.isdigit() else None
+
+
 def _ray_cell(cwd: str, stage: str, cfg_yaml: str) -> dict[str, Any]:
     """A Ray task: one cell in the driver's working directory (relative artifacts_dir and SQLite paths mean what
     they mean there), its output in a scratch log on the node whose tail rides on the error if the cell fails."""
@@ -144,11 +160,11 @@ class RayPool(Executor):
             return ConfigError(f"variant.ray_address = {mask_uri(address)!r} is invalid: {why}; start a cluster "
                                "with `ray start --head`, or set RAY_ADDRESS to its address.")
 
-        host, _, port = address.removeprefix("ray://").rpartition(":")
-        if host and port.isdigit():
+        where = _host_port(address)
+        if where is not None:
             # Ray retries an address where nothing listens for minutes: a plain connect answers in seconds
             try:
-                socket.create_connection((host, int(port)), timeout=5).close()
+                socket.create_connection(where, timeout=5).close()
             except OSError as err:
                 raise refuse(f"nothing answers there ({err.strerror or type(err).__name__})") from None
         try:
@@ -242,7 +258,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
 def _pool(cfg: DictConfig, jobs: int | None) -> Executor:
     """The cells' executor: forked workers of this machine (variant.launcher=local) or a Ray cluster's tasks."""
     if str(cfg.variant.get("launcher", "local")) == "ray":
-        return RayPool(str(cfg.variant.get("ray_address") or os.environ.get("RAY_ADDRESS") or "auto"))
+        return RayPool(ray_address(cfg))
     ctx = mp.get_context("forkserver")
     ctx.set_forkserver_preload(WORKER_MODULES)  # a no-op where __main__ already started the server
     return ProcessPoolExecutor(max_workers=jobs, mp_context=ctx)

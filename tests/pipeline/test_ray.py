@@ -111,6 +111,17 @@ def test_an_address_where_nothing_listens_is_refused_before_anything_is_written(
     assert not (tmp_path / "artifacts").exists() and not (tmp_path / "mlflow.db").exists()
 
 
+@pytest.mark.parametrize("address", ["foo", "5", "ray://host:port"])
+def test_a_malformed_address_is_refused_in_one_sentence(tmp_path, address):
+    # ray.init would raise a bare ValueError ("Invalid address format") after the cells were checked
+    cfg = smoke_cfg(tmp_path, "variant.launcher=ray", f"variant.ray_address={address}")
+    with pytest.raises(ConfigError) as err:
+        variant.run(cfg)
+    assert str(err.value) == (f"variant.ray_address = {address!r} is invalid: must be auto, <host>:<port> or "
+                              "ray://<host>:<port> (null: $RAY_ADDRESS, else auto).")
+    assert not (tmp_path / "artifacts").exists() and not (tmp_path / "mlflow.db").exists()
+
+
 def test_hydra_ray_launcher_on_a_running_ray(tmp_path, ray_head):
     # Hydra's Ray launcher (conf/hydra/launcher/ray_cluster.yaml) joins the cluster RAY_ADDRESS names
     proc = sweep(tmp_path, "hydra/launcher=ray_cluster", "algo=ppo,ddpg", env=ray_head)
