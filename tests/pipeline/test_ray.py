@@ -1,19 +1,21 @@
 """Cells on a Ray cluster: pipeline.variant's variant.launcher=ray and Hydra's Ray launcher, against a real Ray.
 
 A module fixture starts a local `ray start --head` (token authentication on, as Ray 2.61 requires, with a token
-file of our own) and stops it after; every test of this file runs on one xdist worker, so no other test's Ray
-shares the machine's Ray processes with it (`ray stop` ends them all).
+file of our own, in a temp dir of our own) and ends only that head's processes after.
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
 import secrets
 import shutil
+import signal
 import socket
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 import pytest
@@ -52,8 +54,28 @@ def ray_head():
     try:
         yield {**env, "RAY_ADDRESS": f"127.0.0.1:{port}"}
     finally:
-        subprocess.run([str(RAY), "stop", "--force"], env=env, capture_output=True, timeout=120)
+        _stop_head(scratch)
         shutil.rmtree(scratch, ignore_errors=True)
+
+
+def _stop_head(scratch: Path) -> None:
+    """End only the Ray processes of our head (their command lines name its temp dir), not `ray stop`: that would
+    end every Ray on the machine, a user's own included. Its workers end with its raylet."""
+    ours = [int(d.name) for d in Path("/proc").iterdir() if d.name.isdigit() and _cmdline(d).find(str(scratch)) >= 0]
+    for sig in (signal.SIGTERM, signal.SIGKILL):
+        for pid in ours:
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(pid, sig)
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline and any(Path(f"/proc/{pid}").exists() for pid in ours):
+            time.sleep(0.2)
+
+
+def _cmdline(proc: Path) -> str:
+    try:
+        return (proc / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+    except OSError:
+        return ""
 
 
 def variant_cli(cwd: Path, env: dict, *overrides: str) -> subprocess.CompletedProcess:
