@@ -28,7 +28,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from pipeline.adaptive import ADASTOP_VERDICTS, comparator  # noqa: E402
+from pipeline.adaptive import ADASTOP_VERDICTS, Study  # noqa: E402
 from pipeline.report import hypotheses  # noqa: E402
 from pipeline.report.measures import BASELINE, measure  # noqa: E402
 
@@ -78,24 +78,24 @@ def fixed(draws: list[tuple[np.ndarray, np.ndarray]], primary, margin: float, al
 
 def sequential(pools: list[tuple[np.ndarray, np.ndarray]], cfg, primary, rng: np.random.Generator
                ) -> tuple[list[str], int]:
-    """AdaStop over the family's questions, seeds drawn from the pools group by group; (verdicts, seeds a side
-    used by the longest-running question)."""
+    """AdaStop over the family's questions (pipeline.adaptive.Study), seeds drawn from the pools group by group;
+    (verdicts, seeds a side used by the longest-running question)."""
     a = cfg.adaptive
     n, k_max = int(a.group), int(a.interims)
     pairs = [(2 * i, 2 * i + 1) for i in range(len(pools))]
-    comp = comparator(cfg, pairs, int(rng.integers(2**31)))
+    study = Study(cfg, pairs, 2 * len(pools), int(rng.integers(2**31)))
     sign = 1.0 if primary.higher_is_better else -1.0
-    values = {str(i): np.zeros(0) for i in range(2 * len(pools))}
+    values = [np.zeros(0) for _ in range(2 * len(pools))]
     used = 0
     for k in range(k_max):
         for q, (xs, ys) in enumerate(pools):
             for i, pool in ((2 * q, xs), (2 * q + 1, ys)):
-                values[str(i)] = np.concatenate([values[str(i)], sign * rng.choice(pool, n)])
+                values[i] = np.concatenate([values[i], sign * rng.choice(pool, n)])
         used += n
-        comp.partial_compare(values, verbose=False)
-        if comp.is_finished:
+        study.update(values)
+        if study.is_finished:
             break
-    return [ADASTOP_VERDICTS[comp.decisions[str(np.array(p))]] for p in pairs], used
+    return [ADASTOP_VERDICTS[study.decision(p)] for p in pairs], used
 
 
 def main() -> None:
@@ -113,7 +113,8 @@ def main() -> None:
     m = cfg.report.verdict.margins.get(primary.key)
     margin = 0.0 if m is None else float(m.delta)
     qs = questions(values)
-    print(f"experiment {args.experiment}: primary {primary.key} ({cfg.report.verdict.primary.group}), observed "
+    source = args.seeds_csv or f"experiment {args.experiment}"
+    print(f"{source}: primary {primary.key} ({cfg.report.verdict.primary.group}), observed "
           + "; ".join(f"{k} {len(v)} seeds mean {v.mean():.3f}" for k, v in sorted(values.items()))
           + f"; family of {len(qs)} questions at alpha {alpha}, margin ±{margin}\n")
 

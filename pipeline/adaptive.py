@@ -37,23 +37,55 @@ from pipeline.report.measures import BASELINE, measure
 ADASTOP_VERDICTS = {"larger": hypotheses.BETTER, "smaller": hypotheses.WORSE, "equal": hypotheses.INCONCLUSIVE}
 
 
-def adastop_alpha(alpha: float) -> float:
-    """The level to give adastop 0.1.3 for family-wise error alpha. Its boundaries come from the permutation
-    distribution of the signed mean difference, but it rejects on the absolute one: a two-sided test at a one-sided
-    level, whose error under no effect is about 2 alpha (benchmarks/verdict_power.py measured ~10% at 0.05). Half
-    of alpha bounds it: P(max |D| > b) <= 2 P(max D > b)."""
-    return alpha / 2
+class Study:
+    """AdaStop over the primary questions (shaped index, baseline index into the variants), each asked twice: on
+    the values and on the values negated, at the full alpha; `update` feeds it, `decision` reads one question.
 
+    Why twice: adastop 0.1.3 rejects on the absolute mean difference but takes its boundary from the signed maximum
+    of its permutation values over the open comparisons. A question's negated twin gives, under every relabelling
+    of the first interim (all C(2n, n) of them, enumerated in one order for every comparison), exactly minus its
+    difference, so the family's signed maximum is the maximum absolute difference: the statistic AdaStop rejects
+    on, with the observed value among the permutation values in both tails. Asked once, at alpha / 2, the lower
+    tail was not exact: past the first interim adastop samples one continuation per surviving relabelling (252
+    with 5 seeds a side), and the mirror of a boundary m values from the top leaves about m + 1 values below it,
+    ~1/252 more error per interim; that measured 5.8% family-wise over one question of normal seeds and 8.5% over
+    the pooled report's two questions (benchmarks/verdict_power.py)."""
 
-def comparator(cfg: DictConfig, pairs: list[tuple[int, int]], seed: int):
-    """AdaStop's comparator for `pairs` (shaped index, baseline index), as adaptive.* and report.verdict.alpha set
-    it (also benchmarks/verdict_power.py's sequential design)."""
-    from adastop import MultipleAgentsComparator
+    def __init__(self, cfg: DictConfig, pairs: list[tuple[int, int]], agents: int, seed: int):
+        from adastop import MultipleAgentsComparator
 
-    a = cfg.adaptive
-    return MultipleAgentsComparator(n=int(a.group), K=int(a.interims), B=int(a.permutations),
-                                    comparisons=np.array(pairs), alpha=adastop_alpha(float(cfg.report.verdict.alpha)),
-                                    beta=0, seed=seed)
+        a = cfg.adaptive
+        self.pairs, self.agents = [tuple(map(int, p)) for p in pairs], int(agents)
+        twins = [(i + self.agents, j + self.agents) for i, j in self.pairs]
+        self.comparator = MultipleAgentsComparator(n=int(a.group), K=int(a.interims), B=int(a.permutations),
+                                                   comparisons=np.array(self.pairs + twins),
+                                                   alpha=float(cfg.report.verdict.alpha), beta=0, seed=seed)
+
+    def update(self, values: list[np.ndarray]) -> None:
+        """One interim: every variant's values so far (higher is better), in variant order."""
+        if len(values) != self.agents:
+            raise ValueError(f"expected values of {self.agents} variants, got {len(values)}")
+        both = [np.asarray(v, float) for v in values] + [-np.asarray(v, float) for v in values]
+        self.comparator.partial_compare({str(i): v for i, v in enumerate(both)}, verbose=False)
+
+    def decision(self, pair: tuple[int, int]) -> str:
+        """"larger", "smaller", "equal" or "continue" for question `pair`, from whichever of its two comparisons
+        AdaStop decided (the twin's "larger" is the question's "smaller")."""
+        i, j = map(int, pair)
+        d = self.comparator.decisions
+        own, twin = d[str(np.array([i, j]))], d[str(np.array([i + self.agents, j + self.agents]))]
+        if own in ("larger", "smaller"):
+            return own
+        return {"larger": "smaller", "smaller": "larger"}.get(twin, own)
+
+    @property
+    def open_variants(self) -> list[int]:
+        """Indices of the variants in a question still open (both its comparisons undecided)."""
+        return sorted({i % self.agents for p in self.comparator.current_comparisons for i in p})
+
+    @property
+    def is_finished(self) -> bool:
+        return bool(self.comparator.is_finished)
 
 
 def comparisons(cfg: DictConfig) -> tuple[list[str], list[tuple[int, int]]]:
@@ -141,15 +173,14 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     validate(cfg)
     a = cfg.adaptive
     agents, pairs = comparisons(cfg)
-    study = comparator(cfg, pairs, int(a.seed))
+    study = Study(cfg, pairs, len(agents), int(a.seed))
     values = {name: np.zeros(0) for name in agents}
     used: dict[str, list[int]] = {name: [] for name in agents}
     interims = []
     for k in range(int(a.interims)):
         group = seeds(cfg, k)
         # the variants of the comparisons still open (all at the first interim) get this group
-        open_pairs = pairs if k == 0 else [tuple(int(i) for i in p) for p in study.current_comparisons]
-        active = [agents[i] for i in sorted({i for p in open_pairs for i in p})]
+        active = [agents[i] for i in (range(len(agents)) if k == 0 else study.open_variants)]
         ran = 0  # cells this interim trained (the rest were done by an earlier run of the study)
         for stage in ("train", "evaluate"):
             for name, vcfg in variant_cfgs(cfg, group, stage).items():
@@ -159,8 +190,8 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         for name in active:
             values[name] = np.concatenate([values[name], _primary_values(cfg, name, group)])
             used[name] += group
-        study.partial_compare(values, verbose=False)
-        decisions = {agents[i]: study.decisions[str(np.array([i, j]))] for i, j in pairs}
+        study.update([values[name] for name in agents])
+        decisions = {agents[p[0]]: study.decision(p) for p in pairs}
         interims.append({"interim": k + 1, "seeds": group, "variants": active, "cells_run": ran,
                          "decisions": decisions})
         print(f"[adaptive] interim {k + 1}/{int(a.interims)}: seeds {group[0]}-{group[-1]} for "
@@ -168,7 +199,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
               file=sys.stderr, flush=True)
         if study.is_finished:
             break
-    final = {agents[i]: study.decisions[str(np.array([i, j]))] for i, j in pairs}
+    final = {agents[p[0]]: study.decision(p) for p in pairs}
     rcfg = with_values(cfg, {"report.variant_seeds": used, "report.sequential": {
         "method": "AdaStop", "alpha": float(cfg.report.verdict.alpha), "group": int(a.group),
         "max_interims": int(a.interims), "permutations": int(a.permutations), "interims": interims,

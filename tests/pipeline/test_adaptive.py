@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from tests.conftest import stage_cli
@@ -82,3 +83,56 @@ def test_adaptive_bad_input_is_one_sentence_and_writes_nothing(tmp_path, capsys)
         errors = [line for line in err.splitlines() if line.startswith("error:")]
         assert len(errors) == 1 and errors[0].startswith(message), err[-2000:]
         assert not any(tmp_path.iterdir()), sorted(p.name for p in tmp_path.iterdir())
+
+
+def _study(shaped, baseline, interims=2):
+    """pipeline.adaptive.Study as the stage builds it (5 seeds a side per interim, alpha 0.05), fed one question
+    (shaped index 0, baseline index 1) group by group; returns (study, decision after each interim)."""
+    from omegaconf import OmegaConf
+
+    from pipeline import adaptive
+
+    cfg = OmegaConf.create({"adaptive": {"group": 5, "interims": interims, "permutations": 10000},
+                            "report": {"verdict": {"alpha": 0.05}}})
+    study = adaptive.Study(cfg, [(0, 1)], agents=2, seed=0)
+    seen = []
+    for k in range(interims):
+        study.update([np.array(shaped[:5 * k + 5]), np.array(baseline[:5 * k + 5])])
+        seen.append(study.decision((0, 1)))
+        if study.is_finished:
+            break
+    return study, seen
+
+
+def test_each_question_goes_to_adastop_with_its_negated_twin_and_reads_back_oriented():
+    high, low = [0.9, 0.92, 0.94, 0.96, 0.98], [0.1, 0.12, 0.14, 0.16, 0.18]
+    study, seen = _study(high, low)
+    # fully separated groups: |difference| is the largest of all C(10, 5) = 252 relabellings, above the first
+    # interim's boundary (alpha * 1/K = 2.5% of 252 is 6.3: 6 values may lie above it)
+    assert seen == ["larger"] and study.is_finished
+    assert [tuple(c) for c in study.comparator.comparisons] == [(0, 1), (2, 3)]
+    # the same data the other way round: "smaller" for the shaped variant, whichever comparison AdaStop decided
+    assert _study(low, high)[1] == ["smaller"]
+    # no difference at all: open after the first interim, "equal" (inconclusive) at the last
+    same = [0.5, 0.6, 0.7, 0.8, 0.9] * 2
+    undecided, seen = _study(same, list(same))
+    assert seen == ["continue", "equal"] and undecided.is_finished
+
+
+def test_the_twin_makes_the_familys_signed_maximum_the_absolute_difference():
+    from omegaconf import OmegaConf
+
+    from pipeline import adaptive
+
+    cfg = OmegaConf.create({"adaptive": {"group": 5, "interims": 3, "permutations": 10000},
+                            "report": {"verdict": {"alpha": 0.05}}})
+    study = adaptive.Study(cfg, [(0, 1)], agents=2, seed=0)
+    x, y = np.array([0.3, 0.9, 0.5, 0.7, 0.6]), np.array([0.4, 0.8, 0.55, 0.65, 0.2])
+    study.update([x, y])
+    assert study.decision((0, 1)) == "continue" and study.open_variants == [0, 1]
+    own, twin = (np.array(study.comparator.mean_diffs[str(np.array(c))]) for c in ((0, 1), (2, 3)))
+    # all 252 relabellings, the observed one first (mean x - mean y = 0.6 - 0.52 = 0.08), each with its exact negative
+    assert len(own) == 252 and own[0] == pytest.approx(0.08) and np.array_equal(twin, -own)
+    assert np.array_equal(np.maximum(own, twin), np.abs(own))
+    with pytest.raises(ValueError, match="expected values of 2 variants, got 1"):
+        study.update([x])
