@@ -55,10 +55,11 @@ class Study:
         from adastop import MultipleAgentsComparator
 
         a = cfg.adaptive
-        self.pairs, self.agents = [tuple(map(int, p)) for p in pairs], int(agents)
-        twins = [(i + self.agents, j + self.agents) for i, j in self.pairs]
+        self.agents = int(agents)
+        questions = [(int(i), int(j)) for i, j in pairs]
+        twins = [(i + self.agents, j + self.agents) for i, j in questions]
         self.comparator = MultipleAgentsComparator(n=int(a.group), K=int(a.interims), B=int(a.permutations),
-                                                   comparisons=np.array(self.pairs + twins),
+                                                   comparisons=np.array(questions + twins),
                                                    alpha=float(cfg.report.verdict.alpha), beta=0, seed=seed)
 
     def update(self, values: list[np.ndarray]) -> None:
@@ -80,7 +81,8 @@ class Study:
 
     @property
     def open_variants(self) -> list[int]:
-        """Indices of the variants in a question still open (both its comparisons undecided)."""
+        """Indices of the variants in a question still open (both its comparisons undecided); before the first
+        update, every variant of a question."""
         return sorted({i % self.agents for p in self.comparator.current_comparisons for i in p})
 
     @property
@@ -180,7 +182,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     for k in range(int(a.interims)):
         group = seeds(cfg, k)
         # the variants of the comparisons still open (all at the first interim) get this group
-        active = [agents[i] for i in (range(len(agents)) if k == 0 else study.open_variants)]
+        active = [agents[i] for i in study.open_variants]
         ran = 0  # cells this interim trained (the rest were done by an earlier run of the study)
         for stage in ("train", "evaluate"):
             for name, vcfg in variant_cfgs(cfg, group, stage).items():

@@ -127,6 +127,7 @@ def test_the_twin_makes_the_familys_signed_maximum_the_absolute_difference():
     cfg = OmegaConf.create({"adaptive": {"group": 5, "interims": 3, "permutations": 10000},
                             "report": {"verdict": {"alpha": 0.05}}})
     study = adaptive.Study(cfg, [(0, 1)], agents=2, seed=0)
+    assert study.open_variants == [0, 1]  # before the first interim: every variant of a question
     x, y = np.array([0.3, 0.9, 0.5, 0.7, 0.6]), np.array([0.4, 0.8, 0.55, 0.65, 0.2])
     study.update([x, y])
     assert study.decision((0, 1)) == "continue" and study.open_variants == [0, 1]
