@@ -289,6 +289,7 @@ train:
   checkpoint_every: 50
   off_policy_chunk_steps: 64
   torch_threads: 1
+  precision: fp32
   progress: true
   overwrite: false
   run_dir: artifacts/runs/paper/ppo-lyapunov/s0

@@ -1,6 +1,7 @@
 """The paper reproduction against the paper's Gazebo setting: wall time vs simulated time at 5 Hz control.
 
     python benchmarks/paper_speedup.py --full-repro                           # the whole default pipeline, profiled
+    python benchmarks/paper_speedup.py --full-repro --baseline a9204c9        # ... and against an older commit
     python benchmarks/paper_speedup.py --repro [--workdir .] [--targets ...]   # time `dvc repro --force`
     python benchmarks/paper_speedup.py [--runs-dir artifacts/runs/paper]      # read finished train runs
     python benchmarks/paper_speedup.py --train [--runs ppo:lyapunov ddpg:lyapunov] [--quick]
@@ -15,6 +16,11 @@ E x 0.2 s of simulated time. The speed-up is that simulated time over our wall t
   experiment writes) gives env steps and training wall time (its last row), per run.
 - `--train` first trains the runs (the train stage's command, experiment=paper, seed 0) into a temporary
   folder, timing each process; `--quick` trains 100 episodes instead of 1000.
+- `--baseline REV` (with --full-repro): in the same invocation, after the full pipeline, the same pipeline on a
+  smaller matrix (--baseline-seeds seeds per variant) twice: from this work tree and from commit REV (`git archive`),
+  each in its own fresh copy, so the ratio compares two codes on one matrix, one machine, minutes apart.
+Every stage's peak RSS per process is the largest VmHWM (/proc) of the processes dvc ran for it (stage commands,
+their workers), sampled every 0.5 s.
 Writes the section "paper" of reports/benchmarks.md.
 """
 
@@ -22,13 +28,16 @@ from __future__ import annotations
 
 import argparse
 import csv
+import io
 import os
 import re
 import shlex
 import shutil
 import subprocess
 import sys
+import tarfile
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -127,8 +136,56 @@ def copy_work_tree(src: Path, dst: Path) -> Path:
     return dst
 
 
+def descendants(root: int) -> list[int]:
+    """Every live process below `root` (children, their children, ...), from /proc's parent links."""
+    children: dict[int, list[int]] = {}
+    for entry in os.scandir("/proc"):
+        if entry.name.isdigit():
+            try:
+                stat = Path(entry.path, "stat").read_text()
+            except OSError:  # ended while we looked
+                continue
+            # the command name (field 2) is in parentheses and may hold spaces: the parent pid follows its ")"
+            ppid = int(stat.rpartition(")")[2].split()[1])
+            children.setdefault(ppid, []).append(int(entry.name))
+    found, todo = [], [root]
+    while todo:
+        kids = children.get(todo.pop(), [])
+        found += kids
+        todo += kids
+    return found
+
+
+def peak_rss_kb(pid: int) -> int:
+    """A process's peak resident set size so far (VmHWM), 0 where it has ended or is not readable."""
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1])
+    except (OSError, ValueError):
+        pass
+    return 0
+
+
+class RssSampler(threading.Thread):
+    """Every 0.5 s, the largest VmHWM among `root`'s descendants, credited to the stage running then."""
+
+    def __init__(self, root: int, stages: list[dict]) -> None:
+        super().__init__(daemon=True)
+        self.root, self.stages, self.done = root, stages, threading.Event()
+
+    def run(self) -> None:
+        while not self.done.wait(0.5):
+            if not self.stages:
+                continue
+            stage = self.stages[-1]
+            peak = max((peak_rss_kb(p) for p in descendants(self.root)), default=0)
+            stage["peak_rss_mb"] = max(stage.get("peak_rss_mb", 0.0), peak / 1024)
+
+
 def repro(workdir: Path, targets: list[str]) -> tuple[list[dict], float]:
-    """Run `dvc repro --force [targets]`: each stage's name, command and wall time, and the total."""
+    """Run `dvc repro --force [targets]`: each stage's name, command, wall time and peak RSS per process, and
+    the total."""
     cmd = ["dvc", "repro", "--force", *targets]
     stages: list[dict] = []
     t0 = time.perf_counter()
@@ -139,6 +196,8 @@ def repro(workdir: Path, targets: list[str]) -> tuple[list[dict], float]:
             cmd, cwd=workdir, env=dvc_env(), stdout=subprocess.PIPE, stderr=log, text=True
         ) as proc,
     ):
+        sampler = RssSampler(proc.pid, stages)
+        sampler.start()
         for line in proc.stdout:
             now = time.perf_counter() - t0
             m = STAGE_LINE.match(line)
@@ -148,6 +207,8 @@ def repro(workdir: Path, targets: list[str]) -> tuple[list[dict], float]:
                 stages.append({"name": m["name"], "start_s": now, "cmd": ""})
             elif line.startswith("> ") and stages:
                 stages[-1]["cmd"] += line[2:].strip() + " "
+        sampler.done.set()
+        sampler.join()
     total = time.perf_counter() - t0
     if proc.returncode != 0:
         raise SystemExit(
@@ -299,11 +360,12 @@ def repro_table(stages: list[dict], total: float, workdir: Path, all_stages: lis
                 f"{steps:,}" if steps is not None else "–",
                 f"{sim / 3600:.1f}" if sim is not None else "–",
                 speed(sim, s["wall_s"]) if sim else "–",
+                f"{s['peak_rss_mb']:,.0f}" if s.get("peak_rss_mb") else "–",
             ]
         )
     # DVC's own time before the first stage (reading dvc.yaml, checking the cache)
     rows.append(
-        ["(dvc before the first stage)", f"{stages[0]['start_s'] if stages else total:.1f}", "", "", ""]
+        ["(dvc before the first stage)", f"{stages[0]['start_s'] if stages else total:.1f}", "", "", "", ""]
     )
     label = "**dvc repro --force**" if len(stages) == len(all_stages) else f"**these {len(stages)} stages**"
     rows.append(
@@ -313,6 +375,7 @@ def repro_table(stages: list[dict], total: float, workdir: Path, all_stages: lis
             "",
             f"{sim_total / 3600:.1f}",
             speed(sim_total, total),
+            f"{max(st.get('peak_rss_mb', 0.0) for st in stages):,.0f}" if stages else "–",
         ]
     )
     text = [
@@ -323,7 +386,7 @@ def repro_table(stages: list[dict], total: float, workdir: Path, all_stages: lis
             f"(target ≥ {TARGET:g}×: {verdict(sim_total, total)})."
         ),
         "",
-        markdown_table(["stage", "wall s", "env steps", "simulated h", "speed-up"], rows),
+        markdown_table(["stage", "wall s", "env steps", "simulated h", "speed-up", "peak RSS MB per process"], rows),
     ]
     ran = {s["name"] for s in stages}
     missing = [n for n in all_stages if n not in ran]
@@ -364,17 +427,19 @@ def time_profile(stages: list[dict], total: float, seeds: int, cores: int) -> st
     kinds: dict[str, dict] = {}
     for st in stages:
         kind = st["name"].partition("@")[0]
-        k = kinds.setdefault(kind, {"wall": 0.0, "stages": 0, "cells": 0, "loop": 0.0})
+        k = kinds.setdefault(kind, {"wall": 0.0, "stages": 0, "cells": 0, "loop": 0.0, "rss": 0.0})
+        k["rss"] = max(k["rss"], st.get("peak_rss_mb", 0.0))
         k["wall"] += st["wall_s"]
         k["stages"] += 1
         k["cells"] += st.get("cells", 0)
         k["loop"] += st.get("loop_s", 0.0)
     before = stages[0]["start_s"] if stages else total
-    rows = [["(dvc before the first stage)", "", f"{before:.1f}", f"{before / total:.0%}", ""]]
+    rows = [["(dvc before the first stage)", "", f"{before:.1f}", f"{before / total:.0%}", "", ""]]
     for kind, k in kinds.items():
         busy = f"{k['loop'] / k['wall']:.2f} of {cores}" if k["loop"] else ""
-        rows.append([kind, k["stages"], f"{k['wall']:.1f}", f"{k['wall'] / total:.0%}", busy])
-    rows.append(["**total**", len(stages), f"{total:.1f}", "100%", ""])
+        rss = f"{k['rss']:,.0f}" if k["rss"] else "–"
+        rows.append([kind, k["stages"], f"{k['wall']:.1f}", f"{k['wall'] / total:.0%}", busy, rss])
+    rows.append(["**total**", len(stages), f"{total:.1f}", "100%", "", ""])
     per_seed = sum(kinds.get(k, {"wall": 0.0})["wall"] for k in ("train", "evaluate")) / max(seeds, 1)
     fixed = total - per_seed * seeds
     fit = int((BUDGET_S - fixed) // per_seed) if per_seed > 0 else 0
@@ -384,14 +449,77 @@ def time_profile(stages: list[dict], total: float, seeds: int, cores: int) -> st
         "training loops (episodes.csv) over the stage's wall time — the rest is process start-up, imports, "
         "export, MLflow and the tail where one worker waits for the other):",
         "",
-        markdown_table(["stage kind", "stages", "wall s", "share", "cores busy in training loops"], rows),
+        markdown_table(["stage kind", "stages", "wall s", "share", "cores busy in training loops",
+                        "peak RSS MB per process"], rows),
         "",
         f"Whole default pipeline: **{total / 60:.1f} min** wall (goal ≤ 15 min: "
         f"{'met' if total <= BUDGET_S else 'missed'}). Train + evaluate cost {per_seed:.0f} s of wall time per "
         f"seed (all variants); the rest ({fixed:.0f} s) does not grow with seeds. At that rate "
-        f"**{fit} seeds** per variant fit in 15 min.",
+        f"**{fit} seeds** per variant fit in 15 min. Seeds per minute (per variant, trained and evaluated): "
+        f"{seeds_per_minute(seeds, total):.2f} over the whole run, {60 / per_seed:.2f} at the margin.",
     ]
     return "\n".join(lines)
+
+
+def seeds_per_minute(seeds: int, total_s: float) -> float:
+    """Seeds per variant that a whole `dvc repro` of `total_s` trained and evaluated, per minute."""
+    return seeds / (total_s / 60) if total_s > 0 else 0.0
+
+
+SEED_LINE = re.compile(r"^(  seed: )\[[0-9, ]*\]", re.M)
+"""conf/report/default.yaml's report.matrix.seed, the default matrix's seeds (the same line at a9204c9)."""
+
+
+def small_matrix(workdir: Path, seeds: int) -> None:
+    """Narrow a copy's default matrix to seeds 0..seeds-1 and recompose its params.yaml (as its README says to
+    after editing conf/)."""
+    path = workdir / "conf" / "report" / "default.yaml"
+    text, n = SEED_LINE.subn(lambda m: m[1] + str(list(range(seeds))), path.read_text(), count=1)
+    if n != 1:
+        raise SystemExit(f"error: {path} has no `  seed: [...]` line (report.matrix.seed) to narrow to {seeds} seeds.")
+    path.write_text(text)
+    subprocess.run([sys.executable, "-m", "pipeline.params"], cwd=workdir, env=dvc_env(), check=True,
+                   capture_output=True)
+
+
+def export_commit(rev: str, dst: Path) -> Path:
+    """Commit `rev`'s files (git archive) in `dst`, a DVC project without git as copy_work_tree makes one. Its
+    stage commands import its own code: `python -m` puts the working directory first on sys.path."""
+    archive = subprocess.run(["git", "archive", "--format=tar", rev], cwd=ROOT, check=True, capture_output=True)
+    dst.mkdir(parents=True, exist_ok=True)
+    with tarfile.open(fileobj=io.BytesIO(archive.stdout)) as tar:
+        tar.extractall(dst, filter="data")
+    (dst / ".dvc").mkdir(exist_ok=True)
+    (dst / ".dvc" / "config.local").write_text("[core]\n    no_scm = true\n")
+    return dst
+
+
+def kind_walls(stages: list[dict], total: float) -> dict[str, float]:
+    """Wall seconds per stage kind (train, evaluate, report, the rest), and the total."""
+    walls = {"train": 0.0, "evaluate": 0.0, "report": 0.0, "the rest (dvc, params, build_world)": 0.0}
+    for st in stages:
+        kind = st["name"].partition("@")[0]
+        walls[kind if kind in walls else "the rest (dvc, params, build_world)"] += st["wall_s"]
+    walls["the rest (dvc, params, build_world)"] += stages[0]["start_s"] if stages else total
+    walls["**dvc repro --force**"] = total
+    return walls
+
+
+def baseline_table(rev: str, seeds: int, ours: tuple[list[dict], float], theirs: tuple[list[dict], float]) -> str:
+    """The same small matrix, this work tree against commit `rev`: wall time per stage kind and the ratio."""
+    mine, old = kind_walls(*ours), kind_walls(*theirs)
+    rows = [[k, f"{old[k]:.1f}", f"{mine[k]:.1f}", f"{old[k] / mine[k]:.2f}×" if mine[k] > 0 else "–"] for k in mine]
+    rss = [max((st.get("peak_rss_mb", 0.0) for st in side[0]), default=0.0) for side in (theirs, ours)]
+    rows.append(["peak RSS MB per process", f"{rss[0]:,.0f}", f"{rss[1]:,.0f}", ""])
+    spm = [seeds_per_minute(seeds, side[1]) for side in (theirs, ours)]
+    rows.append(["seeds per minute", f"{spm[0]:.2f}", f"{spm[1]:.2f}", f"{spm[1] / spm[0]:.2f}×" if spm[0] else "–"])
+    return "\n".join([
+        f"Against commit {rev}, in the same invocation: the default pipeline on a smaller matrix ({seeds} seeds per "
+        "variant, conf/report/default.yaml narrowed and params.yaml recomposed in each copy), this work tree and "
+        f"`git archive {rev}`, each `dvc repro --force` in its own fresh copy, one after the other:",
+        "",
+        markdown_table(["stage kind", f"{rev}: wall s", "this tree: wall s", f"{rev} / this tree"], rows),
+    ])
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -410,6 +538,12 @@ def main(argv: list[str] | None = None) -> None:
         help="with --full-repro: run in this new folder (a fresh copy of the work tree) and keep it, outputs "
         "and MLflow store included",
     )
+    ap.add_argument(
+        "--baseline",
+        metavar="REV",
+        help="with --full-repro: then the same pipeline on --baseline-seeds seeds, from this tree and from commit REV",
+    )
+    ap.add_argument("--baseline-seeds", type=int, default=2, help="seeds per variant of the --baseline comparison")
     ap.add_argument("--workdir", type=Path, default=ROOT, help="the project whose pipeline to run")
     ap.add_argument(
         "--in-place",
@@ -436,6 +570,12 @@ def main(argv: list[str] | None = None) -> None:
         a.episodes = min(a.episodes, 100)
     if a.full_repro:
         a.repro, a.targets, a.in_place = True, [], False
+    if a.baseline is not None:
+        known = subprocess.run(["git", "rev-parse", "--verify", "--quiet", f"{a.baseline}^{{commit}}"], cwd=ROOT,
+                               capture_output=True, text=True)
+        if not a.full_repro or known.returncode != 0 or a.baseline_seeds < 1:
+            raise SystemExit(f"error: --baseline is {a.baseline!r} with --baseline-seeds {a.baseline_seeds}; allowed: "
+                             "a commit of this repository, with --full-repro, and at least 1 seed.")
 
     head = [
         "## 3. The paper reproduction vs the paper's Gazebo setting (simulated real time at 5 Hz)",
@@ -455,7 +595,9 @@ def main(argv: list[str] | None = None) -> None:
             raise SystemExit(f"error: --keep is {a.keep}, which is not empty; allowed: a new or empty folder.")
         with tempfile.TemporaryDirectory(prefix="bench-repro-") as tmp:
             scratch = a.keep.resolve() if a.keep is not None else Path(tmp)
-            where = workdir if a.in_place else copy_work_tree(workdir, scratch)
+            # with --baseline the two smaller runs get copies of their own beside this one's
+            full = scratch / "full" if a.baseline is not None else scratch
+            where = workdir if a.in_place else copy_work_tree(workdir, full)
             all_stages = pipeline_stages(where)
             stages, total = repro(where, a.targets)
             label = str(workdir) if a.in_place else f"a temporary copy of {workdir}'s work tree"
@@ -463,6 +605,14 @@ def main(argv: list[str] | None = None) -> None:
             if a.full_repro:
                 seeds = len(compose([], where).report.matrix.seed)
                 body += "\n" + time_profile(stages, total, seeds, os.cpu_count() or 1)
+            if a.baseline is not None:
+                k = a.baseline_seeds
+                ours = copy_work_tree(workdir, scratch / "small-this-tree")
+                small_matrix(ours, k)
+                mine = repro(ours, [])
+                theirs = export_commit(a.baseline, scratch / f"small-{a.baseline}")
+                small_matrix(theirs, k)
+                body += "\n\n" + baseline_table(a.baseline, k, mine, repro(theirs, []))
     elif a.train:
         with tempfile.TemporaryDirectory(prefix="bench-paper-") as tmp:
             results = train_runs(a.runs, a.episodes, Path(tmp))

@@ -1,15 +1,20 @@
 """Training throughput per algorithm, and where the time goes: env stepping vs acting vs learning.
 
     python benchmarks/train_profile.py [--env-steps 40000] [--num-envs 16] [--threads 1]
+    python benchmarks/train_profile.py --precision fp32 bf16 --repeats 3    # does train.precision=bf16 pay here?
 
 Runs each algorithm's trainer (the runner its conf/algo/<algo>.yaml names, on the paper config,
 batched engine) for about --env-steps env steps after a warm-up, timing env.step and the learning
 update through public seams (an env wrapper, and the runner's LogWriter: Perf/learning_time). "act" is the rest: policy forward passes, storage, shaping, bookkeeping.
+With several --precision values each (algo, precision) runs --repeats times, interleaved in this one process, and
+the last table gives each precision's speed over the first's (median and range over the repeats, each ratio
+within one repeat).
 """
 
 from __future__ import annotations
 
 import argparse
+import statistics
 import sys
 import time
 from pathlib import Path
@@ -20,6 +25,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/ is n
 
 import envs
 from pipeline import params
+from pipeline.precision import PRECISIONS
 from pipeline.recorder import EpisodeLog, EpisodeRecorder, PassThrough
 from pipeline.train import runner_class
 
@@ -58,8 +64,8 @@ def updates(trainer) -> int:
     return trainer.current_learning_iteration * trainer.alg.num_learning_epochs * trainer.alg.num_mini_batches
 
 
-def profile(algo: str, env_steps: int, num_envs: int, overrides: list[str]) -> dict:
-    cfg = params.config([f"algo={algo}", f"train.num_envs={num_envs}", *overrides])
+def profile(algo: str, env_steps: int, num_envs: int, overrides: list[str], precision: str = "fp32") -> dict:
+    cfg = params.config([f"algo={algo}", f"train.num_envs={num_envs}", f"train.precision={precision}", *overrides])
     torch.manual_seed(0)
     env = TimedEnv(envs.make(cfg.env, num_envs, backend=cfg.backend, seed=0))
     log = EpisodeLog()
@@ -75,7 +81,7 @@ def profile(algo: str, env_steps: int, num_envs: int, overrides: list[str]) -> d
     wall = time.perf_counter() - t0
     steps, learn, n = log.env_steps - start_steps, trainer.logger.sink.seconds, updates(trainer) - start_updates
     act = wall - env.seconds - learn
-    return {"algo": algo, "steps_per_s": steps / wall, "wall": wall, "env": env.seconds / wall,
+    return {"algo": algo, "precision": precision, "steps_per_s": steps / wall, "wall": wall, "env": env.seconds / wall,
             "act": act / wall, "learn": learn / wall, "updates": n, "ms_per_update": 1e3 * learn / max(n, 1)}
 
 
@@ -85,16 +91,37 @@ def main() -> None:
     ap.add_argument("--num-envs", type=int, default=16)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--algos", nargs="+", default=["ppo", "ddpg"])
+    ap.add_argument("--precision", nargs="+", default=["fp32"], choices=sorted(PRECISIONS),
+                    help="train.precision values to compare (the first is the ratios' baseline)")
+    ap.add_argument("--repeats", type=int, default=1, help="interleaved rounds of every (algo, precision)")
     ap.add_argument("overrides", nargs="*", help="Hydra overrides, e.g. shaping=none")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
-    rows = [profile(a, args.env_steps, args.num_envs, args.overrides) for a in args.algos]
-    print(f"paper config, {args.num_envs} batched envs, torch threads {args.threads}, ~{args.env_steps} env steps each\n")
-    print("| algo | env-steps/s | env step | act (forward, storage) | learn (update) | updates | ms / update |")
-    print("|---|---:|---:|---:|---:|---:|---:|")
-    for r in rows:
-        print(f"| {r['algo']} | {r['steps_per_s']:,.0f} | {r['env']:.0%} | {r['act']:.0%} | {r['learn']:.0%} "
-              f"| {r['updates']} | {r['ms_per_update']:.2f} |")
+    rounds = [[profile(a, args.env_steps, args.num_envs, args.overrides, p) for a in args.algos for p in args.precision]
+              for _ in range(max(args.repeats, 1))]
+    print(f"paper config, {args.num_envs} batched envs, torch threads {args.threads}, ~{args.env_steps} env steps each"
+          f", {len(rounds)} round(s)\n")
+    print("| algo | precision | env-steps/s | env step | act (forward, storage) | learn (update) | updates | ms / update |")
+    print("|---|---|---:|---:|---:|---:|---:|---:|")
+    for rows in rounds:
+        for r in rows:
+            print(f"| {r['algo']} | {r['precision']} | {r['steps_per_s']:,.0f} | {r['env']:.0%} | {r['act']:.0%} "
+                  f"| {r['learn']:.0%} | {r['updates']} | {r['ms_per_update']:.2f} |")
+    if len(args.precision) > 1:
+        base = args.precision[0]
+        print(f"\n| algo | precision | env-steps/s over {base} | update time, {base} over it |\n|---|---|---:|---:|")
+        for a in args.algos:
+            for p in args.precision[1:]:
+                pairs = [({r["precision"]: r for r in rows if r["algo"] == a}) for rows in rounds]
+                speed = [x[p]["steps_per_s"] / x[base]["steps_per_s"] for x in pairs]
+                update = [x[base]["ms_per_update"] / x[p]["ms_per_update"] for x in pairs]
+                print(f"| {a} | {p} | {_spread(speed)} | {_spread(update)} |")
+
+
+def _spread(values: list[float]) -> str:
+    """median (min-max) of ratios."""
+    text = f"{statistics.median(values):.2f}"
+    return text + (f" ({min(values):.2f}–{max(values):.2f})" if len(values) > 1 else "")
 
 
 if __name__ == "__main__":

@@ -27,6 +27,8 @@ train:
   checkpoint_every: 50     # episodes between atomic checkpoints
   off_policy_chunk_steps: 64  # off-policy runners: vector steps between progress / NaN checks
   torch_threads: 1
+  precision: fp32          # fp32 | bf16: each update under torch.autocast(bfloat16), weights and rollouts float32
+                           # (opt-in: pays on CPUs with AMX; pipeline/precision.py, reports/precision/)
   progress: true           # tqdm bar on stderr
   overwrite: false         # true: replace run_dir's previous run (a folder with our run.json; no other is ever deleted)
   run_dir: ${artifacts_dir}/runs/${experiment_name}/${algo.name}-${shaping.name}/s${seed}

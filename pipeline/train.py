@@ -40,6 +40,7 @@ from pipeline.lock import contents, one_writer
 from pipeline.errors import NaNError
 from pipeline.paths import check_writable, confine
 from pipeline.policy_io import export_policy
+from pipeline.precision import PRECISIONS
 from pipeline.models import MODES, log_policy_model, registered_name
 from pipeline.recorder import COLUMNS, EpisodeLog, EpisodeRecorder, final_figures, moving_average
 from pipeline.runners import StageRunner
@@ -148,6 +149,7 @@ def validate(cfg: DictConfig) -> None:
     # torch's generators take seeds below 2^64; evaluation adds its seed offsets (up to 300000) to the seed
     require(is_int(cfg.seed) and 0 <= cfg.seed < 2**63, "seed", cfg.seed, "must be an integer in [0, 2^63)")
     choose(envs.BACKENDS, "backend", cfg.backend)
+    choose(PRECISIONS, "train.precision", t.precision)
     _check_device(cfg.device)
     envs.World.from_cfg(cfg.env)
     for key, name in _class_names(plain["algo"], "algo."):

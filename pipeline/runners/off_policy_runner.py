@@ -27,6 +27,7 @@ from tensordict import TensorDict
 
 from envs.config import is_int, require
 from pipeline.algorithms import build_train_cfg
+from pipeline.precision import update_context
 from pipeline.runners.holdback import HoldBack, bind, env_step, flat_obs
 from pipeline.runners.stage_logger import StageLogger
 
@@ -85,7 +86,8 @@ class OffPolicyRunner:
         """The runner for the composed config `cfg` (algo + shaping), advanced train.off_policy_chunk_steps vector
         steps at a time by the train stage."""
         return cls(env, build_train_cfg(cfg.algo, cfg.shaping), device=device,
-                   chunk_steps=int(cfg.train.off_policy_chunk_steps), log_dir=str(cfg.train.run_dir))
+                   chunk_steps=int(cfg.train.off_policy_chunk_steps), log_dir=str(cfg.train.run_dir),
+                   precision=str(cfg.train.precision))
 
     @property
     def losses(self) -> dict[str, float]:
@@ -104,7 +106,8 @@ class OffPolicyRunner:
         return cfg
 
     def __init__(
-        self, env: VecEnv, train_cfg: dict, device: str = "cpu", chunk_steps: int = 1, log_dir: str | None = None
+        self, env: VecEnv, train_cfg: dict, device: str = "cpu", chunk_steps: int = 1, log_dir: str | None = None,
+        precision: str = "fp32",
     ) -> None:
         """Construct the runner and the algorithm named by ``train_cfg["algorithm"]["class_name"]``.
 
@@ -112,6 +115,8 @@ class OffPolicyRunner:
         (``value_shaping = True``); the reward term is the runner's.
         """
         self.env, self.cfg, self.device = env, train_cfg, device
+        self.precision = precision
+        """The updates' number format (pipeline.precision): acting and storing stay float32."""
         self.chunk = int(chunk_steps) * env.num_envs
         obs = self.env.get_observations()
         alg_class, shaping, self.cfg["algorithm"] = bind(self.cfg)
@@ -163,7 +168,10 @@ class OffPolicyRunner:
             if self.env_steps >= self.num_warmup_steps and self.alg.can_update:
                 t_update = time.perf_counter()
                 for _ in range(self.updates_per_step):
-                    for key, value in self.alg.update().items():
+                    with update_context(self.precision, self.device):
+                        losses = self.alg.update()
+                    for key, value in losses.items():
+                        value = value.float()  # bf16: the actor's loss is a bfloat16 tensor; sum in float32
                         loss_sums[key] = loss_sums[key] + value if key in loss_sums else value
                     num_losses += 1
                     self.num_updates += 1

@@ -21,6 +21,7 @@ from rsl_rl.utils import check_nan, resolve_callable
 
 from envs.config import is_int, require, to_dict
 from pipeline.algorithms import build_train_cfg
+from pipeline.precision import update_context
 from pipeline.runners.holdback import TERMINAL_OBS_GROUP, HoldBack, bind, env_step
 from pipeline.runners.stage_logger import StageLogger
 
@@ -36,7 +37,7 @@ class OnPolicyRunner(RslOnPolicyRunner):
         the stage names (`log_into`).
         """
         return cls(env, cls.train_cfg(cfg.algo, cfg.shaping, int(cfg.train.num_envs)), log_dir=str(cfg.train.run_dir),
-                   device=device)
+                   device=device, precision=str(cfg.train.precision))
 
     @property
     def losses(self) -> dict[str, float]:
@@ -63,9 +64,11 @@ class OnPolicyRunner(RslOnPolicyRunner):
                     cfg[part]["class_name"], "must name a feed-forward model (recurrent ones are not supported)")
         return cfg
 
-    def __init__(self, env, train_cfg: dict, log_dir: str | None = None, device: str = "cpu") -> None:
+    def __init__(self, env, train_cfg: dict, log_dir: str | None = None, device: str = "cpu",
+                 precision: str = "fp32") -> None:
         """rsl_rl's runner over a storage of ``num_steps_per_env - 1`` steps, the algorithm given the shaping
-        only as a critic hook (``value_shaping = True``)."""
+        only as a critic hook (``value_shaping = True``); `precision` is the updates' (pipeline.precision)."""
+        self.precision = precision
         self.rollout_steps = int(train_cfg["num_steps_per_env"])
         _, self.shaping, algorithm = bind(train_cfg)
         cfg = {k: v for k, v in train_cfg.items() if k != "shaping"}
@@ -108,7 +111,8 @@ class OnPolicyRunner(RslOnPolicyRunner):
                                                              "next_obs": returned[TERMINAL_OBS_GROUP]})
             else:
                 self.alg.compute_returns(held.observations)
-        loss_dict = self.alg.update()
+        with update_context(self.precision, self.device):
+            loss_dict = self.alg.update()
         learn_time = time.time() - start
         self.logger.log(it=self.current_learning_iteration, collect_time=collect_time, learn_time=learn_time,
                         loss_dict=loss_dict, learning_rate=self.alg.learning_rate,

@@ -160,16 +160,19 @@ def test_paper_speedup_from_runs_hand_computed(tmp_path):
 @pytest.mark.skipif(shutil.which("git") is None, reason="dvc init needs git here")
 def test_paper_speedup_times_dvc_stages(tmp_path):
     # a two-stage toy pipeline: stage names and walls from DVC's "Running stage" lines
+    # stage b holds 200 MiB for 1.5 s: the sampler (every 0.5 s) sees its peak RSS, and credits it to b only
+    hold = f"{sys.executable} -c \"import time; b = b'x' * (200 * 2**20); time.sleep(1.5)\""
     (tmp_path / "dvc.yaml").write_text(
         "stages:\n  a:\n    cmd: sleep 0.3 && echo a > a.txt\n    outs: [a.txt]\n"
-        "  b:\n    cmd: cat a.txt > b.txt\n    deps: [a.txt]\n    outs: [b.txt]\n"
+        f"  b:\n    cmd: cat a.txt > b.txt && {hold}\n    deps: [a.txt]\n    outs: [b.txt]\n"
     )
     dvc = str(Path(sys.executable).with_name("dvc"))
     subprocess.run([dvc, "init", "--no-scm", "-q"], cwd=tmp_path, check=True, timeout=60)
     stages, total = paper_speedup.repro(tmp_path, [])
     assert [s["name"] for s in stages] == ["a", "b"]
     assert stages[0]["wall_s"] >= 0.3 and total >= sum(s["wall_s"] for s in stages)
-    assert stages[1]["cmd"].strip() == "cat a.txt > b.txt"
+    assert stages[1]["cmd"].strip().startswith("cat a.txt > b.txt && ")
+    assert stages[1]["peak_rss_mb"] >= 200 and stages[0].get("peak_rss_mb", 0.0) < 200
     assert paper_speedup.train_overrides("python -m pipeline.train algo=ppo seed=1") == ["algo=ppo", "seed=1"]
     assert paper_speedup.train_overrides("python -m pipeline.evaluate algo=ppo") is None
     # the per-variant stages of dvc.yaml: train counts, evaluate does not
@@ -190,6 +193,41 @@ def test_time_profile_hand_computed():
     assert "**14 seeds** per variant fit in 15 min" in text
     assert "| train | 1 | 100.0 | 67% | 1.80 of 2 |" in text
     assert "**2.5 min** wall (goal ≤ 15 min: met)" in text
+    # 2 seeds in 2.5 min; 60 s of train + evaluate per seed
+    assert "Seeds per minute (per variant, trained and evaluated): 0.80 over the whole run, 1.00 at the margin" in text
+
+
+def test_baseline_table_hand_computed():
+    # the same 2-seed matrix: the old code 300 s (train 200), this tree 150 s (train 100): 2x, 0.40 -> 0.80 seeds/min
+    old = ([{"name": "train@ppo-none", "start_s": 10.0, "wall_s": 200.0, "peak_rss_mb": 700.0},
+            {"name": "evaluate@ppo-none", "start_s": 210.0, "wall_s": 60.0},
+            {"name": "report", "start_s": 270.0, "wall_s": 30.0}], 300.0)
+    new = ([{"name": "train@ppo-none", "start_s": 10.0, "wall_s": 100.0, "peak_rss_mb": 650.0},
+            {"name": "evaluate@ppo-none", "start_s": 110.0, "wall_s": 20.0},
+            {"name": "report", "start_s": 130.0, "wall_s": 20.0}], 150.0)
+    rows = {r[0]: r[1:] for r in table_rows(paper_speedup.baseline_table("abc1234", 2, new, old), "stage kind")}
+    assert rows["train"] == ["200.0", "100.0", "2.00×"]
+    assert rows["evaluate"] == ["60.0", "20.0", "3.00×"]
+    assert rows["the rest (dvc, params, build_world)"] == ["10.0", "10.0", "1.00×"]
+    assert rows["**dvc repro --force**"] == ["300.0", "150.0", "2.00×"]
+    assert rows["seeds per minute"] == ["0.40", "0.80", "2.00×"]
+    assert rows["peak RSS MB per process"][:2] == ["700", "650"]
+
+
+@pytest.mark.skipif(shutil.which("git") is None, reason="git archive needs git")
+def test_small_matrix_of_an_exported_commit(tmp_path):
+    # HEAD's files, as the baseline comparison exports a9204c9's, narrowed to 2 seeds with params.yaml recomposed
+    copy = paper_speedup.export_commit("HEAD", tmp_path / "old")
+    assert (copy / "dvc.yaml").is_file() and (copy / ".dvc" / "config.local").is_file()
+    paper_speedup.small_matrix(copy, 2)
+    assert paper_speedup.compose([], copy).report.matrix.seed == [0, 1]
+    assert yaml_seeds(copy / "params.yaml") == [0, 1]
+
+
+def yaml_seeds(path: Path) -> list[int]:
+    from omegaconf import OmegaConf
+
+    return list(OmegaConf.load(path).report.matrix.seed)
 
 
 @needs_sb3

@@ -156,6 +156,7 @@ TRAIN = [
     ("num-envs-0", none, ["train.num_envs=0"], "train.num_envs = 0"),
     ("checkpoint-every-abc", none, ["train.checkpoint_every=abc"], "train.checkpoint_every = 'abc'"),
     ("torch-threads-0", none, ["train.torch_threads=0"], "train.torch_threads = 0"),
+    ("precision-fp16", none, ["train.precision=fp16"], "train.precision = 'fp16'"),
     ("run-dir-leaves-artifacts", none, ["train.run_dir=../../etc/x"], "train.run_dir = '../../etc/x'"),
     ("run-dir-absolute-elsewhere", none, ["train.run_dir=/tmp/lyapnav-elsewhere"], "train.run_dir"),
     ("artifacts-dir-under-a-file", file_as_artifacts_dir, [], "train.run_dir"),

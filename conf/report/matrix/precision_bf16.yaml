@@ -1,0 +1,3 @@
+# experiment=precision_bf16: one arm of the precision comparison, PPO without shaping on the default ten seeds
+algo: [ppo]
+shaping: [none]
