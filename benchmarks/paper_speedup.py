@@ -606,6 +606,10 @@ def main(argv: list[str] | None = None) -> None:
                 seeds = len(compose([], where).report.matrix.seed)
                 body += "\n" + time_profile(stages, total, seeds, os.cpu_count() or 1)
             if a.baseline is not None:
+                # the full run's figures first, so that a failure in the comparison does not lose them
+                print("\n".join([*head, body]), flush=True)
+                if not a.no_write:
+                    write_section("paper", "\n".join([*head, body]), a.report)
                 k = a.baseline_seeds
                 ours = copy_work_tree(workdir, scratch / "small-this-tree")
                 small_matrix(ours, k)
