@@ -131,6 +131,11 @@ def copy_work_tree(src: Path, dst: Path) -> Path:
         if (src / rel).is_file():
             (dst / rel).parent.mkdir(parents=True, exist_ok=True)
             shutil.copy2(src / rel, dst / rel)
+    return without_git(dst)
+
+
+def without_git(dst: Path) -> Path:
+    """Make the copy of a project at `dst` a DVC project that does not look for git (its copy has none)."""
     (dst / ".dvc").mkdir(exist_ok=True)
     (dst / ".dvc" / "config.local").write_text("[core]\n    no_scm = true\n")
     return dst
@@ -489,9 +494,7 @@ def export_commit(rev: str, dst: Path) -> Path:
     dst.mkdir(parents=True, exist_ok=True)
     with tarfile.open(fileobj=io.BytesIO(archive.stdout)) as tar:
         tar.extractall(dst, filter="data")
-    (dst / ".dvc").mkdir(exist_ok=True)
-    (dst / ".dvc" / "config.local").write_text("[core]\n    no_scm = true\n")
-    return dst
+    return without_git(dst)
 
 
 def kind_walls(stages: list[dict], total: float) -> dict[str, float]:

@@ -14,7 +14,6 @@ within one repeat).
 from __future__ import annotations
 
 import argparse
-import statistics
 import sys
 import time
 from pathlib import Path
@@ -24,6 +23,7 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/ is not an installed package
 
 import envs
+from benchmarks.common import spread
 from pipeline import params
 from pipeline.precision import PRECISIONS
 from pipeline.recorder import EpisodeLog, EpisodeRecorder, PassThrough
@@ -115,13 +115,7 @@ def main() -> None:
                 pairs = [({r["precision"]: r for r in rows if r["algo"] == a}) for rows in rounds]
                 speed = [x[p]["steps_per_s"] / x[base]["steps_per_s"] for x in pairs]
                 update = [x[base]["ms_per_update"] / x[p]["ms_per_update"] for x in pairs]
-                print(f"| {a} | {p} | {_spread(speed)} | {_spread(update)} |")
-
-
-def _spread(values: list[float]) -> str:
-    """median (min-max) of ratios."""
-    text = f"{statistics.median(values):.2f}"
-    return text + (f" ({min(values):.2f}–{max(values):.2f})" if len(values) > 1 else "")
+                print(f"| {a} | {p} | {spread(speed)} | {spread(update)} |")
 
 
 if __name__ == "__main__":

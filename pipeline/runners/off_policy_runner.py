@@ -167,14 +167,13 @@ class OffPolicyRunner:
             # Learn: updates_per_step updates once warm-up is over and the buffer holds a batch
             if self.env_steps >= self.num_warmup_steps and self.alg.can_update:
                 t_update = time.perf_counter()
-                for _ in range(self.updates_per_step):
-                    with update_context(self.precision, self.device):
-                        losses = self.alg.update()
-                    for key, value in losses.items():
-                        value = value.float()  # bf16: the actor's loss is a bfloat16 tensor; sum in float32
-                        loss_sums[key] = loss_sums[key] + value if key in loss_sums else value
-                    num_losses += 1
-                    self.num_updates += 1
+                with update_context(self.precision, self.device):
+                    for _ in range(self.updates_per_step):
+                        for key, value in self.alg.update().items():
+                            value = value.float()  # bf16: the actor's loss is a bfloat16 tensor; sum in float32
+                            loss_sums[key] = loss_sums[key] + value if key in loss_sums else value
+                        num_losses += 1
+                        self.num_updates += 1
                 learn_time += time.perf_counter() - t_update
         # one log per chunk, as rsl_rl's runner logs one per iteration (losses: mean per update)
         elapsed = time.perf_counter() - start
