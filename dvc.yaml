@@ -5,6 +5,9 @@
 # run `python -m pipeline.params`); never edit it. Every stage gets the config-group choices that
 # params.yaml names and composes conf/ itself, so the first stage checks the two agree.
 # The MLflow store (mlflow.db, mlruns/) is shared state the stages write into, not a DVC output.
+# A stage's deps name every project module its command runs (its transitive imports, lazy ones and the modules
+# conf/ names by class_name included), and nothing else of envs/ or pipeline/: tests/pipeline/test_dvc.py fails
+# on a module missing here, so `dvc repro` cannot keep results that today's code would not produce.
 
 stages:
   params:
@@ -12,7 +15,12 @@ stages:
     deps:
       - conf
       - params.yaml
+      - envs
+      - pipeline/__init__.py
+      - pipeline/cli.py
+      - pipeline/errors.py
       - pipeline/params.py
+      - pipeline/tracking.py
     outs:
       - artifacts/params_checked.txt:
           cache: false
@@ -23,7 +31,11 @@ stages:
     deps:
       - artifacts/params_checked.txt
       - envs
+      - pipeline/__init__.py
       - pipeline/build_world.py
+      - pipeline/cli.py
+      - pipeline/errors.py
+      - pipeline/tracking.py
     params:
       - env
       - build_world
@@ -43,15 +55,25 @@ stages:
     deps:
       - artifacts/params_checked.txt
       - envs
-      - pipeline/train.py
-      - pipeline/variant.py
+      - pipeline/__init__.py
       - pipeline/algorithms
+      - pipeline/cells.py
+      - pipeline/checkpoint.py
+      - pipeline/cli.py
+      - pipeline/errors.py
+      - pipeline/evaluate.py
+      - pipeline/lock.py
+      - pipeline/models.py
+      - pipeline/params.py
+      - pipeline/paths.py
+      - pipeline/policy_io.py
+      - pipeline/precision.py
+      - pipeline/recorder.py
       - pipeline/runners
       - pipeline/shaping.py
-      - pipeline/recorder.py
       - pipeline/tracking.py
-      - pipeline/policy_io.py
-      - pipeline/models.py
+      - pipeline/train.py
+      - pipeline/variant.py
     params:
       - env
       - train
@@ -76,10 +98,18 @@ stages:
       - artifacts/params_checked.txt
       - artifacts/runs/${experiment_name}/${item.algo}-${item.shaping}
       - envs
+      - pipeline/__init__.py
+      - pipeline/cells.py
+      - pipeline/cli.py
+      - pipeline/errors.py
       - pipeline/evaluate.py
-      - pipeline/variant.py
-      - pipeline/policy_io.py
+      - pipeline/lock.py
       - pipeline/models.py
+      - pipeline/params.py
+      - pipeline/paths.py
+      - pipeline/policy_io.py
+      - pipeline/tracking.py
+      - pipeline/variant.py
     params:
       - env
       - evaluate
@@ -95,7 +125,19 @@ stages:
       - artifacts/runs/${experiment_name}
       - artifacts/eval/${experiment_name}
       - reports/figures/world.png
+      - envs
+      - pipeline/__init__.py
+      - pipeline/cells.py
+      - pipeline/cli.py
+      - pipeline/errors.py
+      - pipeline/evaluate.py
+      - pipeline/lock.py
+      - pipeline/models.py
+      - pipeline/params.py
+      - pipeline/paths.py
+      - pipeline/policy_io.py
       - pipeline/report
+      - pipeline/tracking.py
     params:
       - report
       - experiment_name

@@ -18,14 +18,23 @@ stages:
     deps:
       - artifacts/params_checked.txt
       - envs
-      - pipeline/tune.py
-      - pipeline/train.py
-      - pipeline/evaluate.py
+      - pipeline/__init__.py
       - pipeline/algorithms
+      - pipeline/checkpoint.py
+      - pipeline/cli.py
+      - pipeline/errors.py
+      - pipeline/evaluate.py
+      - pipeline/lock.py
+      - pipeline/models.py
+      - pipeline/paths.py
+      - pipeline/policy_io.py
+      - pipeline/precision.py
+      - pipeline/recorder.py
       - pipeline/runners
       - pipeline/shaping.py
-      - pipeline/recorder.py
       - pipeline/tracking.py
+      - pipeline/train.py
+      - pipeline/tune.py
     params:
       - env
       - train

@@ -173,3 +173,115 @@ def test_every_preset_is_named_after_its_file():
     # dvc.yaml hands stages experiment=${experiment_name}: a preset's name must be its file's
     for path in (ROOT / "conf/experiment").glob("*.yaml"):
         assert yaml.safe_load(path.read_text())["experiment_name"] == path.stem, path
+
+
+# --- DVC deps follow the imports -------------------------------------------------------------------------------
+
+PROJECT_PACKAGES = ("envs", "pipeline")
+"""The project's importable packages (their modules are what a stage's deps must name)."""
+
+
+def module_file(name: str) -> Path | None:
+    """The project file of module `name` (a package's __init__.py), or None outside the project."""
+    if name.split(".")[0] not in PROJECT_PACKAGES:
+        return None
+    base = ROOT.joinpath(*name.split("."))
+    for path in (base.with_suffix(".py"), base / "__init__.py"):
+        if path.is_file():
+            return path
+    return None
+
+
+def imported_modules(path: Path) -> set[str]:
+    """Every module `path` imports, at its top or inside a function (a lazy import runs just the same)."""
+    import ast
+
+    package = ".".join(path.relative_to(ROOT).with_suffix("").parts)
+    if path.name != "__init__.py":
+        package = package.rpartition(".")[0]
+    names = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            names.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                parent = package.rsplit(".", node.level - 1)[0] if node.level > 1 else package
+                base = f"{parent}.{base}" if base else parent
+            names.add(base)
+            names.update(f"{base}.{a.name}" for a in node.names)  # `from pipeline import checkpoint`
+    return names
+
+
+def string_named_modules(stage_cmd: str, module: str) -> set[str]:
+    """The project modules a module loads by name rather than by an import statement: the variant stage's
+    `variant.stage` module, and the class_name strings of conf/algo/ that the train stage resolves."""
+    names = set()
+    if module == "pipeline.variant":
+        from pipeline.variant import STAGES
+
+        names.update(STAGES[s][0] for s in STAGES if f"variant.stage={s}" in stage_cmd)
+    if module == "pipeline.train":
+        for path in (ROOT / "conf/algo").glob("*.yaml"):
+            for line in path.read_text().splitlines():
+                if "class_name:" in line:
+                    names.add(line.split("class_name:")[1].strip().split(":")[0])
+    return names
+
+
+def stage_files(cmd: str) -> set[Path]:
+    """The project files `python -m <module> ...` runs: the module's transitive project imports, packages'
+    __init__.py included (importing pipeline.train runs pipeline/__init__.py first)."""
+    module = cmd.split("python -m ")[1].split()[0]
+    todo, seen = [module], set()
+    while todo:
+        name = todo.pop()
+        parts = name.split(".")
+        for i in range(1, len(parts) + 1):  # a module's parent packages are imported first
+            prefix = ".".join(parts[:i])
+            path = module_file(prefix)
+            if path is None or path in seen:
+                continue
+            seen.add(path)
+            todo.extend(imported_modules(path) | string_named_modules(cmd, prefix))
+        package_main = ROOT.joinpath(*parts, "__main__.py")
+        if name == module and package_main.is_file() and package_main not in seen:  # python -m <package>
+            seen.add(package_main)
+            todo.extend(imported_modules(package_main))
+    return seen
+
+
+def dvc_stages() -> list:
+    """pytest params: (dvc file, stage, its cmd, its deps, the folder deps are relative to) of every stage of every
+    dvc.yaml, with the id <file>:<stage>."""
+    out = []
+    for dvc_file in (ROOT / "dvc.yaml", ROOT / "reports/tuning/dvc.yaml"):
+        doc = yaml.safe_load(dvc_file.read_text())
+        for name, stage in doc["stages"].items():
+            wdir = (dvc_file.parent / stage.get("wdir", ".")).resolve()
+            rel = str(dvc_file.relative_to(ROOT))
+            out.append(pytest.param(rel, name, " ".join(stage["cmd"].split()), stage.get("deps", []), wdir,
+                                    id=f"{rel}:{name}"))
+    return out
+
+
+@pytest.mark.parametrize("dvc_file, name, cmd, deps, wdir", dvc_stages())
+def test_every_stage_depends_on_every_project_module_it_runs(dvc_file, name, cmd, deps, wdir):
+    # a stage whose deps miss a module it imports keeps results that today's code would not produce
+    covered = [(wdir / d).resolve() for d in deps if isinstance(d, str)]
+    files = stage_files(cmd)
+    missing = sorted(str(f.relative_to(ROOT)) for f in files if not any(f == c or f.is_relative_to(c) for c in covered))
+    assert not missing, f"{dvc_file} stage {name} runs {missing} but its deps do not name them"
+    # and no code dep it does not run: editing that file would rerun the stage (a training) for nothing
+    code = [c for c in covered if c.is_relative_to(ROOT) and c.relative_to(ROOT).parts[0] in PROJECT_PACKAGES]
+    unused = sorted(str(c.relative_to(ROOT)) for c in code if not any(f == c or f.is_relative_to(c) for f in files))
+    assert not unused, f"{dvc_file} stage {name} depends on {unused}, which it does not run"
+
+
+def test_the_import_walk_finds_lazy_and_string_named_modules():
+    # the walk itself: train's run reaches the runners by conf's class_name and ddpg's NOISES by a lazy import
+    files = {str(f.relative_to(ROOT)) for f in stage_files("python -m pipeline.variant variant.stage=train")}
+    assert {"pipeline/variant.py", "pipeline/train.py", "pipeline/runners/on_policy.py",
+            "pipeline/algorithms/ddpg.py", "pipeline/__init__.py", "envs/__init__.py"} <= files
+    # python -m <package> runs its __main__.py
+    assert ROOT / "pipeline/report/__main__.py" in stage_files("python -m pipeline.report experiment=paper")
