@@ -1,6 +1,7 @@
 """Runners the train stage drives, named by conf/algo/<name>.yaml's runner.class_name.
 
-- `pipeline.runners.on_policy:OnPolicyRunner`: rsl-rl-lib's OnPolicyRunner (PPO);
+- `pipeline.runners.on_policy:OnPolicyRunner`: rsl-rl-lib's on-policy algorithms (PPO), their storage and logger,
+  composed (its OnPolicyRunner is not inherited);
 - `pipeline.runners.off_policy_runner:OffPolicyRunner`: ours, in its style (DDPG, TD3, SAC).
 
 Both implement `StageRunner`, what the train stage needs to train, checkpoint, resume and export any algorithm.

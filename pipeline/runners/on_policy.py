@@ -1,4 +1,5 @@
-"""The train stage's on-policy runner: rsl-rl-lib's OnPolicyRunner, advanced one rollout + update at a time.
+"""The train stage's on-policy runner: rsl-rl-lib's algorithm, storage and logger, advanced one rollout + update
+at a time.
 
 conf/algo/ppo.yaml names it (``runner.class_name: pipeline.runners.on_policy:OnPolicyRunner``); any on-policy
 algorithm rsl_rl can run (``algorithm.class_name``) runs through it unchanged, and trains on shaped rewards:
@@ -6,6 +7,10 @@ the rollout is rsl_rl's (act, env step, ``process_env_step``, ``compute_returns`
 held back until the next is known (``pipeline.runners.holdback``), so ``process_env_step`` gets step t with
 its shaped reward r~_t. A rollout is ``num_steps_per_env`` env steps; the last is look-ahead only, so the
 algorithm's storage holds ``num_steps_per_env - 1`` steps.
+
+It composes rsl_rl's pieces rather than inheriting its OnPolicyRunner: that class's ``learn()`` runs a rollout
+that skips the shaping, and its ``load()`` unpickles (``torch.load(weights_only=False)``). Holding the
+algorithm, its storage and a logger, this runner has only the ``StageRunner`` methods, so neither is in reach.
 """
 
 from __future__ import annotations
@@ -15,7 +20,6 @@ from typing import Any
 
 import torch
 from omegaconf import DictConfig
-from rsl_rl.runners import OnPolicyRunner as RslOnPolicyRunner
 from rsl_rl.storage import RolloutStorage
 from rsl_rl.utils import check_nan, resolve_callable
 
@@ -26,16 +30,14 @@ from pipeline.runners.holdback import TERMINAL_OBS_GROUP, HoldBack, bind, env_st
 from pipeline.runners.stage_logger import StageLogger
 
 
-class OnPolicyRunner(RslOnPolicyRunner):
-    """rsl_rl's runner with the train stage's interface (``pipeline.runners.StageRunner``)."""
+class OnPolicyRunner:
+    """rsl_rl's on-policy algorithm (with its rollout storage) and logger behind the train stage's interface
+    (``pipeline.runners.StageRunner``)."""
 
     @classmethod
     def for_stage(cls, env, cfg: DictConfig, device: str) -> OnPolicyRunner:
-        """The runner for the composed config `cfg` (algo + shaping), logging through a StageLogger.
-
-        rsl_rl's runner makes its Logger in __init__; a StageLogger replaces it there, and writes through the writer
-        the stage names (`log_into`).
-        """
+        """The runner for the composed config `cfg` (algo + shaping), logging through a StageLogger that writes
+        through the writer the stage names (`log_into`)."""
         return cls(env, cls.train_cfg(cfg.algo, cfg.shaping, int(cfg.train.num_envs)), log_dir=str(cfg.train.run_dir),
                    device=device, precision=str(cfg.train.precision))
 
@@ -66,18 +68,22 @@ class OnPolicyRunner(RslOnPolicyRunner):
 
     def __init__(self, env, train_cfg: dict, log_dir: str | None = None, device: str = "cpu",
                  precision: str = "fp32") -> None:
-        """rsl_rl's runner over a storage of ``num_steps_per_env - 1`` steps, the algorithm given the shaping
-        only as a critic hook (``value_shaping = True``); `precision` is the updates' (pipeline.precision)."""
-        self.precision = precision
+        """rsl_rl's algorithm over a storage of ``num_steps_per_env - 1`` steps, given the shaping only as a
+        critic hook (``value_shaping = True``); `precision` is the updates' (pipeline.precision)."""
+        self.env, self.device, self.precision = env, device, precision
         self.rollout_steps = int(train_cfg["num_steps_per_env"])
-        _, self.shaping, algorithm = bind(train_cfg)
-        cfg = {k: v for k, v in train_cfg.items() if k != "shaping"}
-        # log_dir=None: rsl_rl's own Logger, replaced below, must not touch the run dir
-        super().__init__(env, {**cfg, "algorithm": algorithm, "num_steps_per_env": self.rollout_steps - 1},
-                         log_dir=None, device=device)
+        alg_class, self.shaping, algorithm = bind(train_cfg)
+        # one process, one device: rsl_rl's multi-GPU setup is not used (multi_gpu None, as its runner sets it)
+        self.cfg = {**{k: v for k, v in train_cfg.items() if k != "shaping"}, "algorithm": algorithm,
+                    "num_steps_per_env": self.rollout_steps - 1, "multi_gpu": None}
+        self.alg = alg_class.construct_algorithm(env.get_observations(), env, self.cfg, device)
+        self.storage: RolloutStorage = self.alg.storage
+        """The algorithm's rollout storage (``num_steps_per_env - 1`` steps: what process_env_step fills)."""
         self.holdback = HoldBack(self.shaping)
         # the one logging path (rsl_rl's Logger seam); for_stage names its folder and the stage its writer
         self.logger = StageLogger(self.cfg, env.num_envs, device, log_dir=log_dir)
+        self.current_learning_iteration = 0
+        """Rollouts + updates so far: the step of the logger's metrics."""
 
     def advance(self) -> None:
         """One rollout of num_steps_per_env env steps (held back, shaped, stored), then one update."""
