@@ -173,7 +173,7 @@ def ppo_hparams(cfg) -> dict[str, Any]:
 
     steps = int(a.num_steps_per_env) - 1  # ours: the last env step of a rollout is look-ahead only
     # the runner's own rule (algo.mini_batch_size sets num_mini_batches), read from the runner's train cfg
-    mini = int(OnPolicyRunner.train_cfg(a, cfg.shaping, n)["algorithm"]["num_mini_batches"])
+    mini = int(OnPolicyRunner.train_cfg(a, cfg.shaping, n).cfg["algorithm"]["num_mini_batches"])
     return {
         "num_envs": n,
         "n_steps": steps,

@@ -187,7 +187,8 @@ class Shaping:
         """Validate the config and look the shaping up.
 
         Args:
-            cfg: ``{"name": ..., <params>}``, e.g. ``{"name": "lyapunov", "eta": 0.4}``. None means ``none``.
+            cfg: ``{"name": ..., <params>}`` (a dict or conf/shaping/<name>.yaml as composed), e.g.
+                ``{"name": "lyapunov", "eta": 0.4}``. None means ``none``.
             gamma: Discount factor of the algorithm.
 
         Raises:
@@ -223,6 +224,11 @@ class Shaping:
     def values(self, values: torch.Tensor, dones: torch.Tensor) -> torch.Tensor:
         """Shaped critic estimates L_t for t = 0..T-1 from V_0..V_T and d_0..d_{T-1}. Shape [T, N]."""
         return self._value_fn(values, dones, self.gamma, self.params)
+
+    def __deepcopy__(self, memo: dict) -> Shaping:
+        """The same object: a Shaping never changes, so the copies of a train cfg that carry it (rsl_rl's
+        ``resolve_class``) share the run's one Shaping."""
+        return self
 
     def __repr__(self) -> str:
         """Name and parameters."""

@@ -43,7 +43,7 @@ from pipeline.policy_io import export_policy
 from pipeline.precision import PRECISIONS
 from pipeline.models import MODES, log_policy_model, registered_name
 from pipeline.recorder import COLUMNS, EpisodeLog, EpisodeRecorder, final_figures, moving_average
-from pipeline.runners import StageRunner
+from pipeline.runners import StageRunner, TrainSpec
 from pipeline.shaping import tracked_params
 from pipeline.tracking import Tracker, check_uri, flatten, git_commit, mask_uri, masked
 
@@ -128,8 +128,10 @@ def _class_names(node: Mapping[str, Any], prefix: str):
             yield f"{prefix}{k}", v
 
 
-def validate(cfg: DictConfig) -> None:
-    """Every check of the config alone (files are not read): the first failure is one ConfigError sentence."""
+def validate(cfg: DictConfig) -> TrainSpec:
+    """Every check of the config alone (files are not read): the first failure is one ConfigError sentence.
+
+    Returns the runner's train spec, the run's one Shaping in it (the runner is built from it)."""
     runner = runner_class(cfg)
     root = OmegaConf.to_container(OmegaConf.load(CONF_DIR / "config.yaml"), resolve=False)
     plain = to_dict(cfg)
@@ -159,7 +161,7 @@ def validate(cfg: DictConfig) -> None:
             raise ConfigError(f"{key} = {name!r} is invalid: it must name an importable class as module:Name, "
                               f"as conf/algo/{cfg.algo.name}.yaml does.") from None
     try:
-        runner.train_cfg(cfg.algo, cfg.shaping, int(t.num_envs))
+        spec = runner.train_cfg(cfg.algo, cfg.shaping, int(t.num_envs))
     except ConfigError:
         raise
     except (TypeError, ValueError) as err:  # the algorithm's own checks (e.g. eta outside [0, 1])
@@ -170,6 +172,7 @@ def validate(cfg: DictConfig) -> None:
             "must be a folder inside artifacts_dir, not artifacts_dir itself (evaluations and other runs live there)")
     choose(MODES, "tracking.model", cfg.tracking.model)
     check_uri(cfg.tracking.uri)
+    return spec
 
 
 @dataclass
@@ -186,6 +189,8 @@ class Plan:
     """Continue the RUNNING MLflow run tagged with this run dir (run.json written, run id not yet)."""
     replace: str | None
     """train.overwrite=true over our previous run: its folder is deleted; "" or its MLflow run id."""
+    spec: TrainSpec
+    """What the runner is built from (`validate`'s): the run's train cfg and its one Shaping."""
 
 
 def read_marker(out: Path) -> dict[str, Any] | None:
@@ -217,9 +222,10 @@ def load_checkpoint(path: Path) -> dict[str, Any]:
     return state
 
 
-def plan(cfg: DictConfig) -> Plan:
-    """Check the config and the run dir (reading only); decide whether to resume, adopt, replace or start."""
-    validate(cfg)
+def plan(cfg: DictConfig, spec: TrainSpec | None = None) -> Plan:
+    """Check the config (unless `spec`, `validate`'s of it, is given) and the run dir (reading only); decide whether
+    to resume, adopt, replace or start."""
+    spec = spec or validate(cfg)
     out = confine(cfg, "train.run_dir", cfg.train.run_dir)
     check_writable(out, "train.run_dir")
     marker, ckpt = read_marker(out), out / "checkpoint.pt"
@@ -228,16 +234,16 @@ def plan(cfg: DictConfig) -> Plan:
         state = load_checkpoint(ckpt)
         require(state.get("algo", cfg.algo.name) == cfg.algo.name, "algo", cfg.algo.name,
                 f"{ckpt} was trained with algo={state.get('algo')}; resume it with that algo")
-        return Plan(out, state, state["run_id"], False, None)
+        return Plan(out, state, state["run_id"], False, None, spec)
     if cfg.resume and marker is not None:  # killed before its first checkpoint: continue its MLflow run
-        return Plan(out, None, marker["run_id"], marker["run_id"] is None, None)
+        return Plan(out, None, marker["run_id"], marker["run_id"] is None, None, spec)
     require(not nonempty or marker is not None, "train.run_dir", str(out),
             "it is a non-empty folder that no train run created (it has no run.json), so it is left alone; "
             "name a new or empty folder")
     require(not nonempty or cfg.train.overwrite, "train.run_dir", str(out),
             "it holds a previous run (run.json); continue it with resume=true or replace it with "
             "train.overwrite=true")
-    return Plan(out, None, None, False, (marker.get("run_id") or "") if nonempty else None)
+    return Plan(out, None, None, False, (marker.get("run_id") or "") if nonempty else None, spec)
 
 
 def _finite(trainer, losses: dict[str, float]) -> bool:
@@ -281,7 +287,7 @@ class Session:
         torch.set_num_threads(int(cfg.train.torch_threads))
         self.env = envs.make(cfg.env, cfg.train.num_envs, backend=cfg.backend, seed=cfg.seed, device=cfg.device)
         self.log = EpisodeLog()
-        self.trainer = runner_class(cfg).for_stage(EpisodeRecorder(self.env, self.log), cfg, cfg.device)
+        self.trainer = runner_class(cfg).for_stage(EpisodeRecorder(self.env, self.log), cfg, cfg.device, plan.spec)
         self.lr = float(cfg.algo.algorithm.learning_rate)
         if plan.state is not None:
             self._restore(plan.state)
@@ -462,10 +468,10 @@ def run(
         ConfigError: Bad input (nothing was written).
         NaNError: Training diverged (the MLflow run is FAILED, the last good checkpoint kept).
     """
-    out = plan(cfg).out  # every check first: bad input leaves nothing, not even the lock
-    with one_writer(out, "train.run_dir"):
-        # planned again under the lock: what a writer that held it before us left is what we continue
-        return Session(cfg, plan(cfg)).train(on_checkpoint, on_advance)
+    first = plan(cfg)  # every check first: bad input leaves nothing, not even the lock
+    with one_writer(first.out, "train.run_dir"):
+        # the run dir planned again under the lock: what a writer that held it before us left is what we continue
+        return Session(cfg, plan(cfg, first.spec)).train(on_checkpoint, on_advance)
 
 
 def _write_outputs(cfg: DictConfig, out: Path, log: EpisodeLog, trainer, num_obs: int) -> None:

@@ -271,7 +271,7 @@ class DDPG:
         learning_rate: float = 3e-4,
         betas: tuple[float, float] | list[float] = (0.9, 0.999),
         noise: dict | None = None,
-        shaping: dict | None = None,
+        shaping: Shaping | None = None,
         device: str = "cpu",
     ) -> None:
         """Set up targets, optimizers, noise and shaping.
@@ -287,8 +287,8 @@ class DDPG:
             learning_rate: Adam learning rate of actor and critic.
             betas: Adam's (beta1, beta2).
             noise: Exploration noise config ``{"type": "gaussian" | "ou", <params>}``.
-            shaping: Shaping config ``{"name": ..., <params>}`` (see ``pipeline.shaping``): read only for its
-                value term (the critic hook); the runner applies its reward term before ``store``.
+            shaping: The run's Shaping (``pipeline.shaping``; None: ``none``): read only for its value term (the
+                critic hook); the runner applies its reward term before ``store``.
             device: Torch device.
         """
         self.device = device
@@ -300,7 +300,7 @@ class DDPG:
         self.obs_groups = list(obs_groups)
         self.gamma, self.tau, self.learning_rate = gamma, tau, learning_rate
         self.batch_size = buffer.batch_size
-        self.shaping = Shaping(shaping, gamma)
+        self.shaping = shaping if shaping is not None else Shaping(None, gamma)
         if self.shaping.shapes_values and "next_next_obs" not in buffer.data:
             raise ValueError(
                 f"shaping {self.shaping.name!r} needs a replay buffer built with lookahead=True."
@@ -460,7 +460,7 @@ class DDPG:
     @staticmethod
     def construct_algorithm(obs: TensorDict, env, cfg: dict, device: str) -> DDPG:
         """Build the algorithm ``algorithm.class_name`` names (DDPG or a subclass), its networks (``actor_class``,
-        ``critic_class`` by default) and replay buffer from a train cfg (see ``pipeline.algorithms.build_train_cfg``)."""
+        ``critic_class`` by default) and replay buffer from a train cfg (see ``pipeline.runners.train_cfg``)."""
         alg_class, alg_cfg = resolve_class(cfg["algorithm"])
         # the runner resolved cfg["obs_groups"] (rsl_rl's resolve_obs_groups) before building the algorithm
         groups = cfg["obs_groups"]["actor"]
@@ -475,13 +475,13 @@ class DDPG:
         critic_class = resolve_callable(critic_cfg.pop("class_name", alg_class.critic_class))
         actor = actor_class(num_obs, env.num_actions, **actor_cfg)
         critic = critic_class(num_obs, env.num_actions, **critic_cfg)
-        shaping = Shaping(alg_cfg.get("shaping"), alg_cfg.get("gamma", 0.99))
+        shaping = alg_cfg.get("shaping")
         buffer = ReplayBuffer(
             int(alg_cfg.pop("buffer_size", 500_000)),
             int(alg_cfg.pop("batch_size", 32)),
             num_obs,
             env.num_actions,
-            lookahead=shaping.shapes_values,
+            lookahead=shaping is not None and shaping.shapes_values,
             device=device,
         )
         return alg_class(actor, critic, buffer, env.num_envs, obs_groups=groups, device=device, **alg_cfg)

@@ -2,19 +2,18 @@
 critic hook for value shaping.
 
 ``ShapedPPO`` subclasses ``rsl_rl.algorithms.PPO``; the train stage's runner
-(``pipeline.runners.on_policy:OnPolicyRunner``, rsl_rl's with the shaping hold-back) builds it from the
+(``pipeline.runners.on_policy:OnPolicyRunner``: rsl_rl's pieces with the shaping hold-back) builds it from the
 ``class_name`` string ``"pipeline.algorithms.ppo:ShapedPPO"`` (rsl_rl resolves ``"module:Attr"``
 strings with importlib, see ``rsl_rl.utils.resolve_callable``).
 
 Building and running it for our env::
 
     import envs
-    from pipeline.algorithms import build_train_cfg
     from pipeline.runners.on_policy import OnPolicyRunner
 
     env = envs.make(env_cfg, num_envs=1, seed=0)
-    train_cfg = build_train_cfg(algo_cfg, shaping_cfg, "ppo")  # conf/algo/ppo.yaml + conf/shaping/*.yaml
-    runner = OnPolicyRunner(env, train_cfg, device="cpu")
+    spec = OnPolicyRunner.train_cfg(algo_cfg, shaping_cfg, 1)  # conf/algo/ppo.yaml + conf/shaping/*.yaml, checked
+    runner = OnPolicyRunner(env, spec, device="cpu")
     for _ in range(100):
         runner.advance()  # one rollout, shaped by the runner, and one update
 
@@ -123,7 +122,7 @@ class ShapedPPO(PPO):
         actor: MLPModel,
         critic: MLPModel,
         storage: RolloutStorage,
-        shaping: dict | None = None,
+        shaping: Shaping | None = None,
         betas: tuple[float, float] | list[float] = (0.9, 0.999),
         obs_group: str = "policy",
         **kwargs,
@@ -134,14 +133,14 @@ class ShapedPPO(PPO):
             actor: Actor model.
             critic: Critic model.
             storage: Rollout storage (the runner sizes it to the stored steps, ``num_steps_per_env - 1``).
-            shaping: Shaping config, ``{"name": ..., <params>}`` (see ``pipeline.shaping``): read only for its
-                value term; the runner applies its reward term before ``process_env_step``.
+            shaping: The run's Shaping (``pipeline.shaping``; None: ``none``): read only for its value term; the
+                runner applies its reward term before ``process_env_step``.
             betas: Adam's (beta1, beta2); rsl_rl's PPO builds Adam with torch's defaults, no way to pass them.
             obs_group: Observation group that ``extras["terminal_obs"]`` refers to.
             **kwargs: rsl_rl ``PPO`` arguments (clip_param, gamma, lam, learning_rate, ...).
 
         Raises:
-            ValueError: For an RND config or a bad shaping config.
+            ValueError: For an RND config.
         """
         if kwargs.get("rnd_cfg"):
             raise ValueError(
@@ -159,7 +158,7 @@ class ShapedPPO(PPO):
         # Adam's betas on any optimizer rsl_rl built (Adam reads them from its param groups every step)
         for group in self.optimizer.param_groups:
             group["betas"] = betas
-        self.shaping = Shaping(shaping, self.gamma)
+        self.shaping = shaping if shaping is not None else Shaping(None, self.gamma)
         self.obs_group = obs_group
 
     def process_env_step(

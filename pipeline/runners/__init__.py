@@ -16,6 +16,7 @@ from omegaconf import DictConfig
 
 from pipeline.runners.off_policy_runner import OffPolicyAlgorithm, OffPolicyRunner
 from pipeline.runners.stage_logger import StageLogger
+from pipeline.runners.train_cfg import TrainSpec
 
 
 class StageRunner(Protocol):
@@ -27,12 +28,13 @@ class StageRunner(Protocol):
         """The last update's losses (empty before the first)."""
 
     @classmethod
-    def for_stage(cls, env, cfg: DictConfig, device: str) -> StageRunner:
-        """Build from the composed config (cfg.algo, cfg.shaping, cfg.train)."""
+    def for_stage(cls, env, cfg: DictConfig, device: str, spec: TrainSpec | None = None) -> StageRunner:
+        """Build from `spec` (the run's `train_cfg`; None: `train_cfg` of cfg.algo, cfg.shaping) and cfg.train."""
 
     @staticmethod
-    def train_cfg(algo_cfg: Any, shaping_cfg: Any, num_envs: int) -> dict[str, Any]:
-        """The runner's train cfg (raises ValueError/TypeError for a bad algo or shaping config)."""
+    def train_cfg(algo_cfg: Any, shaping_cfg: Any, num_envs: int) -> TrainSpec:
+        """The runner's train cfg, checked, and the run's one Shaping bound to it (raises ConfigError, or
+        ValueError/TypeError for a bad algo or shaping config)."""
 
     def advance(self) -> None:
         """Train a little: one rollout + update, or a chunk of off-policy steps."""
@@ -50,4 +52,4 @@ class StageRunner(Protocol):
         """A deterministic CPU copy of the current policy (obs [N, num_obs] -> actions [N, num_actions])."""
 
 
-__all__ = ["OffPolicyAlgorithm", "OffPolicyRunner", "StageLogger", "StageRunner"]
+__all__ = ["OffPolicyAlgorithm", "OffPolicyRunner", "StageLogger", "StageRunner", "TrainSpec"]

@@ -7,8 +7,8 @@ buffer; the on-policy runner hands it to the algorithm's own ``process_env_step`
 being look-ahead only. A reward-level shaping therefore works for every algorithm without a line of its code.
 
 Value-level shaping (``lyapunov_value``: the critic's estimates, not the rewards) needs the algorithm's critic;
-an algorithm declares it with the class attribute ``value_shaping = True`` and then gets the shaping config as
-its ``shaping`` argument (`check_support` refuses the others before anything runs).
+an algorithm declares it with the class attribute ``value_shaping = True`` and then gets the run's Shaping as
+its ``shaping`` argument (``pipeline.runners.train_cfg.check_support`` refuses the others before anything runs).
 """
 
 from __future__ import annotations
@@ -18,40 +18,12 @@ from typing import Any
 import torch
 from tensordict import TensorDict
 
-from rsl_rl.utils import resolve_callable
-
-from envs.config import require
-from pipeline.shaping import Shaping, Steps, reward_level
+from pipeline.shaping import Shaping, Steps
 
 TERMINAL_OBS_GROUP = "policy"
 """The observation group the env's ``extras["terminal_obs"]`` holds (NavVecEnv's only group)."""
 
 _SHAPED_FIELDS = ("rewards", "dones", "absorbing", "obs", "next_obs")
-
-
-def check_support(alg_class: type, shaping: Shaping) -> None:
-    """Refuse a value-level shaping for an algorithm that does not declare a critic hook (``value_shaping``).
-
-    Raises:
-        ConfigError: One sentence naming the shaping, the algorithm and what it allows.
-    """
-    rewards_only = ", ".join(reward_level())
-    require(not shaping.shapes_values or getattr(alg_class, "value_shaping", False), "shaping.name", shaping.name,
-            f"it shapes the critic's estimates, and {alg_class.__module__}:{alg_class.__name__} declares no "
-            f"critic hook (value_shaping = True); allowed with it: {rewards_only}")
-
-
-def bind(train_cfg: dict) -> tuple[type, Shaping, dict]:
-    """What a runner builds its algorithm from, checked: the class ``algorithm.class_name`` names, the train cfg's
-    shaping bound to the algorithm's gamma (refused by `check_support` if it needs a critic hook the class lacks),
-    and the algorithm section, given ``shaping`` as the hook's argument where the class declares one."""
-    alg_class = resolve_callable(train_cfg["algorithm"]["class_name"])
-    shaping = Shaping(train_cfg["shaping"], train_cfg["algorithm"].get("gamma", 0.99))
-    check_support(alg_class, shaping)
-    algorithm = dict(train_cfg["algorithm"])
-    if getattr(alg_class, "value_shaping", False):
-        algorithm["shaping"] = train_cfg["shaping"]
-    return alg_class, shaping, algorithm
 
 
 def env_step(

@@ -8,9 +8,10 @@ updates; it never sees a reward-level shaping.
 
 Train cfg keys (``conf/algo/ddpg.yaml``): ``algorithm`` (class_name + the algorithm's arguments; DDPG's
 ``batch_size`` and ``buffer_size`` build its replay buffer), ``actor`` / ``critic`` (network arguments),
-``obs_groups``, ``shaping`` (``conf/shaping/*.yaml``), ``num_warmup_steps`` (env steps of uniform random
+``obs_groups``, ``num_warmup_steps`` (env steps of uniform random
 actions before the policy acts and updates start), ``updates_per_step`` (gradient updates per vector env
-step, i.e. per env step with one env).
+step, i.e. per env step with one env). The shaping (``conf/shaping/*.yaml``) comes bound beside them
+(``pipeline.runners.train_cfg.TrainSpec``).
 """
 
 from __future__ import annotations
@@ -26,10 +27,10 @@ from rsl_rl.utils import check_nan, resolve_obs_groups
 from tensordict import TensorDict
 
 from envs.config import is_int, require
-from pipeline.algorithms import build_train_cfg
 from pipeline.precision import update_context
-from pipeline.runners.holdback import HoldBack, bind, env_step, flat_obs
+from pipeline.runners.holdback import HoldBack, env_step, flat_obs
 from pipeline.runners.stage_logger import StageLogger
+from pipeline.runners.train_cfg import TrainSpec, bind, build_train_cfg
 
 
 class OffPolicyAlgorithm(Protocol):
@@ -82,12 +83,12 @@ class OffPolicyRunner:
     """The off-policy algorithm."""
 
     @classmethod
-    def for_stage(cls, env: VecEnv, cfg: DictConfig, device: str) -> OffPolicyRunner:
-        """The runner for the composed config `cfg` (algo + shaping), advanced train.off_policy_chunk_steps vector
-        steps at a time by the train stage."""
-        return cls(env, build_train_cfg(cfg.algo, cfg.shaping), device=device,
-                   chunk_steps=int(cfg.train.off_policy_chunk_steps), log_dir=str(cfg.train.run_dir),
-                   precision=str(cfg.train.precision))
+    def for_stage(cls, env: VecEnv, cfg: DictConfig, device: str, spec: TrainSpec | None = None) -> OffPolicyRunner:
+        """The runner for the composed config `cfg` from `spec` (the run's, from `train_cfg`; None: made here by
+        `train_cfg`), advanced train.off_policy_chunk_steps vector steps at a time by the train stage."""
+        spec = spec or cls.train_cfg(cfg.algo, cfg.shaping, int(cfg.train.num_envs))
+        return cls(env, spec, device=device, chunk_steps=int(cfg.train.off_policy_chunk_steps),
+                   log_dir=str(cfg.train.run_dir), precision=str(cfg.train.precision))
 
     @property
     def losses(self) -> dict[str, float]:
@@ -95,35 +96,33 @@ class OffPolicyRunner:
         return self.logger.losses
 
     @staticmethod
-    def train_cfg(algo_cfg: Any, shaping_cfg: Any, num_envs: int) -> dict[str, Any]:
-        """The train cfg this runner is built from (the train stage checks it before anything runs)."""
-        cfg = build_train_cfg(algo_cfg, shaping_cfg)
+    def train_cfg(algo_cfg: Any, shaping_cfg: Any, num_envs: int) -> TrainSpec:
+        """The train cfg this runner is built from, checked and bound (the run's one Shaping)."""
+        cfg = build_train_cfg(algo_cfg)
         # the loop below would take these as given: 0 updates per step trains nothing, without a word
         for key, low in (("updates_per_step", 1), ("num_warmup_steps", 0)):
             value = cfg.get(key, low)
             require(is_int(value) and value >= low, f"algo.{key}", value, f"must be an integer >= {low}")
-        bind(cfg)
-        return cfg
+        return bind(cfg, shaping_cfg)
 
     def __init__(
-        self, env: VecEnv, train_cfg: dict, device: str = "cpu", chunk_steps: int = 1, log_dir: str | None = None,
+        self, env: VecEnv, spec: TrainSpec, device: str = "cpu", chunk_steps: int = 1, log_dir: str | None = None,
         precision: str = "fp32",
     ) -> None:
-        """Construct the runner and the algorithm named by ``train_cfg["algorithm"]["class_name"]``.
+        """Construct the runner and the algorithm named by ``algorithm.class_name`` from the run's `spec`.
 
-        The algorithm gets the shaping config (``algorithm.shaping``) only if it declares a critic hook
+        The algorithm gets the spec's Shaping (``algorithm.shaping``) only if it declares a critic hook
         (``value_shaping = True``); the reward term is the runner's.
         """
-        self.env, self.cfg, self.device = env, train_cfg, device
+        self.env, self.cfg, self.device = env, dict(spec.cfg), device
         self.precision = precision
         """The updates' number format (pipeline.precision): acting and storing stay float32."""
         self.chunk = int(chunk_steps) * env.num_envs
         obs = self.env.get_observations()
-        alg_class, shaping, self.cfg["algorithm"] = bind(self.cfg)
         self.cfg["obs_groups"] = resolve_obs_groups(obs, self.cfg["obs_groups"], ["actor", "critic"])
         self.obs_groups = list(self.cfg["obs_groups"]["actor"])
-        self.alg = alg_class.construct_algorithm(obs, self.env, self.cfg, self.device)
-        self.holdback = HoldBack(shaping)
+        self.alg = spec.alg_class.construct_algorithm(obs, self.env, self.cfg, self.device)
+        self.holdback = HoldBack(spec.shaping)
         self.num_warmup_steps = int(self.cfg.get("num_warmup_steps", 0))
         self.updates_per_step = int(self.cfg.get("updates_per_step", 1))
 

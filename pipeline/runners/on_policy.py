@@ -23,11 +23,11 @@ from omegaconf import DictConfig
 from rsl_rl.storage import RolloutStorage
 from rsl_rl.utils import check_nan, resolve_callable
 
-from envs.config import is_int, require, to_dict
-from pipeline.algorithms import build_train_cfg
+from envs.config import is_int, require
 from pipeline.precision import update_context
-from pipeline.runners.holdback import TERMINAL_OBS_GROUP, HoldBack, bind, env_step
+from pipeline.runners.holdback import TERMINAL_OBS_GROUP, HoldBack, env_step
 from pipeline.runners.stage_logger import StageLogger
+from pipeline.runners.train_cfg import TrainSpec, bind, build_train_cfg
 
 
 class OnPolicyRunner:
@@ -35,11 +35,11 @@ class OnPolicyRunner:
     (``pipeline.runners.StageRunner``)."""
 
     @classmethod
-    def for_stage(cls, env, cfg: DictConfig, device: str) -> OnPolicyRunner:
-        """The runner for the composed config `cfg` (algo + shaping), logging through a StageLogger that writes
-        through the writer the stage names (`log_into`)."""
-        return cls(env, cls.train_cfg(cfg.algo, cfg.shaping, int(cfg.train.num_envs)), log_dir=str(cfg.train.run_dir),
-                   device=device, precision=str(cfg.train.precision))
+    def for_stage(cls, env, cfg: DictConfig, device: str, spec: TrainSpec | None = None) -> OnPolicyRunner:
+        """The runner for the composed config `cfg` from `spec` (the run's, from `train_cfg`; None: made here by
+        `train_cfg`), logging through a StageLogger that writes through the writer the stage names (`log_into`)."""
+        spec = spec or cls.train_cfg(cfg.algo, cfg.shaping, int(cfg.train.num_envs))
+        return cls(env, spec, log_dir=str(cfg.train.run_dir), device=device, precision=str(cfg.train.precision))
 
     @property
     def losses(self) -> dict[str, float]:
@@ -47,36 +47,34 @@ class OnPolicyRunner:
         return self.logger.losses
 
     @staticmethod
-    def train_cfg(algo_cfg: Any, shaping_cfg: Any, num_envs: int) -> dict[str, Any]:
-        """rsl_rl's train cfg; `mini_batch_size` (the paper's batch of 32) sets num_mini_batches per rollout."""
-        algo = to_dict(algo_cfg)
-        steps = algo.get("num_steps_per_env")
+    def train_cfg(algo_cfg: Any, shaping_cfg: Any, num_envs: int) -> TrainSpec:
+        """rsl_rl's train cfg, checked and bound (the run's one Shaping); `mini_batch_size` (the paper's batch of
+        32) sets num_mini_batches per rollout."""
+        cfg = build_train_cfg(algo_cfg)
+        steps = cfg.get("num_steps_per_env")
         require(is_int(steps) and steps >= 2, "algo.num_steps_per_env", steps,
                 "must be an integer >= 2 (the last env step of a rollout is look-ahead)")
-        size = algo.pop("mini_batch_size", None)
+        size = cfg.pop("mini_batch_size", None)
         if size:
             per_rollout = num_envs * (steps - 1)
-            algo["algorithm"]["num_mini_batches"] = max(1, per_rollout // int(size))
-        cfg = build_train_cfg(algo, shaping_cfg)
-        bind(cfg)
+            cfg["algorithm"]["num_mini_batches"] = max(1, per_rollout // int(size))
         for part in ("actor", "critic"):
             model = resolve_callable(cfg.get(part, {}).get("class_name", "rsl_rl.models:MLPModel"))
             # a recurrent model's hidden state would be reset one step late under the hold-back
             require(not getattr(model, "is_recurrent", False), f"algo.{part}.class_name",
                     cfg[part]["class_name"], "must name a feed-forward model (recurrent ones are not supported)")
-        return cfg
+        return bind(cfg, shaping_cfg)
 
-    def __init__(self, env, train_cfg: dict, log_dir: str | None = None, device: str = "cpu",
+    def __init__(self, env, spec: TrainSpec, log_dir: str | None = None, device: str = "cpu",
                  precision: str = "fp32") -> None:
-        """rsl_rl's algorithm over a storage of ``num_steps_per_env - 1`` steps, given the shaping only as a
-        critic hook (``value_shaping = True``); `precision` is the updates' (pipeline.precision)."""
+        """rsl_rl's algorithm over a storage of ``num_steps_per_env - 1`` steps, given the spec's shaping only as
+        a critic hook (``value_shaping = True``); `precision` is the updates' (pipeline.precision)."""
         self.env, self.device, self.precision = env, device, precision
-        self.rollout_steps = int(train_cfg["num_steps_per_env"])
-        alg_class, self.shaping, algorithm = bind(train_cfg)
+        self.rollout_steps = int(spec.cfg["num_steps_per_env"])
+        self.shaping = spec.shaping
         # one process, one device: rsl_rl's multi-GPU setup is not used (multi_gpu None, as its runner sets it)
-        self.cfg = {**{k: v for k, v in train_cfg.items() if k != "shaping"}, "algorithm": algorithm,
-                    "num_steps_per_env": self.rollout_steps - 1, "multi_gpu": None}
-        self.alg = alg_class.construct_algorithm(env.get_observations(), env, self.cfg, device)
+        self.cfg = {**spec.cfg, "num_steps_per_env": self.rollout_steps - 1, "multi_gpu": None}
+        self.alg = spec.alg_class.construct_algorithm(env.get_observations(), env, self.cfg, device)
         self.storage: RolloutStorage = self.alg.storage
         """The algorithm's rollout storage (``num_steps_per_env - 1`` steps: what process_env_step fills)."""
         self.holdback = HoldBack(self.shaping)

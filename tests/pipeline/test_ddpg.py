@@ -10,7 +10,7 @@ import torch
 from dummy_env import DummyVecEnv, Taped
 from omegaconf import OmegaConf
 
-from pipeline.algorithms import build_train_cfg
+from pipeline.runners.train_cfg import bind, build_train_cfg
 from pipeline.algorithms.ddpg import DDPG
 from pipeline.policy_io import export_policy
 from pipeline.recorder import EpisodeLog, EpisodeRecorder
@@ -27,12 +27,12 @@ def make_runner(
 ) -> OffPolicyRunner:
     """OffPolicyRunner with DDPG from conf/algo/ddpg.yaml, shrunk for tests, advancing chunk_steps vector steps."""
     torch.manual_seed(seed)
-    cfg = build_train_cfg(OmegaConf.load(CONF / "algo" / "ddpg.yaml"), shaping or {"name": "none"}, "ddpg")
+    cfg = build_train_cfg(OmegaConf.load(CONF / "algo" / "ddpg.yaml"), "ddpg")
     cfg["num_warmup_steps"] = 8
     cfg["actor"]["hidden_dims"] = [16, 16]
     cfg["critic"]["hidden_dims"] = [16, 16]
     cfg["algorithm"].update({"buffer_size": 64, "batch_size": 4, "gamma": GAMMA, **algorithm})
-    return OffPolicyRunner(env or DummyVecEnv(num_envs=NUM_ENVS), cfg, chunk_steps=chunk_steps)
+    return OffPolicyRunner(env or DummyVecEnv(num_envs=NUM_ENVS), bind(cfg, shaping), chunk_steps=chunk_steps)
 
 
 def constant_critics(alg: DDPG, online: float, target: float) -> None:
@@ -191,9 +191,9 @@ def test_same_seed_same_numbers() -> None:
 
 def test_paper_networks_and_export(tmp_path: pathlib.Path) -> None:
     torch.manual_seed(0)
-    cfg = build_train_cfg(OmegaConf.load(CONF / "algo" / "ddpg.yaml"), {"name": "none"}, "ddpg")
+    cfg = build_train_cfg(OmegaConf.load(CONF / "algo" / "ddpg.yaml"), "ddpg")
     cfg["algorithm"]["buffer_size"] = 64
-    runner = OffPolicyRunner(DummyVecEnv(num_envs=NUM_ENVS), cfg)
+    runner = OffPolicyRunner(DummyVecEnv(num_envs=NUM_ENVS), bind(cfg, {"name": "none"}))
     linear = torch.nn.Linear
     actor = [(m.in_features, m.out_features) for m in runner.alg.actor.mlp if isinstance(m, linear)]
     critic = [(m.in_features, m.out_features) for m in runner.alg.critic.mlp if isinstance(m, linear)]

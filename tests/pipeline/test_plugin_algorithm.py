@@ -21,7 +21,7 @@ from dummy_env import DummyVecEnv, Taped
 from test_dvc import copy_repo, sh
 
 from envs.config import ConfigError
-from pipeline.algorithms import build_train_cfg
+from pipeline.runners.train_cfg import bind, build_train_cfg
 from pipeline.runners.off_policy_runner import OffPolicyRunner
 from pipeline.shaping import lyapunov
 
@@ -176,7 +176,7 @@ def stored_rewards(algo: dict, shaping: dict) -> tuple[torch.Tensor, dict[str, t
     """Six vector steps of warm-up through the runner: the rewards the plug-in stored, and what the env gave."""
     torch.manual_seed(0)
     env = Taped(DummyVecEnv(num_envs=4))
-    runner = OffPolicyRunner(env, build_train_cfg(algo, shaping), chunk_steps=6)
+    runner = OffPolicyRunner(env, bind(build_train_cfg(algo), shaping), chunk_steps=6)
     runner.advance()
     return torch.stack(runner.alg.seen), env.record()
 

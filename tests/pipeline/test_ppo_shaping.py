@@ -15,7 +15,7 @@ from rsl_rl.storage import RolloutStorage
 from tensordict import TensorDict
 
 from envs.config import ConfigError
-from pipeline.algorithms import build_train_cfg
+from pipeline.runners.train_cfg import bind, build_train_cfg
 from pipeline.algorithms.ppo import ShapedPPO, gae
 from pipeline.runners.on_policy import OnPolicyRunner
 from pipeline.shaping import lyapunov, lyapunov_value
@@ -31,10 +31,10 @@ CONF = pathlib.Path(__file__).parents[2] / "conf"
 def make_runner(shaping: dict, num_steps: int = NUM_STEPS, **algorithm) -> OnPolicyRunner:
     """OnPolicyRunner with ShapedPPO from conf/algo/ppo.yaml, shrunk for tests, on a taped dummy env."""
     torch.manual_seed(0)
-    cfg = build_train_cfg(OmegaConf.load(CONF / "algo" / "ppo.yaml"), shaping, "ppo")
+    cfg = build_train_cfg(OmegaConf.load(CONF / "algo" / "ppo.yaml"), "ppo")
     cfg["num_steps_per_env"] = num_steps
     cfg["algorithm"].update(num_mini_batches=2, num_learning_epochs=1, gamma=GAMMA, lam=LAM, **algorithm)
-    return OnPolicyRunner(Taped(DummyVecEnv(num_envs=NUM_ENVS)), cfg, log_dir=None, device="cpu")
+    return OnPolicyRunner(Taped(DummyVecEnv(num_envs=NUM_ENVS)), bind(cfg, shaping), log_dir=None, device="cpu")
 
 
 def rollout(runner: OnPolicyRunner) -> dict[str, torch.Tensor]:
@@ -138,12 +138,12 @@ def test_rsl_rl_ppo_itself_trains_on_the_runners_shaped_rewards() -> None:
     # rsl_rl's own PPO knows nothing of shaping: the runner's hold-back hands it r~_t
     shaping = {"name": "lyapunov", "eta": ETA}
     torch.manual_seed(0)
-    cfg = build_train_cfg(OmegaConf.load(CONF / "algo" / "ppo.yaml"), shaping, "ppo")
+    cfg = build_train_cfg(OmegaConf.load(CONF / "algo" / "ppo.yaml"), "ppo")
     cfg["num_steps_per_env"] = NUM_STEPS
     cfg["algorithm"].pop("betas")
     cfg["algorithm"].update(class_name="rsl_rl.algorithms:PPO", num_mini_batches=2, num_learning_epochs=1,
                             gamma=GAMMA, lam=LAM)
-    runner = OnPolicyRunner(Taped(DummyVecEnv(num_envs=NUM_ENVS)), cfg, log_dir=None, device="cpu")
+    runner = OnPolicyRunner(Taped(DummyVecEnv(num_envs=NUM_ENVS)), bind(cfg, shaping), log_dir=None, device="cpu")
     assert type(runner.alg) is PPO and runner.alg.storage.num_transitions_per_env == NUM_STEPS - 1
     record = rollout(runner)
     assert not record["time_outs"].any()
@@ -235,6 +235,6 @@ def test_bad_configs_fail_with_one_sentence() -> None:
     with pytest.raises(ConfigError, match="algo.num_steps_per_env = 1 is invalid: must be an integer >= 2"):
         OnPolicyRunner.train_cfg(algo, {"name": "none"}, NUM_ENVS)
     with pytest.raises(ValueError, match="shaping.eta is 2"):
-        build_train_cfg(OmegaConf.load(CONF / "algo" / "ppo.yaml"), {"name": "lyapunov", "eta": 2}, "ppo")
+        bind(build_train_cfg(OmegaConf.load(CONF / "algo" / "ppo.yaml"), "ppo"), {"name": "lyapunov", "eta": 2})
     with pytest.raises(ValueError, match="algo is 'ddpg'; allowed: 'ppo'"):
-        build_train_cfg(OmegaConf.load(CONF / "algo" / "ddpg.yaml"), {"name": "none"}, "ppo")
+        build_train_cfg(OmegaConf.load(CONF / "algo" / "ddpg.yaml"), "ppo")

@@ -18,7 +18,7 @@ from omegaconf import OmegaConf
 
 from envs.config import ConfigError
 from pipeline import checkpoint, train
-from pipeline.algorithms import build_train_cfg
+from pipeline.runners.train_cfg import bind, build_train_cfg
 from pipeline.runners import StageRunner
 from pipeline.runners.off_policy_runner import OffPolicyRunner
 from pipeline.runners.on_policy import OnPolicyRunner
@@ -37,16 +37,16 @@ def make(runner_class: type, shaping: dict) -> StageRunner:
     """A small runner of `runner_class` on a taped dummy env: PPO for the on-policy one, DDPG for the other."""
     torch.manual_seed(0)
     algo = "ppo" if runner_class is OnPolicyRunner else "ddpg"
-    cfg = build_train_cfg(OmegaConf.load(CONF / "algo" / f"{algo}.yaml"), shaping, algo)
+    cfg = build_train_cfg(OmegaConf.load(CONF / "algo" / f"{algo}.yaml"), algo)
     cfg["algorithm"]["gamma"] = GAMMA
     env = Taped(DummyVecEnv(num_envs=NUM_ENVS))
     if runner_class is OnPolicyRunner:
         cfg["num_steps_per_env"] = 5
         cfg["algorithm"].update(num_mini_batches=1, num_learning_epochs=1)
-        return OnPolicyRunner(env, cfg)
+        return OnPolicyRunner(env, bind(cfg, shaping))
     cfg.update(num_warmup_steps=4)
     cfg["algorithm"].update(buffer_size=64, batch_size=4)
-    return OffPolicyRunner(env, cfg, chunk_steps=5)
+    return OffPolicyRunner(env, bind(cfg, shaping), chunk_steps=5)
 
 
 def public_members(cls: type) -> set[str]:
@@ -131,3 +131,43 @@ def test_no_runner_method_unpickles_a_checkpoint(runner_class, tmp_path):
             with pytest.raises(Exception):
                 member(str(ckpt))
     assert not marker.exists()
+
+
+# --- the shaping and the train cfg: made once per run, checked alike by both runners ----------------------------
+
+
+@pytest.mark.parametrize("algo", ["ppo", "ddpg"])
+def test_a_run_makes_its_shaping_once_and_runner_and_algorithm_share_it(algo, tmp_path, monkeypatch):
+    from hydra import compose, initialize_config_dir
+
+    from pipeline import shaping as shaping_module
+
+    made = []
+    init = shaping_module.Shaping.__init__
+    monkeypatch.setattr(shaping_module.Shaping, "__init__", lambda self, *a: (made.append(self), init(self, *a))[1])
+    with initialize_config_dir(str(CONF), version_base="1.3"):
+        cfg = compose("config", overrides=[
+            "experiment=smoke", "train.progress=false", f"artifacts_dir={tmp_path}", "tracking.model=none",
+            f"tracking.uri=sqlite:///{tmp_path / 'mlflow.db'}", f"algo={algo}", "shaping=lyapunov_value",
+            "train.episodes=1"])
+    sessions = []
+    monkeypatch.setattr(train.Session, "train", lambda self, *a: sessions.append(self) or {})
+    train.run(cfg)
+    # validation made it, under the lock the run dir was planned again with it, and the runner was built from it
+    assert len(made) == 1
+    trainer = sessions[0].trainer
+    assert trainer.holdback.shaping is made[0] and trainer.alg.shaping is made[0]
+    assert made[0].name == "lyapunov_value" and made[0].gamma == cfg.algo.algorithm.gamma
+
+
+@pytest.mark.parametrize("runner_class", RUNNERS)
+def test_both_for_stage_methods_run_the_runners_train_cfg_checks(runner_class, tmp_path):
+    from hydra import compose, initialize_config_dir
+
+    algo, key, value = (("ppo", "algo.num_steps_per_env", 1) if runner_class is OnPolicyRunner
+                        else ("ddpg", "algo.updates_per_step", 0))
+    with initialize_config_dir(str(CONF), version_base="1.3"):
+        cfg = compose("config", overrides=["experiment=smoke", f"algo={algo}", f"{key}={value}",
+                                           f"train.run_dir={tmp_path}"])
+    with pytest.raises(ConfigError, match=f"{key} = {value} is invalid"):
+        runner_class.for_stage(DummyVecEnv(num_envs=NUM_ENVS), cfg, "cpu")

@@ -8,7 +8,7 @@ import pytest
 import torch
 from omegaconf import OmegaConf
 
-from pipeline.algorithms import to_dict
+from envs.config import to_dict
 from pipeline.shaping import SHAPINGS, Shaping, Steps, lyapunov, lyapunov_value, potential
 
 GAMMA = 0.5

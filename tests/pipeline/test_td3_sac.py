@@ -14,7 +14,7 @@ from dummy_env import DummyVecEnv
 from omegaconf import OmegaConf
 
 import envs
-from pipeline.algorithms import build_train_cfg
+from pipeline.runners.train_cfg import bind, build_train_cfg
 from pipeline.algorithms.sac import (
     SAC,
     NoNoise,
@@ -41,31 +41,31 @@ SHAPINGS = {
 }
 
 
-def train_cfg(algo: str, shaping: dict | None = None) -> dict:
-    """The train cfg of conf/algo/<algo>.yaml with a shaping."""
-    return build_train_cfg(OmegaConf.load(CONF / "algo" / f"{algo}.yaml"), shaping or {"name": "none"}, algo)
+def train_cfg(algo: str) -> dict:
+    """The train cfg of conf/algo/<algo>.yaml."""
+    return build_train_cfg(OmegaConf.load(CONF / "algo" / f"{algo}.yaml"), algo)
 
 
 def small_runner(algo: str, shaping: dict | None = None, seed: int = 0, **algorithm) -> OffPolicyRunner:
     """A runner on the dummy env with tiny networks and buffer, for update-level checks."""
     torch.manual_seed(seed)
-    cfg = train_cfg(algo, shaping)
+    cfg = train_cfg(algo)
     cfg["num_warmup_steps"] = 8
     cfg["actor"]["hidden_dims"] = [16, 16]
     cfg["critic"]["hidden_dims"] = [16, 16]
     cfg["algorithm"].update({"buffer_size": 64, "batch_size": 4, "gamma": GAMMA, **algorithm})
-    return OffPolicyRunner(DummyVecEnv(num_envs=NUM_ENVS), cfg)
+    return OffPolicyRunner(DummyVecEnv(num_envs=NUM_ENVS), bind(cfg, shaping))
 
 
 def real_runner(algo: str, shaping: dict, seed: int = 0, log: EpisodeLog | None = None) -> OffPolicyRunner:
     """A runner on the real batched env (short episodes) with the paper's networks and a short warm-up, advancing
     100 env steps at a time, its episodes recorded into `log` as the train stage records them."""
     torch.manual_seed(seed)
-    cfg = train_cfg(algo, shaping)
+    cfg = train_cfg(algo)
     cfg["num_warmup_steps"] = 64
     cfg["algorithm"]["buffer_size"] = 2048
     env = make_env(envs.load_env_cfg(), NUM_ENVS, seed=seed, max_episode_steps=50)
-    return OffPolicyRunner(EpisodeRecorder(env, log or EpisodeLog()), cfg, chunk_steps=100 // NUM_ENVS)
+    return OffPolicyRunner(EpisodeRecorder(env, log or EpisodeLog()), bind(cfg, shaping), chunk_steps=100 // NUM_ENVS)
 
 
 def constant_critics(alg: TD3 | SAC, online: tuple[float, float], target: tuple[float, float]) -> None:
@@ -390,11 +390,11 @@ def test_paper_networks_and_hyper_parameters(algo: str) -> None:
     assert raw["name"] == algo
     assert raw["runner"] == {"class_name": "pipeline.runners.off_policy_runner:OffPolicyRunner"}
     cfg = train_cfg(algo)
-    assert "name" not in cfg and "runner" not in cfg and cfg["shaping"] == {"name": "none"}
+    assert "name" not in cfg and "runner" not in cfg and "shaping" not in cfg
     assert (cfg["num_warmup_steps"], cfg["updates_per_step"]) == (1000, 1)
     cfg["algorithm"]["buffer_size"] = 64
     torch.manual_seed(0)
-    alg = OffPolicyRunner(DummyVecEnv(num_envs=NUM_ENVS), cfg).alg
+    alg = OffPolicyRunner(DummyVecEnv(num_envs=NUM_ENVS), bind(cfg, None)).alg
     linear = torch.nn.Linear
     actor = [(m.in_features, m.out_features) for m in alg.actor.mlp if isinstance(m, linear)]
     assert actor == [(26, 512), (512, 256), (256, 2 if algo == "td3" else 4)]
@@ -436,12 +436,12 @@ def test_td3_tuned_preset_reaches_the_runner() -> None:
     tuned_keys, plain_keys = (flatten(OmegaConf.to_container(c.algo)) for c in (tuned, plain))
     changed = {k for k, v in tuned_keys.items() if plain_keys.get(k) != v}
     assert changed == {"updates_per_step", "algorithm.noise.std"}
-    cfg = build_train_cfg(tuned.algo, {"name": "none"}, "td3")
+    cfg = build_train_cfg(tuned.algo, "td3")
     cfg["num_warmup_steps"] = 8
     cfg["actor"]["hidden_dims"] = cfg["critic"]["hidden_dims"] = [16, 16]
     cfg["algorithm"].update({"buffer_size": 64, "batch_size": 4})
     torch.manual_seed(0)
-    runner = OffPolicyRunner(DummyVecEnv(num_envs=NUM_ENVS), cfg, chunk_steps=7)
+    runner = OffPolicyRunner(DummyVecEnv(num_envs=NUM_ENVS), bind(cfg, None), chunk_steps=7)
     assert runner.updates_per_step == 2 and runner.alg.noise.std == 0.2
     runner.advance()  # warm-up ends after 2 vector steps, 5 more follow
     # the first update comes on the vector step that reaches the warm-up (env_steps 8): 6 vector steps x 2
@@ -458,7 +458,7 @@ def test_bad_input_fails_with_one_sentence() -> None:
     with pytest.raises(ValueError, match="algorithm.init_alpha is 0.0; allowed: a number > 0"):
         small_runner("sac", init_alpha=0.0)
     with pytest.raises(ValueError, match="algo is 'sac'; allowed: 'td3'"):
-        build_train_cfg(OmegaConf.load(CONF / "algo" / "sac.yaml"), None, "td3")
+        build_train_cfg(OmegaConf.load(CONF / "algo" / "sac.yaml"), "td3")
 
 
 # ---------------------------------------------------------------------------------------------------
