@@ -17,6 +17,7 @@ stages:
       - params.yaml
       - envs
       - pipeline/__init__.py
+      - pipeline/atomic.py
       - pipeline/cli.py
       - pipeline/errors.py
       - pipeline/params.py
@@ -32,6 +33,7 @@ stages:
       - artifacts/params_checked.txt
       - envs
       - pipeline/__init__.py
+      - pipeline/atomic.py
       - pipeline/build_world.py
       - pipeline/cli.py
       - pipeline/errors.py
@@ -56,6 +58,7 @@ stages:
       - artifacts/params_checked.txt
       - envs
       - pipeline/__init__.py
+      - pipeline/atomic.py
       - pipeline/algorithms
       - pipeline/cells.py
       - pipeline/checkpoint.py
@@ -99,6 +102,7 @@ stages:
       - artifacts/runs/${experiment_name}/${item.algo}-${item.shaping}
       - envs
       - pipeline/__init__.py
+      - pipeline/atomic.py
       - pipeline/cells.py
       - pipeline/cli.py
       - pipeline/errors.py
@@ -127,6 +131,7 @@ stages:
       - reports/figures/world.png
       - envs
       - pipeline/__init__.py
+      - pipeline/atomic.py
       - pipeline/cells.py
       - pipeline/cli.py
       - pipeline/errors.py

@@ -169,10 +169,7 @@ class NavVecEnv(VecEnv):
         self.ep_goals.zero_()
         self._place(None)
         self.ranges = self._read_lidar(None)
-        d, _ = self._goal_geometry(self.pose, self.goal)
-        self.d0.copy_(d)
-        self.d_prev.copy_(d)
-        self.obs = self._observe(self.pose, self.goal, self.ranges)
+        self._start_goal(None)
         self._initialised = True
         return TensorDict({"policy": self.obs}, batch_size=[n], device=self.device)
 
@@ -335,10 +332,20 @@ class NavVecEnv(VecEnv):
             return
         self.goal[ids] = self.sample_goals(self.goal[ids], ids)
         self._place(ids)
-        d, heading = self._goal_geometry(self.pose[ids], self.goal[ids])
-        self.d0[ids] = d
-        self.d_prev[ids] = d
-        self.obs[ids] = self._observe(self.pose[ids], self.goal[ids], self.ranges[ids], d, heading)
+        self._start_goal(ids)
+
+    def _start_goal(self, ids: torch.Tensor | None) -> None:
+        """The envs `ids` (None: every env) start on their current goal, pose and ranges already set: d0 and d_prev
+        (the progress reward's reference) are the distance to it, and the observation is made anew."""
+        sel = slice(None) if ids is None else ids
+        d, heading = self._goal_geometry(self.pose[sel], self.goal[sel])
+        self.d0[sel] = d
+        self.d_prev[sel] = d
+        obs = self._observe(self.pose[sel], self.goal[sel], self.ranges[sel], d, heading)
+        if ids is None:  # a new tensor: observations handed out before a reset stay as they were
+            self.obs = obs
+        else:
+            self.obs[ids] = obs
 
     def _keeps_goal(self, ids: torch.Tensor, reached: torch.Tensor) -> torch.Tensor:
         """Which of the envs `ids`, whose episodes just ended (`reached`: at the goal), keep their goal into the next
@@ -368,10 +375,7 @@ class NavVecEnv(VecEnv):
         self.ep_goals[ids] = 0.0
         self._place(ids)
         self.ranges[ids] = self._read_lidar(ids)
-        d, heading = self._goal_geometry(self.pose[ids], self.goal[ids])
-        self.d0[ids] = d
-        self.d_prev[ids] = d
-        self.obs[ids] = self._observe(self.pose[ids], self.goal[ids], self.ranges[ids], d, heading)
+        self._start_goal(ids)
 
     def _free_positions(self, margin: float) -> torch.Tensor:
         """Grid points (5 cm) at least `margin` from every wall face and obstacle surface at reset time. [K, 2]"""

@@ -22,13 +22,12 @@ import math
 import sys
 from typing import Any
 
-import hydra
 import numpy as np
 from omegaconf import DictConfig
 
-from envs.config import CONF_DIR, is_int, require
+from envs.config import is_int, require
 from pipeline.cells import cells, with_values
-from pipeline.cli import hydra_main, run_stage
+from pipeline.cli import stage_main
 from pipeline.params import recompose
 from pipeline.report import hypotheses
 from pipeline.report.measures import BASELINE, measure
@@ -210,10 +209,5 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     return {"interims": len(interims), "decisions": final, "seeds": used, **result}
 
 
-@hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name="config")
-def main(cfg: DictConfig) -> None:
-    run_stage(run, cfg)
-
-
 if __name__ == "__main__":
-    hydra_main(main)
+    stage_main(run)

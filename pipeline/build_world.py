@@ -13,17 +13,15 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-import hydra
 import matplotlib.pyplot as plt
 import torch
 from omegaconf import DictConfig
 
 import envs
-from envs.config import CONF_DIR
 from envs.geometry import draw as draw_shapes
 from envs.render import render_world
 from envs.urdf import write_urdfs
-from pipeline.cli import hydra_main, run_stage
+from pipeline.cli import stage_main
 
 
 def run(cfg: DictConfig) -> dict[str, Any]:
@@ -80,10 +78,5 @@ def draw_map(ax, world: envs.World) -> None:
     ax.set_title(f"map: {len(world.static)} static obstacles{moving}")
 
 
-@hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name="config")
-def main(cfg: DictConfig) -> None:
-    run_stage(run, cfg)
-
-
 if __name__ == "__main__":
-    hydra_main(main)
+    stage_main(run)

@@ -1,27 +1,24 @@
 """The one checkpoint writer and reader of the train stage (every runner's state goes through them).
 
 A checkpoint holds tensors, numbers, strings and plain containers only, so `read` loads it with
-``weights_only=True``: a checkpoint cannot run code. `write` writes beside the target, fsyncs, then renames:
-a kill mid-write leaves the previous checkpoint intact.
+``weights_only=True``: a checkpoint cannot run code. `write` is the one atomic write (``pipeline.atomic``): a
+kill mid-write leaves the previous checkpoint intact.
 """
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 from typing import Any
 
 import torch
 
+from pipeline.atomic import staged
+
 
 def write(state: Any, path: Path) -> None:
     """Write `state` to `path` atomically."""
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as fh:
-        torch.save(state, fh)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
+    with staged(path.parent) as tmp:
+        torch.save(state, tmp / path.name)
 
 
 def read(path: Path) -> Any:

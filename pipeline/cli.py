@@ -1,9 +1,10 @@
 """What every stage's __main__ shares: the only place where errors become exit codes.
 
-`run_stage(run, cfg)` calls a stage and turns its typed errors (pipeline.errors.EXIT_CODES: ConfigError 2,
-NaNError 3) into one line on stderr and that exit status. `hydra_main(main)` calls a stage's @hydra.main
-function and does the same for a config that cannot be composed (an unknown group choice, a YAML syntax
-error in conf/), which Hydra would report in many lines with exit status 1.
+`stage_main(run)` is every stage's ``__main__``: Hydra composes conf/ with the command line's overrides and
+`run_stage(run, cfg)` calls the stage, turning its typed errors (pipeline.errors.EXIT_CODES: ConfigError 2,
+NaNError 3) into one line on stderr and that exit status. `hydra_main` does the same for a config that cannot be
+composed (an unknown group choice, a YAML syntax error in conf/), which Hydra would report in many lines with
+exit status 1.
 """
 
 from __future__ import annotations
@@ -105,6 +106,21 @@ class MaskSweepConfig(Callback):
         if masked_text != text:
             with open(path, "w") as fh:
                 fh.write(masked_text)
+
+
+def stage_main(run: Callable[[DictConfig], dict[str, Any]]) -> None:
+    """A stage's command line, ``python -m pipeline.<stage> [overrides]``: conf/config.yaml composed by Hydra with
+    the overrides, then `run_stage(run, cfg)`, under `hydra_main`."""
+    import hydra
+
+    from envs.config import CONF_DIR
+
+    def main(cfg: DictConfig) -> None:
+        run_stage(run, cfg)
+
+    # Hydra names the job after the task function's module: the stage's, as a @hydra.main written there would
+    main.__module__ = run.__module__
+    hydra_main(hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name="config")(main))
 
 
 def hydra_main(main: Callable[[], None]) -> None:

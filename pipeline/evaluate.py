@@ -35,7 +35,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import hydra
 import matplotlib
 
 matplotlib.use("Agg")
@@ -48,7 +47,7 @@ from omegaconf import DictConfig, ListConfig, OmegaConf  # noqa: E402
 import envs  # noqa: E402
 from envs.config import CONF_DIR, _load_group_file, choose, is_int, require  # noqa: E402
 from envs.geometry import draw as draw_shapes  # noqa: E402
-from pipeline.cli import hydra_main, run_stage  # noqa: E402
+from pipeline.cli import stage_main  # noqa: E402
 from pipeline.errors import NaNError  # noqa: E402
 from pipeline.lock import one_writer  # noqa: E402
 from pipeline.paths import check_writable, confine  # noqa: E402
@@ -466,10 +465,5 @@ def _log_model_evaluation(cfg: DictConfig, target: Target, flat: dict[str, float
     tracker.finish("FINISHED")
 
 
-@hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name="config")
-def main(cfg: DictConfig) -> None:
-    run_stage(run, cfg)
-
-
 if __name__ == "__main__":
-    hydra_main(main)
+    stage_main(run)

@@ -10,13 +10,13 @@ import contextlib
 import io
 import logging
 import os
-import tempfile
 import warnings
 from pathlib import Path
 
 import torch
 
 from envs.config import ConfigError
+from pipeline.atomic import staged
 
 
 def load_policy(path: str | os.PathLike, key: str = "evaluate.run_dir") -> torch.jit.ScriptModule:
@@ -49,18 +49,16 @@ def export_onnx(policy: torch.nn.Module, num_obs: int, path: str | os.PathLike) 
     # (its progress lines and optimizer log records would land on stdout, where a stage prints its result)
     logging.disable(logging.WARNING)
     try:
-        with tempfile.TemporaryDirectory(dir=path.parent) as tmp, warnings.catch_warnings(), \
+        with staged(path.parent, only=(path.name,)) as tmp, warnings.catch_warnings(), \
                 contextlib.redirect_stdout(io.StringIO()):
             warnings.simplefilter("ignore")
-            staged = Path(tmp) / path.name
             # the TorchScript exporter: ~15 ms a policy after its first; dynamo's rebuilds its operator registry
             # on every call (~1.8 s, ~5 s the first), a fixed cost of every train run
             torch.onnx.export(
-                policy, (torch.zeros(2, num_obs),), str(staged), input_names=["obs"], output_names=["actions"],
+                policy, (torch.zeros(2, num_obs),), str(tmp / path.name), input_names=["obs"], output_names=["actions"],
                 opset_version=18, dynamo=False, dynamic_axes={"obs": {0: "batch"}, "actions": {0: "batch"}},
                 verbose=False,
             )
-            os.replace(staged, path)
     finally:
         logging.disable(logging.NOTSET)
 

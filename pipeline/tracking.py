@@ -26,6 +26,7 @@ from mlflow.tracking import MlflowClient
 from rsl_rl.utils.log_writer import LogWriter
 
 from envs.config import ConfigError, require
+from pipeline.atomic import staged
 
 T = TypeVar("T")
 BATCH = 1000  # MLflow's limit of metrics per log_batch call
@@ -198,10 +199,8 @@ def _create_sqlite_store(uri: str) -> None:
     if not uri.startswith("sqlite:///") or _sqlite_path(uri).exists():
         return
     db = _sqlite_path(uri)
-    staged = db.with_name(db.name + ".creating")
-    staged.unlink(missing_ok=True)  # left by a creator killed mid-way: ours, by its name
-    MlflowClient(tracking_uri=f"sqlite:///{staged}").search_experiments(max_results=1)
-    os.replace(staged, db)
+    with staged(db.parent, only=(db.name,)) as tmp:
+        MlflowClient(tracking_uri=f"sqlite:///{tmp / db.name}").search_experiments(max_results=1)
 
 
 def _user() -> str:

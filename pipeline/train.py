@@ -18,7 +18,7 @@ from __future__ import annotations
 import csv
 import json
 import math
-import os
+import shutil
 import sys
 import time
 from collections.abc import Callable, Mapping
@@ -26,7 +26,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import hydra
 import torch
 from omegaconf import DictConfig, OmegaConf
 from rsl_rl.utils import resolve_callable
@@ -35,7 +34,8 @@ from tqdm import tqdm
 import envs
 from envs.config import CONF_DIR, ConfigError, _load_group_file, choose, is_int, require, to_dict
 from pipeline import checkpoint
-from pipeline.cli import hydra_main, run_stage
+from pipeline.atomic import STAGING, staged
+from pipeline.cli import stage_main
 from pipeline.lock import contents, one_writer
 from pipeline.errors import NaNError
 from pipeline.paths import check_writable, confine
@@ -61,7 +61,8 @@ NOT_PARAMS = ("train.run_dir", "train.progress", "train.overwrite")
 """Where a run is written and how it shows progress, not what it is (the run dir is the lyapnav.run_dir tag)."""
 RUN_FILES = ("run.json", "run.json.tmp", "checkpoint.pt", "checkpoint.pt.tmp", "config.yaml", "episodes.csv",
              "policy.pt", "policy.onnx")
-"""Everything a run writes into its run dir: all that train.overwrite=true deletes (a user's notes.txt stays)."""
+"""Everything a run writes into its run dir (the .tmp names: older versions' half-written files): all that
+train.overwrite=true deletes, with any staging folder a killed write left (a user's notes.txt stays)."""
 RUN_DIR_TAG = "lyapnav.run_dir"  # every train run is tagged with its folder: resume finds a run started there
 
 
@@ -203,9 +204,8 @@ def read_marker(out: Path) -> dict[str, Any] | None:
 
 
 def _write_marker(out: Path, run_id: str | None, uri: str) -> None:
-    tmp = out / "run.json.tmp"
-    tmp.write_text(json.dumps({"run_id": run_id, "tracking_uri": mask_uri(uri)}) + "\n")
-    os.replace(tmp, out / "run.json")
+    with staged(out) as tmp:
+        (tmp / "run.json").write_text(json.dumps({"run_id": run_id, "tracking_uri": mask_uri(uri)}) + "\n")
 
 
 def load_checkpoint(path: Path) -> dict[str, Any]:
@@ -375,6 +375,8 @@ class Session:
                 old.finish("KILLED")
             for name in RUN_FILES:  # ours only: a file we did not write stays, and so does the lock we hold
                 (out / name).unlink(missing_ok=True)
+            for left in out.glob(f"{STAGING}*"):  # a write killed mid-way (pipeline.atomic): ours by its name
+                shutil.rmtree(left, ignore_errors=True)
         out.mkdir(parents=True, exist_ok=True)
         self._open_run(tracker)
         self._log_iterations(tracker)
@@ -483,10 +485,5 @@ def _write_outputs(cfg: DictConfig, out: Path, log: EpisodeLog, trainer, num_obs
     export_policy(trainer.policy(), num_obs, out)
 
 
-@hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name="config")
-def main(cfg: DictConfig) -> None:
-    run_stage(run, cfg)
-
-
 if __name__ == "__main__":
-    hydra_main(main)
+    stage_main(run)

@@ -18,15 +18,12 @@ from __future__ import annotations
 import copy
 import json
 import math
-import os
-import tempfile
 import time
 import warnings
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
-import hydra
 import matplotlib
 
 matplotlib.use("Agg")
@@ -41,9 +38,10 @@ from omegaconf import DictConfig, OmegaConf  # noqa: E402
 from optuna.trial import FrozenTrial, Trial, TrialState  # noqa: E402
 
 from envs import BACKENDS  # noqa: E402
-from envs.config import CONF_DIR, ConfigError, choose, is_int, is_real, require, to_dict  # noqa: E402
+from envs.config import ConfigError, choose, is_int, is_real, require, to_dict  # noqa: E402
 from pipeline import train  # noqa: E402
-from pipeline.cli import hydra_main, run_stage  # noqa: E402
+from pipeline.atomic import staged  # noqa: E402
+from pipeline.cli import stage_main  # noqa: E402
 from pipeline.evaluate import metrics, rollout  # noqa: E402
 from pipeline.policy_io import load_policy  # noqa: E402
 from pipeline.errors import NaNError  # noqa: E402
@@ -461,21 +459,18 @@ def write_reports(cfg: DictConfig, study: optuna.Study) -> tuple[dict[str, Any],
     target = "objective (success rate + tie-break)"
     viz = optuna.visualization.matplotlib
     # staged beside the outputs, then moved file by file: a reader (or a second worker) never sees half a file
-    with tempfile.TemporaryDirectory(dir=out) as tmp, warnings.catch_warnings():
+    with staged(out) as scratch, warnings.catch_warnings():
         warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
-        staged = Path(tmp)
-        (staged / "best.json").write_text(json.dumps(doc, indent=2, default=str) + "\n")
-        study.trials_dataframe().to_csv(staged / "trials.csv", index=False)
-        _save_axes(viz.plot_optimization_history(study, target_name=target), staged / "history.png",
+        (scratch / "best.json").write_text(json.dumps(doc, indent=2, default=str) + "\n")
+        study.trials_dataframe().to_csv(scratch / "trials.csv", index=False)
+        _save_axes(viz.plot_optimization_history(study, target_name=target), scratch / "history.png",
                    f"{head}\noptimisation history", "trial number", target, history=True)
-        _save_axes(viz.plot_intermediate_values(study), staged / "intermediate.png",
+        _save_axes(viz.plot_intermediate_values(study), scratch / "intermediate.png",
                    f"{head}\nobjective at each evaluation during training", "training episode", target)
         for name in t.space:
-            _save_axes(viz.plot_slice(study, params=[name], target_name=target), staged / f"slice_{name}.png",
+            _save_axes(viz.plot_slice(study, params=[name], target_name=target), scratch / f"slice_{name}.png",
                        f"{head}\n{name} vs objective (complete trials)", name, target)
-        written = [out / f.name for f in sorted(staged.iterdir())]
-        for dest in written:
-            os.replace(staged / dest.name, dest)
+        written = [out / f.name for f in sorted(scratch.iterdir())]
     return doc, written
 
 
@@ -510,10 +505,5 @@ def run(cfg: DictConfig) -> dict[str, Any]:
             "worker_wall_time_s": round(time.perf_counter() - t0, 1)}
 
 
-@hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name="config")
-def main(cfg: DictConfig) -> None:
-    run_stage(run, cfg)
-
-
 if __name__ == "__main__":
-    hydra_main(main)
+    stage_main(run)

@@ -45,12 +45,11 @@ from concurrent.futures import FIRST_COMPLETED, Executor, Future, ProcessPoolExe
 from pathlib import Path
 from typing import Any
 
-import hydra
 from omegaconf import DictConfig, OmegaConf
 
-from envs.config import CONF_DIR, ConfigError, choose, is_int, require
+from envs.config import ConfigError, choose, is_int, require
 from pipeline.cells import Cell, cells, with_values
-from pipeline.cli import hydra_main, run_stage
+from pipeline.cli import stage_main
 from pipeline.tracking import mask_uri
 
 # stage -> (module with run, the file whose presence marks a finished cell, in the cell's output dir, the module's
@@ -264,10 +263,5 @@ def _pool(cfg: DictConfig, jobs: int | None) -> Executor:
     return ProcessPoolExecutor(max_workers=jobs, mp_context=ctx)
 
 
-@hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name="config")
-def main(cfg: DictConfig) -> None:
-    run_stage(run, cfg)
-
-
 if __name__ == "__main__":
-    hydra_main(main)
+    stage_main(run)

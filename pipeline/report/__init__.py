@@ -15,9 +15,7 @@ in one config key, instead of between shapings.
 
 from __future__ import annotations
 
-import os
 import shutil
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -31,6 +29,7 @@ from pipeline.report.inputs import load, validate
 from pipeline.report.measures import MEASURES, PAPER_FIGURES, group_label, label, margin_text, measure
 from pipeline.report.mlflow_log import log_report
 from pipeline.report.summary import PRIMARY, SECONDARY, Summary, summarise
+from pipeline.atomic import STAGING, staged
 from pipeline.tracking import check_uri
 
 __all__ = ["cells", "run", "write_report"]
@@ -168,10 +167,6 @@ def write_report(cfg: DictConfig, summary: Summary, runs, out: Path) -> dict[str
     return metrics
 
 
-STAGING = ".report-staging-"
-"""The prefix of the folder a report is written into before it is swapped in (a killed report's is removed)."""
-
-
 def run(cfg: DictConfig) -> dict[str, Any]:
     """Aggregate report.matrix's runs of this experiment (or, with report.contrast, of its two arms) into
     report.out_dir and an MLflow run."""
@@ -201,11 +196,5 @@ def _swap_in(out: Path, write) -> None:
     for left in out.glob(f"{STAGING}*"):  # a killed report's staging folder (ours by its name)
         shutil.rmtree(left, ignore_errors=True)
     # write everything beside the target, then swap it in: an error leaves the previous report whole
-    with tempfile.TemporaryDirectory(dir=out, prefix=STAGING) as tmp:
-        staged = Path(tmp)
-        write(staged)
-        if (out / "results").exists():
-            shutil.rmtree(out / "results")
-        shutil.move(str(staged / "results"), out / "results")
-        for f in ("metrics.json", "report.md"):
-            os.replace(staged / f, out / f)
+    with staged(out) as tmp:
+        write(tmp)

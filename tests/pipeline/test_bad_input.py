@@ -1,6 +1,6 @@
 """Bad input, stage by stage: exit status 2, one sentence naming the key, and nothing created or changed.
 
-Each case runs in-process (the stage's CLI path: `pipeline.cli.hydra_main` for train, `run_stage` for the
+Each case runs in-process (the stage's CLI path: `pipeline.cli.stage_main` for train, `run_stage` for the
 others), in its own tmp_path holding the MLflow store and artifacts, which must be byte for byte as before.
 """
 
@@ -231,7 +231,7 @@ def test_train_bad_input(finished, tmp_path, monkeypatch, capsys, case, setup, o
                                       f"tracking.uri=sqlite:///{tmp_path / 'mlflow.db'}", *overrides, *extra])
     capsys.readouterr()
     with pytest.raises(SystemExit) as exit_:
-        cli.hydra_main(train.main)
+        cli.stage_main(train.run)
     assert exit_.value.code == 2
     _one_sentence(capsys.readouterr().err, key)
     assert snapshot(tmp_path) == before
