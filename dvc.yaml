@@ -64,7 +64,6 @@ stages:
       - pipeline/checkpoint.py
       - pipeline/cli.py
       - pipeline/errors.py
-      - pipeline/evaluate.py
       - pipeline/lock.py
       - pipeline/models.py
       - pipeline/params.py
@@ -135,12 +134,8 @@ stages:
       - pipeline/cells.py
       - pipeline/cli.py
       - pipeline/errors.py
-      - pipeline/evaluate.py
-      - pipeline/lock.py
-      - pipeline/models.py
       - pipeline/params.py
       - pipeline/paths.py
-      - pipeline/policy_io.py
       - pipeline/report
       - pipeline/tracking.py
     params:

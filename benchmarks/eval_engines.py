@@ -27,7 +27,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/ is n
 from omegaconf import OmegaConf  # noqa: E402
 
 from pipeline import params  # noqa: E402
-from pipeline.evaluate import _starts, rollout  # noqa: E402
+from pipeline.evaluate import rollout, start_modes  # noqa: E402
 from pipeline.policy_io import load_policy  # noqa: E402
 
 ENGINES = [("pybullet", "convex"), ("pybullet", "mesh"), ("batched", None)]
@@ -52,7 +52,7 @@ def main(argv: list[str] | None = None) -> None:
     for run_dir in map(Path, args.run_dirs):
         cfg = OmegaConf.create(yaml.safe_load((run_dir / "config.yaml").read_text()))
         policy = load_policy(run_dir / "policy.pt")
-        for start, s in _starts(base).items():
+        for start, s in start_modes(base).items():
             seed, n = s["seed_offset"] + int(cfg.seed), int(args.episodes or base.evaluate.episodes)
             ends = {}
             for rep in range(args.repeats):

@@ -47,7 +47,7 @@ def to_dict(cfg: DictConfig | Mapping[str, Any]) -> dict[str, Any]:
     return OmegaConf.to_container(OmegaConf.create(dict(cfg)), resolve=True)  # type: ignore[return-value]
 
 
-def _load_group_file(group: str, name: str) -> DictConfig:
+def load_group_file(group: str, name: str) -> DictConfig:
     """One YAML file of a config group, with same-group `defaults` (Hydra's "extend a config") applied."""
     path = CONF_DIR / group / f"{name}.yaml"
     choose({p.stem: p for p in (CONF_DIR / group).glob("*.yaml")}, group, name)
@@ -55,7 +55,7 @@ def _load_group_file(group: str, name: str) -> DictConfig:
     bases = node.pop("defaults", [])
     merged = OmegaConf.create()
     for base in bases:
-        merged = OmegaConf.merge(merged, node if base == "_self_" else _load_group_file(group, base))
+        merged = OmegaConf.merge(merged, node if base == "_self_" else load_group_file(group, base))
     return merged if "_self_" in bases else OmegaConf.merge(merged, node)
 
 
@@ -64,8 +64,8 @@ def load_env_cfg(name: str = "turtlebot3_stage2", reward: str = "progress") -> D
 
     For users outside a Hydra app (the gymnasium wrapper, notebooks, tests).
     """
-    cfg = _load_group_file("env", name)
-    cfg.reward = _load_group_file("reward", reward)
+    cfg = load_group_file("env", name)
+    cfg.reward = load_group_file("reward", reward)
     return cfg
 
 

@@ -1,7 +1,7 @@
 """The cells of report.matrix (algo x shaping x seed) and where each one's training and evaluation live.
 
 The variant stage counts finished cells with it and the report reads them through it, so both resolve a
-cell's folders by the same config rules train and evaluate use.
+cell's folders by the rules train and evaluate use (pipeline.paths).
 """
 
 from __future__ import annotations
@@ -15,6 +15,7 @@ from omegaconf import DictConfig, ListConfig, OmegaConf
 from envs.config import require, to_dict
 
 from pipeline.params import validate_matrix
+from pipeline.paths import eval_dir, run_dir
 
 
 @dataclass(frozen=True)
@@ -90,8 +91,6 @@ def variant_seeds(cfg: DictConfig, variant: str, seeds: list[int]) -> list[int]:
 
 def cells(cfg: DictConfig) -> list[Cell]:
     """The matrix's runs, their dirs resolved by the same config rules train and evaluate use."""
-    from pipeline.evaluate import eval_dir
-
     m = validate_matrix(cfg.report.matrix)
     out = []
     for algo in m["algo"]:
@@ -102,6 +101,6 @@ def cells(cfg: DictConfig) -> list[Cell]:
                     # the experiment (a source's, in a pooled report)
                     c = with_values(cfg, {"algo.name": algo, "shaping.name": shaping, "seed": seed,
                                           "experiment_name": experiment})
-                    run_dir = Path(c.train.run_dir)
-                    out.append(Cell(algo, shaping, seed, run_dir, eval_dir(c, run_dir), experiment))
+                    run = run_dir(c)
+                    out.append(Cell(algo, shaping, seed, run, eval_dir(c, run), experiment))
     return out

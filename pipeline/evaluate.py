@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import json
 import math
-import re
 import shutil
 import tempfile
 import textwrap
@@ -45,12 +44,12 @@ import torch  # noqa: E402
 from omegaconf import DictConfig, ListConfig, OmegaConf  # noqa: E402
 
 import envs  # noqa: E402
-from envs.config import CONF_DIR, _load_group_file, choose, is_int, require  # noqa: E402
+from envs.config import CONF_DIR, load_group_file, choose, is_int, require  # noqa: E402
 from envs.geometry import draw as draw_shapes  # noqa: E402
 from pipeline.cli import stage_main  # noqa: E402
 from pipeline.errors import NaNError  # noqa: E402
 from pipeline.lock import one_writer  # noqa: E402
-from pipeline.paths import check_writable, confine  # noqa: E402
+from pipeline.paths import check_writable, confine, eval_dir, model_slug  # noqa: E402
 from pipeline.models import load_policy_model  # noqa: E402
 from pipeline.policy_io import load_policy  # noqa: E402
 from pipeline.tracking import Tracker, check_uri, mask_uri  # noqa: E402
@@ -138,34 +137,6 @@ def metrics(r: dict[str, torch.Tensor], dt: float, reach: float) -> dict[str, fl
 BACKENDS = ("pybullet", "batched")
 
 
-def default_out_dir(cfg: DictConfig, run_dir: Path) -> Path:
-    """Where an evaluation of `run_dir` goes when evaluate.out_dir is null (the report reads it there).
-
-    It mirrors the run's place under <artifacts_dir>/runs/<experiment>: runs/paper/ppo-none/s0 is evaluated
-    into eval/paper/ppo-none/s0 (beside the run, never inside it: the run dir is the train stage's output).
-    """
-    root = Path(cfg.artifacts_dir)
-    runs = (root / "runs" / str(cfg.experiment_name)).resolve()
-    resolved = run_dir.resolve()
-    rel = resolved.relative_to(runs) if resolved.is_relative_to(runs) else Path(run_dir.name)
-    return root / "eval" / str(cfg.experiment_name) / rel
-
-
-def model_slug(model_uri: str) -> str:
-    """A model URI as a folder and run name: models:/lyapnav-ppo-none/latest -> lyapnav-ppo-none-latest."""
-    body = re.sub(r"^[a-z]+:/+", "", mask_uri(model_uri))
-    return re.sub(r"[^A-Za-z0-9._-]+", "-", body).strip("-.") or "model"
-
-
-def eval_dir(cfg: DictConfig, run_dir: Path) -> Path:
-    """The folder an evaluation writes: evaluate.out_dir, or default_out_dir beside the run (or the model's)."""
-    if cfg.evaluate.out_dir:
-        return Path(cfg.evaluate.out_dir)
-    if cfg.evaluate.get("model_uri"):
-        return Path(cfg.artifacts_dir) / "eval" / str(cfg.experiment_name) / "models" / model_slug(cfg.evaluate.model_uri)
-    return default_out_dir(cfg, run_dir)
-
-
 @dataclass
 class Target:
     """What an evaluation runs and where its figures go in MLflow."""
@@ -179,7 +150,7 @@ class Target:
     is_model: bool
 
 
-def _starts(cfg: DictConfig) -> dict[str, dict[str, Any]]:
+def start_modes(cfg: DictConfig) -> dict[str, dict[str, Any]]:
     """evaluate.starts checked: {name: {random_start: bool, seed_offset: int}}, at least one."""
     starts = cfg.evaluate.starts
     require(isinstance(starts, DictConfig) and len(starts) > 0, "evaluate.starts",
@@ -211,7 +182,7 @@ def world_cfg(cfg: DictConfig, name: str) -> DictConfig:
         return OmegaConf.merge(cfg.env, {"name": f"{cfg.env.name}-heldout", "layout": {"stream": HELDOUT}})
     names = sorted(p.stem for p in (CONF_DIR / "env").glob("*.yaml"))
     require(name in names, "evaluate.worlds", name, f"must be {HELDOUT} or one of " + ", ".join(names))
-    env = _load_group_file("env", name)
+    env = load_group_file("env", name)
     env.reward = cfg.env.reward
     return env
 
@@ -272,7 +243,7 @@ def validate(cfg: DictConfig) -> tuple[Target, Path, dict[str, dict[str, Any]]]:
         "must be an integer in [0, evaluate.episodes]",
     )
     choose(dict.fromkeys(BACKENDS), "evaluate.backend", e.backend)
-    starts = _starts(cfg)
+    starts = start_modes(cfg)
     _worlds(cfg)
     out = confine(cfg, "evaluate.out_dir", eval_dir(cfg, run_dir))
     check_writable(out, "evaluate.out_dir")

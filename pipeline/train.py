@@ -32,7 +32,7 @@ from rsl_rl.utils import resolve_callable
 from tqdm import tqdm
 
 import envs
-from envs.config import CONF_DIR, ConfigError, _load_group_file, choose, is_int, require, to_dict
+from envs.config import CONF_DIR, ConfigError, load_group_file, choose, is_int, require, to_dict
 from pipeline import checkpoint
 from pipeline.atomic import STAGING, staged
 from pipeline.cli import stage_main
@@ -138,7 +138,7 @@ def validate(cfg: DictConfig) -> TrainSpec:
     plain = to_dict(cfg)
     _check_types(plain, {k: v for k, v in root.items() if k not in ("hydra", "tune", "report")}, "")
     for group in ("algo", "shaping"):
-        defaults = OmegaConf.to_container(_load_group_file(group, plain[group]["name"]), resolve=False)
+        defaults = OmegaConf.to_container(load_group_file(group, plain[group]["name"]), resolve=False)
         _check_types(plain[group], defaults, f"{group}.")
     t = cfg.train
     budgets = {k: t[k] for k in ("episodes", "env_steps") if t[k] is not None}

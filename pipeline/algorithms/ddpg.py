@@ -1,4 +1,4 @@
-"""DDPG (Lillicrap et al. 2016) in rsl_rl's style: act / process_env_step / update / save / load.
+"""DDPG (Lillicrap et al. 2016) in rsl_rl's style: act / store / update / save / load.
 
 Run it through ``pipeline.runners.OffPolicyRunner``, which builds it from the ``class_name`` string
 ``"pipeline.algorithms.ddpg:DDPG"`` like rsl_rl's OnPolicyRunner builds PPO.

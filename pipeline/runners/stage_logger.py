@@ -1,7 +1,8 @@
 """One logging path for both runners: rsl_rl's Logger seam, writing through the LogWriter ``cfg["logger"]`` names.
 
-rsl_rl's OnPolicyRunner calls ``logger.process_env_step(...)`` after every env step and ``logger.log(...)`` after
-every update; the off-policy runner calls the same two methods. What reaches the writer, per iteration:
+Both runners call ``logger.process_env_step(...)`` after every env step and ``logger.log(...)`` after every
+update (the on-policy one) or chunk (the off-policy one), as rsl_rl's own runner does. What reaches the writer, per
+iteration:
 
 - ``Loss/<name>`` (the update's losses; the off-policy runner's mean over the updates since the last log),
   ``Loss/learning_rate``, ``Perf/total_fps``, ``Perf/collection_time``, ``Perf/learning_time`` and, where the
@@ -31,11 +32,9 @@ class StageLogger(Logger):
         self.losses: dict[str, float] = {}
         """The last update's losses (empty before the first): what the stage checks for NaN."""
         self.sink: Any = None
-        """The LogWriter, made from cfg["logger"] once the stage names one (`log_into`).
-
-        It is kept off ``self.writer`` on purpose: rsl_rl's ``learn()`` writes ``model_<it>.pt`` and stops the
-        writer whenever ``writer`` is set, and the stage calls ``learn()`` once per iteration and checkpoints
-        itself (checkpoint.pt, atomic, weights only)."""
+        """The LogWriter, made from cfg["logger"] once the stage names one (`log_into`); it lives for the whole
+        training. rsl_rl's ``writer`` stays None: the Logger's own writer setup (a run-dir layout and a git diff
+        file) is never used, and the stage checkpoints itself (checkpoint.pt, atomic, weights only)."""
         self._sums: dict[str, torch.Tensor] = {}
         self._steps = 0
 
@@ -45,13 +44,6 @@ class StageLogger(Logger):
         self.cfg["logger"] = logger_cfg
         writer_class, kwargs = resolve_class(logger_cfg)
         self.sink = writer_class(log_dir=self.log_dir, **kwargs)
-
-    def init_logging_writer(self) -> None:
-        """Nothing per ``learn()`` call: the writer lives for the whole training (`log_into`), and the git state is
-        a tag of the MLflow run (mlflow.source.git.commit), not a diff file in the run dir."""
-
-    def stop_logging_writer(self) -> None:
-        """Nothing per ``learn()`` call; `close` ends the writer."""
 
     def process_env_step(self, rewards: torch.Tensor, dones: torch.Tensor, extras: dict,
                          intrinsic_rewards: torch.Tensor | None = None) -> None:

@@ -80,3 +80,43 @@ def test_every_stage_command_line_is_the_one_entry_helper():
     assert mains == []
     stages = [p for p in SOURCES if 'if __name__ == "__main__":\n    stage_main(run)' in p.read_text()]
     assert len(stages) >= 7
+
+
+# --- public seams ---------------------------------------------------------------------------------------------
+
+
+def project_imports(path: Path) -> list[tuple[str, str]]:
+    """(module, name) of every `from <project module> import <name>` in `path`, lazy ones included."""
+    out = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom) and node.module and node.module.split(".")[0] in (
+                "envs", "pipeline", "benchmarks"):
+            out += [(node.module, a.name) for a in node.names]
+    return out
+
+
+def test_no_module_imports_another_modules_private_name():
+    private = [f"{p.relative_to(ROOT)}: from {m} import {n}" for p in SOURCES for m, n in project_imports(p)
+               if n.startswith("_") and n != "__version__"]
+    assert private == []
+
+
+def test_cells_resolve_run_and_eval_dirs_by_the_path_rules_without_the_evaluate_stage():
+    imported = {m for m, _ in project_imports(ROOT / "pipeline/cells.py")}
+    assert "pipeline.evaluate" not in imported and "pipeline.paths" in imported
+
+
+# --- text that says what the code does ------------------------------------------------------------------------
+
+
+def test_ddpg_names_the_methods_it_has():
+    from pipeline.algorithms.ddpg import DDPG
+
+    first = (ROOT / "pipeline/algorithms/ddpg.py").read_text().splitlines()[0]
+    named = re.search(r"style: (.*)\.$", first).group(1).split(" / ")
+    assert named and all(callable(getattr(DDPG, name, None)) for name in named), named
+
+
+def test_the_stage_logger_describes_no_learn_loop():
+    # neither runner has rsl_rl's learn(): the logger's text must not say the stage calls it
+    assert "learn()" not in (ROOT / "pipeline/runners/stage_logger.py").read_text()

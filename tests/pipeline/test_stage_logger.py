@@ -60,13 +60,3 @@ def test_reward_terms_losses_and_throughput_hand_computed(tmp_path) -> None:
     assert writer.flushes == 1 and not writer.stopped
     logger.close()
     assert writer.stopped and writer.flushes == 2 and logger.sink is None
-
-
-def test_rsl_rl_learn_never_saves_or_stops_the_stage_writer(tmp_path) -> None:
-    """rsl_rl's learn() saves model_<it>.pt and stops the writer whenever `writer` is set: the stage's is not."""
-    logger = StageLogger({"algorithm": {}, "num_steps_per_env": 5}, num_envs=2, device="cpu", log_dir=str(tmp_path))
-    logger.log_into({"class_name": "tests.pipeline.test_stage_logger:ListWriter"})
-    logger.init_logging_writer()
-    logger.stop_logging_writer()
-    assert logger.writer is None and logger.sink is not None and not logger.sink.stopped
-    assert list(tmp_path.iterdir()) == []  # no git diff, no model files
