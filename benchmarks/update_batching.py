@@ -144,29 +144,12 @@ def parts(updates: int) -> dict[str, float]:
 
 
 def ppo(steps: int, rounds: int) -> dict[str, list[float]]:
-    """PPO's ms per mini-batch update in fp32 and under bf16 autocast, alternating rounds."""
+    """PPO's ms per mini-batch update in fp32 and under bf16 autocast (train.precision, the runner's own update
+    context), alternating rounds."""
     out: dict[str, list[float]] = {"fp32": [], "bf16": []}
-    original = train_profile.runner_class
     for _ in range(rounds):
         for mode in out:
-            def autocast_runner(cfg, mode=mode):
-                cls = original(cfg)
-
-                class Autocast(cls):
-                    def __init__(self, *a, **k):
-                        super().__init__(*a, **k)
-                        update = self.alg.update
-
-                        def wrapped(*aa, **kk):
-                            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=mode == "bf16"):
-                                return update(*aa, **kk)
-                        self.alg.update = wrapped
-                return Autocast
-            train_profile.runner_class = autocast_runner
-            try:
-                out[mode].append(train_profile.profile("ppo", steps, 16, [])["ms_per_update"])
-            finally:
-                train_profile.runner_class = original
+            out[mode].append(train_profile.profile("ppo", steps, 16, [], precision=mode)["ms_per_update"])
     return out
 
 

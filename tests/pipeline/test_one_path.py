@@ -120,3 +120,16 @@ def test_ddpg_names_the_methods_it_has():
 def test_the_stage_logger_describes_no_learn_loop():
     # neither runner has rsl_rl's learn(): the logger's text must not say the stage calls it
     assert "learn()" not in (ROOT / "pipeline/runners/stage_logger.py").read_text()
+
+
+def test_no_benchmark_patches_the_code_it_times():
+    # a benchmark times the pipeline's own code paths (train.precision for bf16), never a patched copy of them
+    patched = []
+    for p in (ROOT / "benchmarks").glob("*.py"):
+        for node in ast.walk(ast.parse(p.read_text())):
+            if isinstance(node, ast.Assign):
+                for t in node.targets:
+                    if isinstance(t, ast.Attribute) and (t.attr == "update" or isinstance(t.value, ast.Name)
+                                                         and t.value.id in ("train_profile", "train", "evaluate")):
+                        patched.append(f"{p.name}:{node.lineno}")
+    assert patched == []
