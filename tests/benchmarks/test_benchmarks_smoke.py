@@ -16,7 +16,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))  # benchmarks/ is not an installed package
 
-from benchmarks import common, env_vs_gym, paper_speedup, train_vs_sb3
+from benchmarks import common, env_vs_gym, paper_speedup, sb3_hparams, train_vs_sb3
 
 needs_sb3 = pytest.mark.skipif(
     importlib.util.find_spec("stable_baselines3") is None,
@@ -269,11 +269,11 @@ def test_td3_tuned_candidate_is_the_preset_on_both_sides():
     ours = train_vs_sb3.compose_cfg("td3", list(tuned.overrides))
     preset = train_vs_sb3.compose_cfg("td3", ["experiment=td3_tuned"])
     assert OmegaConf.to_container(ours.algo) == OmegaConf.to_container(preset.algo)
-    plain = train_vs_sb3.td3_hparams(train_vs_sb3.compose_cfg("td3", []))
-    hp = train_vs_sb3.td3_hparams(ours)
+    plain = sb3_hparams.td3_hparams(train_vs_sb3.compose_cfg("td3", []))
+    hp = sb3_hparams.td3_hparams(ours)
     assert (plain["gradient_steps"], plain["noise"]["std"]) == (1, 0.1)
     assert (hp["gradient_steps"], hp["noise"]["std"]) == (2, 0.2)
-    assert train_vs_sb3._off_policy_sb3(hp)["gradient_steps"] == 2
+    assert sb3_hparams.off_policy_sb3(hp)["gradient_steps"] == 2
 
 
 def test_verdict_power_from_a_reports_seeds_csv(tmp_path):

@@ -133,3 +133,15 @@ def test_no_benchmark_patches_the_code_it_times():
                                                          and t.value.id in ("train_profile", "train", "evaluate")):
                         patched.append(f"{p.name}:{node.lineno}")
     assert patched == []
+
+
+def test_train_vs_sb3_is_split_by_role():
+    # the ours -> SB3 map, the clock, the orchestration and the tables are modules of their own; the script keeps
+    # its command line and the worker (whose start-up it times from its first line)
+    roles = {"sb3_hparams": set(), "solve_clock": set(), "sb3_runs": {"sb3_hparams"},
+             "sb3_tables": {"sb3_hparams", "sb3_runs", "solve_clock"}}
+    for name, allowed in roles.items():
+        imported = {m.partition(".")[2] or n for m, n in project_imports(ROOT / f"benchmarks/{name}.py")
+                    if m.split(".")[0] == "benchmarks"}
+        assert imported - {"common"} <= allowed, (name, imported)
+    assert len((ROOT / "benchmarks/train_vs_sb3.py").read_text().splitlines()) < 400
