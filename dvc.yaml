@@ -5,9 +5,9 @@
 # run `python -m pipeline.params`); never edit it. Every stage gets the config-group choices that
 # params.yaml names and composes conf/ itself, so the first stage checks the two agree.
 # The MLflow store (mlflow.db, mlruns/) is shared state the stages write into, not a DVC output.
-# A stage's deps name every project module its command runs (its transitive imports, lazy ones and the modules
-# conf/ names by class_name included), and nothing else of envs/ or pipeline/: tests/pipeline/test_dvc.py fails
-# on a module missing here, so `dvc repro` cannot keep results that today's code would not produce.
+# A stage's deps name every project module its command runs (its transitive imports, lazy ones and the
+# modules conf/ names by class_name included), and nothing else of envs/ or pipeline/: tests/pipeline/test_dvc.py
+# fails on a module missing here, so `dvc repro` cannot keep results that today's code would not produce.
 
 stages:
   params:

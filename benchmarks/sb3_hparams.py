@@ -1,6 +1,7 @@
-"""The ours -> SB3 hyper-parameter map of benchmarks/train_vs_sb3.py: one row of ALGOS per compared algorithm, each
-reading the numbers both sides train with from our composed config (conf/algo/<algo>.yaml, train.num_envs) and
-turning them into SB3's arguments and the rows of the settings table (what SB3 cannot match exactly, too)."""
+"""The ours -> SB3 hyper-parameter map of benchmarks/train_vs_sb3.py: one row of ALGOS per compared algorithm,
+each reading the numbers both sides train with from our composed config (conf/algo/<algo>.yaml,
+train.num_envs) and turning them into SB3's arguments and the rows of the settings table (what SB3 cannot
+match exactly, too)."""
 
 from __future__ import annotations
 

@@ -1,6 +1,6 @@
-"""The orchestration of benchmarks/train_vs_sb3.py: each run in its own worker process (the script with --worker),
-ours and SB3 interleaved pair by pair, and the check, before any run, that each algo's loop kind matches its SB3
-class."""
+"""The orchestration of benchmarks/train_vs_sb3.py: each run in its own worker process (the script with
+--worker), ours and SB3 interleaved pair by pair, and the check, before any run, that each algo's loop kind
+matches its SB3 class."""
 
 from __future__ import annotations
 
@@ -58,10 +58,11 @@ def worker_argv(a: argparse.Namespace, side: str, algo: str, seed: int, phase: s
 
 
 def run_phase(
-    a: argparse.Namespace, phase: str, repeats: dict[str, int], store: Path, worker_main: Callable[[list[str]], None]
+    a: argparse.Namespace, phase: str, repeats: dict[str, int], store: Path,
+    worker_main: Callable[[list[str]], None],
 ) -> dict[str, list[tuple[dict, dict]]]:
-    """Pairs (ours, SB3) per algo, interleaved: ours s0, SB3 s0, ours s1, SB3 s1, ... (`worker_main`: the script's
-    main, run in this process with --inprocess)."""
+    """Pairs (ours, SB3) per algo, interleaved: ours s0, SB3 s0, ours s1, SB3 s1, ... (`worker_main`: the
+    script's main, run in this process with --inprocess)."""
     pairs: dict[str, list[tuple[dict, dict]]] = {}
     for algo in a.algos:
         for seed in range(repeats[algo]):

@@ -1,5 +1,5 @@
-"""The tables of benchmarks/train_vs_sb3.py: both sides' settings, throughput and its profile, and time to solve,
-from the pairs the orchestration collected."""
+"""The tables of benchmarks/train_vs_sb3.py: both sides' settings, throughput and its profile, and time to
+solve, from the pairs the orchestration collected."""
 
 from __future__ import annotations
 

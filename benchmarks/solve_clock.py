@@ -1,6 +1,6 @@
 """The clock of benchmarks/train_vs_sb3.py's workers: training time (evaluation excluded), env-step counts,
-timestamps and evaluations of one run, stopped from inside its loop, and the profile rows that split its wall time
-into env, act, learn, backward, optimizer and logging."""
+timestamps and evaluations of one run, stopped from inside its loop, and the profile rows that split its
+wall time into env, act, learn, backward, optimizer and logging."""
 
 from __future__ import annotations
 

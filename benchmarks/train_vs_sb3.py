@@ -53,7 +53,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/ is n
 from benchmarks.common import Profile, command_line, emit, machine_line, pin_threads, write_section
 
 
-from benchmarks.sb3_hparams import (  # noqa: E402  (the hyper-parameter map; ALGOS' rows are what other scripts read)
+from benchmarks.sb3_hparams import (  # noqa: E402  (the ours -> SB3 map; other scripts read ALGOS here)
     ALGOS,
     build_sb3,
     compose_cfg,

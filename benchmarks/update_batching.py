@@ -144,8 +144,8 @@ def parts(updates: int) -> dict[str, float]:
 
 
 def ppo(steps: int, rounds: int) -> dict[str, list[float]]:
-    """PPO's ms per mini-batch update in fp32 and under bf16 autocast (train.precision, the runner's own update
-    context), alternating rounds."""
+    """PPO's ms per mini-batch update in fp32 and under bf16 autocast (train.precision, the runner's own
+    update context), alternating rounds."""
     out: dict[str, list[float]] = {"fp32": [], "bf16": []}
     for _ in range(rounds):
         for mode in out:

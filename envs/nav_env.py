@@ -335,8 +335,8 @@ class NavVecEnv(VecEnv):
         self._start_goal(ids)
 
     def _start_goal(self, ids: torch.Tensor | None) -> None:
-        """The envs `ids` (None: every env) start on their current goal, pose and ranges already set: d0 and d_prev
-        (the progress reward's reference) are the distance to it, and the observation is made anew."""
+        """The envs `ids` (None: every env) start on their current goal, pose and ranges already set: d0 and
+        d_prev (the progress reward's reference) are the distance to it, and the observation is made anew."""
         sel = slice(None) if ids is None else ids
         d, heading = self._goal_geometry(self.pose[sel], self.goal[sel])
         self.d0[sel] = d

@@ -1,5 +1,5 @@
-"""The one atomic write: what a stage writes is staged in a scratch folder inside its target folder, then renamed
-into place, so a reader (or a kill mid-write) sees the previous file or the new one, never half of one.
+"""The one atomic write: what a stage writes is staged in a scratch folder inside its target folder, then
+renamed into place, so a reader (or a kill mid-write) sees the previous file or the new one, never half of one.
 
     with staged(out) as tmp:
         (tmp / "run.json").write_text(...)      # any number of files and folders

@@ -1,4 +1,5 @@
-"""Learning algorithms, one module each: PPO (rsl-rl-lib, shaped), DDPG, TD3 and SAC (ours, in rsl_rl's style).
+"""Learning algorithms, one module each: PPO (rsl-rl-lib, shaped), DDPG, TD3 and SAC (ours, in rsl_rl's
+style).
 
 A runner builds its train cfg (``pipeline.runners.train_cfg``); `check_algorithm` is what every algorithm here
 asks of its section's numbers.

@@ -287,8 +287,8 @@ class DDPG:
             learning_rate: Adam learning rate of actor and critic.
             betas: Adam's (beta1, beta2).
             noise: Exploration noise config ``{"type": "gaussian" | "ou", <params>}``.
-            shaping: The run's Shaping (``pipeline.shaping``; None: ``none``): read only for its value term (the
-                critic hook); the runner applies its reward term before ``store``.
+            shaping: The run's Shaping (``pipeline.shaping``; None: ``none``): read only for its value term
+                (the critic hook); the runner applies its reward term before ``store``.
             device: Torch device.
         """
         self.device = device
@@ -460,7 +460,7 @@ class DDPG:
     @staticmethod
     def construct_algorithm(obs: TensorDict, env, cfg: dict, device: str) -> DDPG:
         """Build the algorithm ``algorithm.class_name`` names (DDPG or a subclass), its networks (``actor_class``,
-        ``critic_class`` by default) and replay buffer from a train cfg (see ``pipeline.runners.train_cfg``)."""
+        ``critic_class`` by default) and replay buffer from a train cfg (``pipeline.runners.train_cfg``)."""
         alg_class, alg_cfg = resolve_class(cfg["algorithm"])
         # the runner resolved cfg["obs_groups"] (rsl_rl's resolve_obs_groups) before building the algorithm
         groups = cfg["obs_groups"]["actor"]

@@ -12,7 +12,7 @@ Building and running it for our env::
     from pipeline.runners.on_policy import OnPolicyRunner
 
     env = envs.make(env_cfg, num_envs=1, seed=0)
-    spec = OnPolicyRunner.train_cfg(algo_cfg, shaping_cfg, 1)  # conf/algo/ppo.yaml + conf/shaping/*.yaml, checked
+    spec = OnPolicyRunner.train_cfg(algo_cfg, shaping_cfg, 1)  # conf/algo/ppo.yaml + conf/shaping/*.yaml
     runner = OnPolicyRunner(env, spec, device="cpu")
     for _ in range(100):
         runner.advance()  # one rollout, shaped by the runner, and one update
@@ -133,8 +133,8 @@ class ShapedPPO(PPO):
             actor: Actor model.
             critic: Critic model.
             storage: Rollout storage (the runner sizes it to the stored steps, ``num_steps_per_env - 1``).
-            shaping: The run's Shaping (``pipeline.shaping``; None: ``none``): read only for its value term; the
-                runner applies its reward term before ``process_env_step``.
+            shaping: The run's Shaping (``pipeline.shaping``; None: ``none``): read only for its value term;
+                the runner applies its reward term before ``process_env_step``.
             betas: Adam's (beta1, beta2); rsl_rl's PPO builds Adam with torch's defaults, no way to pass them.
             obs_group: Observation group that ``extras["terminal_obs"]`` refers to.
             **kwargs: rsl_rl ``PPO`` arguments (clip_param, gamma, lam, learning_rate, ...).
