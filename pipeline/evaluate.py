@@ -5,7 +5,8 @@
 
 Each start mode of evaluate.starts (origin: the ROBOTIS spawn; random: random free poses) runs
 evaluate.episodes episodes drawn from its seed_offset + seed, a range training never uses (training seeds
-are small integers). Writes eval.json ({"starts": {<mode>: {success_rate, collision_rate, spl, ...}}}) and
+are small integers). Writes eval.json ({"starts": {<mode>: {successes, collisions, timeouts, episodes, success_rate,
+collision_rate, timeout_rate, spl, ...}}}: the outcome counts and their rates k / n, pipeline.outcomes) and
 trajectories_<mode>.png into evaluate.out_dir (default <artifacts_dir>/eval/<experiment>/<algo>-<shaping>/s<seed>:
 beside the train run, never inside it, because the run dir is the train stage's DVC output) and logs
 eval/<mode>/* and the files into the run's MLflow run. Where a mode has failed episodes (collision or
@@ -53,6 +54,7 @@ from pipeline.errors import NaNError  # noqa: E402
 from pipeline.lock import one_writer  # noqa: E402
 from pipeline.paths import check_writable, confine  # noqa: E402
 from pipeline.models import load_policy_model  # noqa: E402
+from pipeline.outcomes import EPISODES, OUTCOMES, rates  # noqa: E402
 from pipeline.policy_io import load_policy  # noqa: E402
 from pipeline.tracking import Tracker, check_uri, mask_uri  # noqa: E402
 
@@ -87,9 +89,7 @@ def rollout(
     layouts = [env.layout.shapes(i) for i in range(episodes)] if env.layout is not None else None
     d_start = torch.hypot(*(goals - start).T)
     alive = torch.ones(episodes, dtype=torch.bool)
-    result = {
-        k: torch.zeros(episodes) for k in ("success", "collision", "timeout", "steps", "path", "return")
-    }
+    result = {k: torch.zeros(episodes) for k in (*OUTCOMES, "steps", "path", "return")}
     paths, pos = [start.clone()], start.clone()
     with torch.inference_mode():
         while bool(alive.any()):
@@ -98,12 +98,9 @@ def rollout(
             # where each robot got to this step (before an auto-reset moved it back to the spawn)
             reached_pos = extras["terminal_pose"][:, :2]
             result["path"] += torch.where(alive, torch.hypot(*(reached_pos - pos).T), 0.0)
-            result["return"] += torch.where(alive, rewards, 0.0)
-            result["steps"] += alive.float()
             ended = alive & dones
-            result["success"] += (ended & extras["goal_reached"]).float()
-            result["collision"] += (ended & extras["collision"] & ~extras["goal_reached"]).float()
-            result["timeout"] += (ended & extras["time_outs"]).float()
+            if bool(ended.any()):
+                _record(result, extras["episode"], ended, dones)
             pos = torch.where(alive[:, None], reached_pos, pos)
             alive &= ~dones
             paths.append(pos.clone())
@@ -115,24 +112,44 @@ def rollout(
     return result, torch.stack(paths)
 
 
-def metrics(r: dict[str, torch.Tensor], dt: float, reach: float) -> dict[str, float]:
-    """Rates, SPL, time to goal and return statistics over the episodes."""
-    s = r["success"]
+def _record(result: dict[str, torch.Tensor], episode: dict[str, torch.Tensor], ended: torch.Tensor,
+            dones: torch.Tensor) -> None:
+    """The episodes that end for the first time (`ended`, of all `dones`) from the env's one count of episode
+    totals, extras["episode"] (its rows follow dones.nonzero()): outcome, steps and return.
+
+    A single-goal episode ends at its goal, in a collision (a collision on the goal step counts as the goal, as
+    the env's reward does) or at the timeout (neither: the env ends an episode for nothing else)."""
+    first = ended[dones]  # which of the rows are first ends (an env that ended before has auto-reset since)
+    idx = ended.nonzero().squeeze(1)
+    goal = episode["goals"][first] > 0
+    collided = (episode["collision"][first] > 0) & ~goal
+    for k, hit in (("success", goal), ("collision", collided), ("timeout", ~goal & ~collided)):
+        result[k][idx] = hit.float()
+    result["steps"][idx] = episode["length"][first]
+    result["return"][idx] = episode["return"][first]
+
+
+def metrics(r: dict[str, torch.Tensor], dt: float, reach: float) -> dict[str, float | int]:
+    """Outcome counts and their exact rates (pipeline.outcomes), SPL, time to goal and return statistics over the
+    episodes, each a float64 mean (never a float32 one)."""
+    counts = {count: int(r[k].sum()) for k, (count, _) in OUTCOMES.items()}
+    counts[EPISODES] = len(r["success"])
+    s = r["success"].double()
     # SPL (Anderson et al. 2018): mean of S_i * l_i / max(p_i, l_i); l_i is the straight line from the start
     # to the goal's reach circle, a lower bound of the shortest path, so this SPL is if anything strict
-    shortest = (r["d_start"] - reach).clamp_min(1e-6)
-    spl = s * shortest / torch.maximum(r["path"], shortest)
-    time_to_goal = (r["steps"] * dt)[s > 0]
+    shortest = (r["d_start"].double() - reach).clamp_min(1e-6)
+    spl = s * shortest / torch.maximum(r["path"].double(), shortest)
+    steps_to_goal = r["steps"][s > 0].long()
+    returns = r["return"].double()
     return {
-        "eval/success_rate": float(s.mean()),
-        "eval/collision_rate": float(r["collision"].mean()),
-        "eval/timeout_rate": float(r["timeout"].mean()),
+        **{f"eval/{k}": v for k, v in rates(counts).items()},
         "eval/spl": float(spl.mean()),
-        "eval/time_to_goal_s": float(time_to_goal.mean()) if len(time_to_goal) else math.nan,
-        "eval/return_mean": float(r["return"].mean()),
-        "eval/return_min": float(r["return"].min()),
-        "eval/return_max": float(r["return"].max()),
-        "eval/episodes": float(len(s)),
+        # whole steps times the control step: sum(steps) * dt / successes
+        "eval/time_to_goal_s": int(steps_to_goal.sum()) * dt / len(steps_to_goal) if len(steps_to_goal) else math.nan,
+        "eval/return_mean": float(returns.mean()),
+        "eval/return_min": float(returns.min()),
+        "eval/return_max": float(returns.max()),
+        **{f"eval/{k}": v for k, v in counts.items()},
     }
 
 
@@ -281,7 +298,6 @@ def validate(cfg: DictConfig) -> tuple[Target, Path, dict[str, dict[str, Any]]]:
     return target, out, starts
 
 
-OUTCOMES = ("success", "collision", "timeout")
 # where a failed episode ended, marked on its path's last point (a success ends on its goal square anyway)
 END_MARKERS = {
     "collision": {"marker": "X", "color": "red", "ms": 11, "mec": "black", "mew": 0.8},

@@ -17,6 +17,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from envs.config import ConfigError, is_int, is_real, require, to_dict
 from pipeline.cells import Cell
+from pipeline.outcomes import exact_rates
 from pipeline.params import first_difference
 from pipeline.paths import check_writable, confine
 from pipeline.report.hypotheses import VERDICTS
@@ -99,13 +100,7 @@ def validate(cfg: DictConfig, runs: list[Cell], differ_in: str | None = None) ->
         f"{len(missing)} of its runs are not trained or evaluated yet "
         f"(first: {missing[0] if missing else ''}); run them (dvc repro) or narrow the matrix",
     )
-    starts = []
-    for c in runs:
-        e = read_eval(c.eval_dir)
-        require(isinstance(e.get("starts"), dict) and len(e["starts"]) > 0, "evaluate.out_dir",
-                str(c.eval_dir), "its eval.json has no 'starts' (an evaluation from an older lyapnav); "
-                "rerun the evaluation (dvc repro)")
-        starts.append(list(e["starts"]))
+    starts = [list(read_eval(c.eval_dir)["starts"]) for c in runs]
     check_primary(cfg, [s for s in starts[0] if all(s in other for other in starts)] + ["train"])
     check_sequential(cfg, runs)
     check_sources(cfg, runs, differ_in)
@@ -256,13 +251,22 @@ def _refuse_constant(name: str) -> float:
 
 
 def read_eval(eval_dir: Path) -> dict[str, Any]:
-    """eval.json, strict JSON: NaN or Infinity in it is refused (it would reach metrics.json as a bare NaN)."""
+    """eval.json, strict JSON (NaN or Infinity in it is refused: it would reach metrics.json as a bare NaN), with
+    every start mode's rates computed from its outcome counts (pipeline.outcomes.exact_rates: k / n, never the
+    stored float; an eval.json without counts is refused)."""
     path = eval_dir / "eval.json"
     try:
-        return json.loads(path.read_text(), parse_constant=_refuse_constant)
+        doc = json.loads(path.read_text(), parse_constant=_refuse_constant)
     except ValueError as err:  # JSONDecodeError is one
         raise ConfigError(f"evaluate.out_dir = {str(eval_dir)!r} is invalid: {path} is not strict JSON "
                           f"({' '.join(str(err).split())[:120]}); rerun the evaluation.") from None
+    starts = doc.get("starts") if isinstance(doc, dict) else None
+    require(isinstance(starts, dict) and len(starts) > 0 and all(isinstance(s, dict) for s in starts.values()),
+            "evaluate.out_dir", str(eval_dir), "its eval.json has no 'starts' (an evaluation from an older lyapnav); "
+            "rerun the evaluation (dvc repro)")
+    for group, entry in starts.items():
+        entry.update(exact_rates(entry, eval_dir, group))
+    return doc
 
 
 def load(cfg: DictConfig, runs: list[Cell]) -> list[SeedRun]:

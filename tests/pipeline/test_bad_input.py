@@ -295,6 +295,35 @@ def _variant_run(cfg):
     return variant.run(cfg)
 
 
+def evaluated_runs(tmp: Path, change: Callable[[dict], None]) -> list[str]:
+    """The smoke matrix trained and evaluated (tests/pipeline/test_report.py's hand-made runs), then `change` applied
+    to every start mode of every eval.json."""
+    import json
+
+    from tests.pipeline.test_report import fake_runs
+
+    fake_runs(composed(tmp))
+    for path in (tmp / "artifacts" / "eval").rglob("eval.json"):
+        doc = json.loads(path.read_text())
+        for entry in doc["starts"].values():
+            change(entry)
+        path.write_text(json.dumps(doc))
+    return []
+
+
+def eval_without_counts(tmp: Path) -> list[str]:
+    """eval.json as lyapnav wrote it before it stored counts: float32 rates and a float episode count."""
+    def old(entry: dict) -> None:
+        for k in ("successes", "collisions", "timeouts"):
+            del entry[k]
+        entry["episodes"] = float(entry["episodes"])
+    return evaluated_runs(tmp, old)
+
+
+def eval_counts_not_summing(tmp: Path) -> list[str]:
+    return evaluated_runs(tmp, lambda entry: entry.update(timeouts=entry["timeouts"] + 1))
+
+
 def _report_run(cfg):
     from pipeline import report
 
@@ -358,6 +387,9 @@ OTHERS = [
     ("build-world-v-max-nan", build_world.run, None, ["env.robot.v_max=nan"], "env.robot.v_max = nan"),
     ("evaluate-damaged-store", _evaluate_run, trained_then_damaged_store, [], "tracking.uri"),
     ("report-damaged-store", _report_run, damaged_store, [], "tracking.uri"),
+    # issue 33: eval.json's outcome counts (pipeline/outcomes.py)
+    ("report-eval-without-counts", _report_run, eval_without_counts, [], "evaluate.out_dir"),
+    ("report-eval-counts-not-summing", _report_run, eval_counts_not_summing, [], "evaluate.out_dir"),
 ]
 
 

@@ -25,6 +25,9 @@ KEYS = {
     "return_min",
     "return_max",
     "episodes",
+    "successes",
+    "collisions",
+    "timeouts",
     "episode_seed",
     "random_start",
 }
@@ -41,8 +44,9 @@ def test_eval_json_holds_every_start_mode_as_strict_json(smoke_pipeline):  # noq
         for name, m in doc["starts"].items():
             assert KEYS <= set(m) and m["episodes"] == 8 and m["random_start"] == (name == "random")
             assert m["pybullet_collision"] == "mesh"  # the default collision form, recorded for pooled reports
-            # rates add up: every single-goal episode ends in exactly one way
-            assert abs(m["success_rate"] + m["collision_rate"] + m["timeout_rate"] - 1) < 1e-6
+            # counts add up: every single-goal episode ends in exactly one way; each rate is its count / episodes
+            assert m["successes"] + m["collisions"] + m["timeouts"] == m["episodes"]
+            assert m["success_rate"] == m["successes"] / 8 and m["timeout_rate"] == m["timeouts"] / 8
             assert (out / f"trajectories_{name}.png").stat().st_size > 0
         # the two modes draw their episodes from different seeds
         assert doc["starts"]["origin"]["episode_seed"] != doc["starts"]["random"]["episode_seed"]

@@ -14,7 +14,7 @@ from mlflow.tracking import MlflowClient
 from omegaconf import OmegaConf
 
 from envs.config import CONF_DIR, ConfigError
-from pipeline import report
+from pipeline import outcomes, report
 from pipeline.cells import with_values
 from pipeline.report import stats
 from tests.conftest import stage_cli
@@ -53,12 +53,17 @@ def make_cfg(tmp_path: Path, *overrides: str, seeds: list[int] = SEEDS):
         )
 
 
+def start_entry(successes: int, episode_seed: int, episodes: int = 200) -> dict:
+    """One start mode of pipeline/evaluate.py's eval.json: `successes` of `episodes`, the others collisions."""
+    counts = {"successes": successes, "collisions": episodes - successes, "timeouts": 0, "episodes": episodes}
+    return {"episode_seed": episode_seed, **counts, **outcomes.rates(counts), "spl": 0.8 * successes / episodes,
+            "time_to_goal_s": 9.0, "return_mean": 100.0, "return_min": -150.0, "return_max": 300.0}
+
+
 def eval_json(c, success: float) -> dict:
-    """pipeline/evaluate.py's eval.json: from the origin `success`, from random starts 0.1 lower."""
+    """pipeline/evaluate.py's eval.json: from the origin `success` (of 200 episodes), from random starts 0.1 lower."""
     def start(rate: float, episode_seed: int) -> dict:
-        return {"episode_seed": episode_seed, "episodes": 200, "success_rate": rate,
-                "collision_rate": 1 - rate, "timeout_rate": 0.0, "spl": 0.8 * rate, "time_to_goal_s": 9.0, "return_mean": 100.0,
-                "return_min": -150.0, "return_max": 300.0}
+        return start_entry(round(200 * rate), episode_seed)
     return {"run_dir": str(c.run_dir), "algo": c.algo, "shaping": c.shaping, "seed": c.seed,
             "backend": "pybullet", "starts": {"origin": start(success, 100000 + c.seed),
                                               "random": start(success - 0.1, 200000 + c.seed)}}
@@ -273,8 +278,8 @@ def test_generalisation_table_from_evaluations_in_other_worlds(tmp_path):
     for c in report.cells(cfg):
         doc = json.loads((c.eval_dir / "eval.json").read_text())
         # in stage 4: half the origin success rate of the train world, with world names recorded
-        moved = dict(doc["starts"]["origin"], success_rate=doc["starts"]["origin"]["success_rate"] / 2,
-                     world="turtlebot3_stage4")
+        origin = doc["starts"]["origin"]
+        moved = dict(origin, **start_entry(origin["successes"] // 2, origin["episode_seed"]), world="turtlebot3_stage4")
         doc["starts"]["origin.turtlebot3_stage4"] = moved
         doc["world"] = "randomized"
         (c.eval_dir / "eval.json").write_text(json.dumps(doc))
