@@ -37,53 +37,58 @@ from pipeline.report.measures import BASELINE, measure
 ADASTOP_VERDICTS = {"larger": hypotheses.BETTER, "smaller": hypotheses.WORSE, "equal": hypotheses.INCONCLUSIVE}
 
 
-class Study:
-    """AdaStop over the primary questions (shaped index, baseline index into the variants), each asked twice: on
-    the values and on the values negated, at the full alpha; `update` feeds it, `decision` reads one question.
+def _absolute_boundary_comparator():
+    """adastop 0.1.3's MultipleAgentsComparator with the boundary taken from |permutation mean differences|, as
+    upstream's compare_agents.py now takes it.
 
-    Why twice: adastop 0.1.3 rejects on the absolute mean difference but takes its boundary from the signed maximum
-    of its permutation values over the open comparisons. A question's negated twin gives, under every relabelling
-    of the first interim (all C(2n, n) of them, enumerated in one order for every comparison), exactly minus its
-    difference, so the family's signed maximum is the maximum absolute difference: the statistic AdaStop rejects
-    on, with the observed value among the permutation values in both tails. Asked once, at alpha / 2, the lower
-    tail was not exact: past the first interim adastop samples one continuation per surviving relabelling (252
-    with 5 seeds a side), and the mirror of a boundary m values from the top leaves about m + 1 values below it,
-    ~1/252 more error per interim; that measured 5.8% family-wise over one question of normal seeds and 8.5% over
-    the pooled report's two questions (benchmarks/verdict_power.py)."""
+    adastop 0.1.3 rejects on the absolute mean difference (and drops, past the first interim, the relabellings whose
+    absolute difference exceeded the last boundary), but draws the boundary from the signed maximum over the open
+    comparisons of compute_mean_diffs' return value: one tail of a two-tailed statistic. partial_compare reads that
+    return value for the boundary and nothing else; the signed sums that later interims add to stay in
+    self.mean_diffs. So returning their absolute values is the whole change, at every interim."""
+    from adastop import MultipleAgentsComparator
+
+    class AbsoluteBoundary(MultipleAgentsComparator):
+        def compute_mean_diffs(self, k, Z):
+            signed = super().compute_mean_diffs(k, Z)
+            return {comp: np.abs(np.asarray(d)) for comp, d in signed.items()}
+
+    return AbsoluteBoundary
+
+
+class Study:
+    """AdaStop over the primary questions (shaped index, baseline index into the variants) at the full alpha, with an
+    absolute-value boundary (_absolute_boundary_comparator); `update` feeds it, `decision` reads one question.
+
+    It replaces a negated twin per question (each asked on the values and on the values negated, so the family's
+    signed maximum was the absolute difference). That twin was exact only at the first interim, where every
+    comparison enumerates all C(2n, n) relabellings in one order; past it adastop draws each comparison's
+    continuations apart (correlation -0.45 between a question's and its twin's at interim 2), and the measured
+    family-wise error over the pooled report's two questions was 130 of 2,500 studies, 5.2% [4.4%, 6.1%] (exact
+    95%, benchmarks/verdict_power.py)."""
 
     def __init__(self, cfg: DictConfig, pairs: list[tuple[int, int]], agents: int, seed: int):
-        from adastop import MultipleAgentsComparator
-
         a = cfg.adaptive
         self.agents = int(agents)
         questions = [(int(i), int(j)) for i, j in pairs]
-        twins = [(i + self.agents, j + self.agents) for i, j in questions]
-        self.comparator = MultipleAgentsComparator(n=int(a.group), K=int(a.interims), B=int(a.permutations),
-                                                   comparisons=np.array(questions + twins),
-                                                   alpha=float(cfg.report.verdict.alpha), beta=0, seed=seed)
+        self.comparator = _absolute_boundary_comparator()(
+            n=int(a.group), K=int(a.interims), B=int(a.permutations), comparisons=np.array(questions),
+            alpha=float(cfg.report.verdict.alpha), beta=0, seed=seed)
 
     def update(self, values: list[np.ndarray]) -> None:
         """One interim: every variant's values so far (higher is better), in variant order."""
         if len(values) != self.agents:
             raise ValueError(f"expected values of {self.agents} variants, got {len(values)}")
-        both = [np.asarray(v, float) for v in values] + [-np.asarray(v, float) for v in values]
-        self.comparator.partial_compare({str(i): v for i, v in enumerate(both)}, verbose=False)
+        self.comparator.partial_compare({str(i): np.asarray(v, float) for i, v in enumerate(values)}, verbose=False)
 
     def decision(self, pair: tuple[int, int]) -> str:
-        """"larger", "smaller", "equal" or "continue" for question `pair`, from whichever of its two comparisons
-        AdaStop decided (the twin's "larger" is the question's "smaller")."""
-        i, j = map(int, pair)
-        d = self.comparator.decisions
-        own, twin = d[str(np.array([i, j]))], d[str(np.array([i + self.agents, j + self.agents]))]
-        if own in ("larger", "smaller"):
-            return own
-        return {"larger": "smaller", "smaller": "larger"}.get(twin, own)
+        """"larger", "smaller", "equal" or "continue" for question `pair` (shaped against baseline)."""
+        return self.comparator.decisions[str(np.array([int(pair[0]), int(pair[1])]))]
 
     @property
     def open_variants(self) -> list[int]:
-        """Indices of the variants in a question still open (both its comparisons undecided); before the first
-        update, every variant of a question."""
-        return sorted({i % self.agents for p in self.comparator.current_comparisons for i in p})
+        """Indices of the variants in a question still open; before the first update, every variant of a question."""
+        return sorted({int(i) for p in self.comparator.current_comparisons for i in p})
 
     @property
     def is_finished(self) -> bool:

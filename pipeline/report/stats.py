@@ -133,3 +133,13 @@ def seed_band(curves: np.ndarray, confidence: float) -> tuple[np.ndarray, np.nda
     if n < 2:
         return mean, None
     return mean, sps.t.ppf((1 + confidence) / 2, n - 1) * curves.std(axis=0, ddof=1) / math.sqrt(n)
+
+
+def clopper_pearson(k: int, n: int, confidence: float) -> tuple[float, float]:
+    """The exact (Clopper-Pearson) interval of a binomial proportion k / n at `confidence`: the proportions whose
+    one-sided binomial tests at (1 - confidence) / 2 keep k, i.e. Beta((1 - c) / 2; k, n - k + 1) and
+    Beta((1 + c) / 2; k + 1, n - k), closed at 0 for k = 0 and at 1 for k = n."""
+    tail = (1 - confidence) / 2
+    low = 0.0 if k == 0 else float(sps.beta.ppf(tail, k, n - k + 1))
+    high = 1.0 if k == n else float(sps.beta.ppf(1 - tail, k + 1, n - k))
+    return low, high

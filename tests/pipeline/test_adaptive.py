@@ -104,14 +104,14 @@ def _study(shaped, baseline, interims=2):
     return study, seen
 
 
-def test_each_question_goes_to_adastop_with_its_negated_twin_and_reads_back_oriented():
+def test_each_question_goes_to_adastop_once_and_reads_back_oriented():
     high, low = [0.9, 0.92, 0.94, 0.96, 0.98], [0.1, 0.12, 0.14, 0.16, 0.18]
     study, seen = _study(high, low)
     # fully separated groups: |difference| is the largest of all C(10, 5) = 252 relabellings, above the first
     # interim's boundary (alpha * 1/K = 2.5% of 252 is 6.3: 6 values may lie above it)
     assert seen == ["larger"] and study.is_finished
-    assert [tuple(c) for c in study.comparator.comparisons] == [(0, 1), (2, 3)]
-    # the same data the other way round: "smaller" for the shaped variant, whichever comparison AdaStop decided
+    assert [tuple(c) for c in study.comparator.comparisons] == [(0, 1)]
+    # the same data the other way round: "smaller" for the shaped variant (the lower tail, through |difference|)
     assert _study(low, high)[1] == ["smaller"]
     # no difference at all: open after the first interim, "equal" (inconclusive) at the last
     same = [0.5, 0.6, 0.7, 0.8, 0.9] * 2
@@ -119,7 +119,7 @@ def test_each_question_goes_to_adastop_with_its_negated_twin_and_reads_back_orie
     assert seen == ["continue", "equal"] and undecided.is_finished
 
 
-def test_the_twin_makes_the_familys_signed_maximum_the_absolute_difference():
+def test_the_boundary_is_drawn_from_absolute_differences():
     from omegaconf import OmegaConf
 
     from pipeline import adaptive
@@ -131,9 +131,14 @@ def test_the_twin_makes_the_familys_signed_maximum_the_absolute_difference():
     x, y = np.array([0.3, 0.9, 0.5, 0.7, 0.6]), np.array([0.4, 0.8, 0.55, 0.65, 0.2])
     study.update([x, y])
     assert study.decision((0, 1)) == "continue" and study.open_variants == [0, 1]
-    own, twin = (np.array(study.comparator.mean_diffs[str(np.array(c))]) for c in ((0, 1), (2, 3)))
-    # all 252 relabellings, the observed one first (mean x - mean y = 0.6 - 0.52 = 0.08), each with its exact negative
-    assert len(own) == 252 and own[0] == pytest.approx(0.08) and np.array_equal(twin, -own)
-    assert np.array_equal(np.maximum(own, twin), np.abs(own))
+    own = np.array(study.comparator.mean_diffs[str(np.array((0, 1)))])
+    # all 252 relabellings, the observed one first (mean x - mean y = 0.6 - 0.52 = 0.08), kept signed for the next
+    # interim's sums
+    assert len(own) == 252 and own[0] == pytest.approx(0.08) and (own < 0).any()
+    # first interim, alpha * 1/3 = 1.67% of 252 = 4.2: P(T > t) = (251 - i) / 252 <= 1/60 first at sorted index 247,
+    # so the boundary is the 5th largest |difference| of the 252 (the signed maximum would take the 5th largest
+    # signed one, a different value here)
+    absolute, signed = np.sort(np.abs(own))[247], np.sort(own)[247]
+    assert study.comparator.boundary[0][1] == absolute and absolute != signed
     with pytest.raises(ValueError, match="expected values of 2 variants, got 1"):
         study.update([x])

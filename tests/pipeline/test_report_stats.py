@@ -78,3 +78,15 @@ def test_intervals_are_seeded_per_quantity_and_leave_numpy_alone():
     assert (np.random.get_state()[1] == before).all()
     assert stats.improvement(x, y, True, REPS, CONF, 7, "a", "b") == first
     assert stats.aggregate(x, REPS, CONF, 7, "a") == stats.aggregate(x, REPS, CONF, 7, "a")
+
+
+def test_clopper_pearson_hand_computed():
+    # k = 0 of n: the upper end solves (1 - p)^n = 2.5%, p = 1 - 0.025^(1/10) = 0.30850 for n = 10; symmetric at k = n
+    assert stats.clopper_pearson(0, 10, 0.95) == (0.0, pytest.approx(1 - 0.025 ** 0.1, abs=1e-12))
+    assert stats.clopper_pearson(10, 10, 0.95) == (pytest.approx(0.025 ** 0.1, abs=1e-12), 1.0)
+    # 1 of 2: P(X >= 1 | p) = 1 - (1 - p)^2 = 2.5% at the lower end, P(X <= 1 | p) = 1 - p^2 = 2.5% at the upper
+    low, high = stats.clopper_pearson(1, 2, 0.95)
+    assert low == pytest.approx(1 - 0.975 ** 0.5, abs=1e-12) and high == pytest.approx(0.975 ** 0.5, abs=1e-12)
+    # the README's AdaStop family-wise rate: 130 of 2,500 false verdicts, 5.2% [4.4%, 6.1%]
+    low, high = stats.clopper_pearson(130, 2500, 0.95)
+    assert (round(100 * low, 1), round(100 * high, 1)) == (4.4, 6.1)
