@@ -1,0 +1,56 @@
+"""pipeline.report.recount: a report's verdict numbers recomputed from the counts its seeds.csv holds."""
+
+from __future__ import annotations
+
+import csv
+import shutil
+from pathlib import Path
+
+import pytest
+
+from envs.config import ConfigError
+from pipeline import report
+from pipeline.report import recount
+from tests.pipeline.test_report import fake_runs, make_cfg
+
+# what make_cfg changes from the experiment's config that the verdicts read
+OVERRIDES = ("report.rliable.reps=200", "report.verdict.power.sims=50")
+
+
+def test_recover_takes_k_over_n_within_the_rounding_only():
+    assert recount.recover(0.955, 200, "x") == 191 / 200 and recount.recover(0.0, 200, "x") == 0.0
+    # float32's 0.95499998 rounded to 6 digits is 0.955 again; 0.9551 is no count of 200
+    assert recount.recover(round(0.9549999833106995, 6), 200, "x") == 0.955
+    with pytest.raises(ConfigError, match=r"^report = 'seeds.csv:7' is invalid: its rate 0.9551 is not a count of 200"):
+        recount.recover(0.9551, 200, "seeds.csv:7")
+
+
+def test_recount_gives_the_reports_own_verdicts_back(tmp_path, capsys):
+    """A report written from eval.json's counts, recounted from its seeds.csv alone: the same verdict tables, byte for
+    byte; a seeds.csv whose rate is no count is refused with exit 2 and nothing written."""
+    cfg = make_cfg(tmp_path)
+    fake_runs(cfg)
+    report.run(cfg)
+    folder = Path(cfg.report.out_dir)
+    out = tmp_path / "recount"
+    result = recount.recount([folder], out, OVERRIDES)
+    assert result["reports"] == 1 and result["verdicts_changed"] == 0
+    for fam in ("primary", "secondary"):
+        ours = (out / folder.name / f"verdicts_{fam}.csv").read_text()
+        assert ours == (folder / "results" / f"verdicts_{fam}.csv").read_text()
+    assert "| reports | ppo lyapunov, success rate random |" in (out / "recount.md").read_text()
+
+    damaged = tmp_path / "damaged"
+    shutil.copytree(folder, damaged)
+    path = damaged / "results" / "seeds.csv"
+    rows = list(csv.reader(path.open()))
+    i = next(i for i, r in enumerate(rows) if r[-2] == "success_rate")
+    rows[i][-1] = str(float(rows[i][-1]) + 1e-4)
+    with path.open("w", newline="") as fh:
+        csv.writer(fh, lineterminator="\n").writerows(rows)
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as exit_:
+        recount.main([str(damaged), "--out", str(tmp_path / "never"), *(f"--override={o}" for o in OVERRIDES)])
+    err = capsys.readouterr().err
+    assert exit_.value.code == 2 and f"error: report = '{path}:{i + 1}' is invalid: its rate" in err
+    assert not (tmp_path / "never").exists()
