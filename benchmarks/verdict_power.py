@@ -13,12 +13,24 @@ adaptive.group seeds up to adaptive.interims):
 - power at the observed effects: shaped seeds from the shaped variant, where it was evaluated;
 - equivalence at the margin: the shaped side shifted by exactly +margin, where "equivalent" is false (the TOST's
   error, below alpha), and the equivalence verdicts under no effect (its power there).
+
+    python benchmarks/verdict_power.py --seeds-csv reports/pooled/results/seeds.csv --assurance ddpg \
+        --seeds 20 30 40 50 60 70 80 100 --adastop 10:8 20:4 [--populations 400 --sims 200 --seq-sims 200]
+
+sizes one algorithm's question by assurance (O'Hagan et al. 2005): the chance to decide it counting the uncertainty
+of the effect too. Each of --populations draws resamples every arm's observed seeds with replacement (a plausible
+truth), then --sims studies from that truth are decided as the report decides its primary family of one question
+(pipeline.report.hypotheses.power: a difference on that truth's side, or equivalence; the normal approximation the
+report's seeds_needed uses); beside it the plug-in power (the observed seeds taken as the truth). --adastop G:K runs
+the same populations through AdaStop in groups of G seeds a side, at most K interims: its assurance and the seeds a
+side it used on average, for the fixed-or-sequential choice.
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import math
 import sys
 import time
 from pathlib import Path
@@ -98,6 +110,67 @@ def sequential(pools: list[tuple[np.ndarray, np.ndarray]], cfg, primary, rng: np
     return [ADASTOP_VERDICTS[study.decision(p)] for p in pairs], used
 
 
+def assurance(x: np.ndarray, y: np.ndarray, primary, margin: float, alpha: float, n: int, populations: int,
+              sims: int, seed: int) -> tuple[float, float]:
+    """(plug-in power, assurance) of a fixed design with n seeds a side, shaped seeds x against baseline y: power at
+    the observed seeds, and its mean over `populations` bootstrap resamples of each arm (the effect resampled too)."""
+    rng = np.random.default_rng([seed, n])
+    plug = hypotheses.power(x, y, primary.higher_is_better, margin, alpha, n, populations * sims, rng)
+    total = 0.0
+    for px, py in bootstrap_populations(x, y, populations, seed):
+        total += hypotheses.power(px, py, primary.higher_is_better, margin, alpha, n, sims, rng)
+    return plug, total / populations
+
+
+def bootstrap_populations(x: np.ndarray, y: np.ndarray, populations: int, seed: int) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Each arm's observed seeds resampled with replacement, `populations` times: plausible truths, the same ones for
+    every design compared (common random numbers, so one design's row differs from another's by the design)."""
+    rng = np.random.default_rng([seed, 2**31 - 1])
+    return [(rng.choice(x, len(x)), rng.choice(y, len(y))) for _ in range(populations)]
+
+
+def adastop_assurance(x: np.ndarray, y: np.ndarray, cfg, primary, group: int, interims: int, populations: int,
+                      seed: int) -> tuple[float, float]:
+    """(assurance, mean seeds a side used) of AdaStop in groups of `group` seeds a side, at most `interims`: one study
+    per bootstrap population, decided where AdaStop rejects on the population's side (it has no "equivalent")."""
+    from pipeline.cells import with_values
+
+    # adastop normalises wrongly with fewer permutations than the first interim's C(2 group, group) (adaptive.validate)
+    b = max(int(cfg.adaptive.permutations), math.comb(2 * group, group) + 1)
+    c = with_values(cfg, {"adaptive.group": group, "adaptive.interims": interims, "adaptive.permutations": b})
+    rng = np.random.default_rng([seed, group, interims])
+    decided = used = 0.0
+    for px, py in bootstrap_populations(x, y, populations, seed):
+        (verdict,), seeds = sequential([(px, py)], c, primary, rng)
+        lean = hypotheses.BETTER if (np.mean(px) >= np.mean(py)) == primary.higher_is_better else hypotheses.WORSE
+        decided += verdict == lean
+        used += seeds
+    return decided / populations, used / populations
+
+
+def size(args, values: dict[str, np.ndarray], cfg, primary, margin: float, alpha: float) -> None:
+    """--assurance ALGO: the fixed design's plug-in power and assurance per seed count, then AdaStop's designs."""
+    base, shaped = f"{args.assurance}-{BASELINE}", next(
+        (v for v in values if v.startswith(f"{args.assurance}-") and not v.endswith(f"-{BASELINE}")), None)
+    if base not in values or shaped is None:
+        sys.exit(f"error: --assurance {args.assurance!r} needs the variants {base} and a shaped one in the seeds")
+    x, y = values[shaped], values[base]
+    print(f"{shaped} against {base}: one question at level {alpha}, margin ±{margin}; "
+          f"{args.populations} bootstrap populations x {args.sims} studies per fixed design\n")
+    print("| design | seeds a side | plug-in power | assurance | wall s |")
+    print("|---|---:|---:|---:|---:|")
+    for n in args.seeds:
+        t0 = time.perf_counter()
+        plug, sure = assurance(x, y, primary, margin, alpha, n, args.populations, args.sims, args.seed)
+        print(f"| fixed | {n} | {plug:.1%} | {sure:.1%} | {time.perf_counter() - t0:.0f} |", flush=True)
+    for spec in args.adastop:
+        g, k = (int(v) for v in spec.split(":"))
+        t0 = time.perf_counter()
+        sure, used = adastop_assurance(x, y, cfg, primary, g, k, args.seq_sims, args.seed)
+        print(f"| AdaStop, {g} per interim, <= {k} (at most {g * k}) | {used:.1f} (expected) | n/a | {sure:.1%} "
+              f"| {time.perf_counter() - t0:.0f} |", flush=True)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--experiment", default="paper")
@@ -107,11 +180,21 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--seeds-csv", type=Path, default=None,
                     help="a report's results/seeds.csv instead of the experiment's runs (e.g. reports/pooled/...)")
+    ap.add_argument("--assurance", metavar="ALGO", default=None,
+                    help="size ALGO's question alone by assurance over --seeds (see the docstring)")
+    ap.add_argument("--populations", type=int, default=400, help="--assurance: bootstrap populations")
+    ap.add_argument("--level", type=float, default=None, help="--assurance: the test's level instead of "
+                    "report.verdict.alpha (e.g. 0.025, Holm's first step over two primaries)")
+    ap.add_argument("--adastop", nargs="*", default=[], metavar="G:K",
+                    help="--assurance: AdaStop designs, G seeds a side per interim, at most K interims")
     args = ap.parse_args()
     values, cfg, primary = observed(args.experiment, args.seeds_csv)
     alpha = float(cfg.report.verdict.alpha)
     m = cfg.report.verdict.margins.get(primary.key)
     margin = 0.0 if m is None else float(m.delta)
+    if args.assurance:
+        size(args, values, cfg, primary, margin, alpha if args.level is None else args.level)
+        return
     qs = questions(values)
     source = args.seeds_csv or f"experiment {args.experiment}"
     print(f"{source}: primary {primary.key} ({cfg.report.verdict.primary.group}), observed "

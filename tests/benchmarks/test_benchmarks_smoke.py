@@ -276,8 +276,9 @@ def test_td3_tuned_candidate_is_the_preset_on_both_sides():
     assert train_vs_sb3._off_policy_sb3(hp)["gradient_steps"] == 2
 
 
-def test_verdict_power_from_a_reports_seeds_csv(tmp_path):
-    # the committed-report path: per-seed values as the report writes them (results/seeds.csv)
+def _verdict_power(tmp_path, *args: str) -> subprocess.CompletedProcess:
+    """benchmarks/verdict_power.py on a report's results/seeds.csv as the report writes it: 10 seeds a variant,
+    success from random starts PPO 98% either way, DDPG 80% -> 95%, each seed's spread 2 pp."""
     rng = np.random.default_rng(0)
     rows = [["variant", "algo", "shaping", "experiment", "seed", "group", "measure", "value"]]
     means = {"ppo-none": 0.98, "ppo-lyapunov": 0.98, "ddpg-none": 0.8, "ddpg-lyapunov": 0.95}
@@ -290,9 +291,26 @@ def test_verdict_power_from_a_reports_seeds_csv(tmp_path):
     with open(seeds_csv, "w", newline="") as fh:
         csv.writer(fh).writerows(rows)
     proc = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "verdict_power.py"), "--seeds-csv",
-                           str(seeds_csv), "--sims", "20", "--seq-sims", "3", "--seeds", "10"],
-                          capture_output=True, text=True, timeout=600, cwd=tmp_path)
+                           str(seeds_csv), *args], capture_output=True, text=True, timeout=600, cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr[-2000:]
+    return proc
+
+
+def test_verdict_power_assurance_sizes_one_question(tmp_path):
+    # --assurance: plug-in power and assurance per seed count, then AdaStop's expected seeds; DDPG's 15 pp against
+    # a 2 pp spread: every resampled truth keeps a clear effect, so both decide nearly always from 5 seeds a side
+    proc = _verdict_power(tmp_path, "--assurance", "ddpg", "--seeds", "5", "10", "--populations", "10", "--sims",
+                          "20", "--adastop", "5:2", "--seq-sims", "3")
+    table = table_rows(proc.stdout, "design")
+    assert [(r[0], r[1]) for r in table[:2]] == [("fixed", "5"), ("fixed", "10")]
+    for r in table[:2]:
+        assert float(r[2].rstrip("%")) >= 90.0 and float(r[3].rstrip("%")) >= 90.0
+    assert table[2][0] == "AdaStop, 5 per interim, <= 2 (at most 10)" and 5.0 <= float(table[2][1].split()[0]) <= 10.0
+
+
+def test_verdict_power_from_a_reports_seeds_csv(tmp_path):
+    # the committed-report path: per-seed values as the report writes them (results/seeds.csv)
+    proc = _verdict_power(tmp_path, "--sims", "20", "--seq-sims", "3", "--seeds", "10")
     assert "ddpg-none 10 seeds mean" in proc.stdout and "family of 2 questions" in proc.stdout
     table = table_rows(proc.stdout, "design")
     assert [r[0] for r in table] == ["fixed, 10 seeds a side", "sequential (AdaStop, 5 per interim, <= 5)"]
