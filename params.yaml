@@ -275,6 +275,46 @@ tune:
   run_dir: artifacts/tune/eta-ppo-lyapunov-paper
   out_dir: reports/tuning/eta-ppo-lyapunov-paper
   mlflow_experiment: lyapnav-tune-paper
+drive:
+  name: burger
+  run_dir: null
+  model_uri: null
+  goal: null
+  stamped: false
+  stale_s: 0.5
+  use_sim_time: false
+  record: null
+  storage: mcap
+  replay: null
+  replay_atol: 0.0001
+  duration_s: null
+  topics:
+    scan: scan
+    odom: odom
+    goal: goal_pose
+    cmd_vel: cmd_vel
+  scan:
+    invalid_return: range_max
+  limits:
+    v_max: 0.22
+    w_max: 2.84
+ros_world:
+  name: default
+  backend: batched
+  lockstep: true
+  stamped: false
+  spawn: null
+  republish_s: 1.0
+  duration_s: null
+  frames:
+    odom: odom
+    base: base_footprint
+    scan: base_scan
+  topics:
+    scan: scan
+    odom: odom
+    cmd_vel: cmd_vel
+    clock: /clock
 seed: 0
 backend: batched
 device: cpu
@@ -306,6 +346,8 @@ evaluate:
       random_start: true
       seed_offset: 300000
   backend: pybullet
+  engine: env
+  ros2_timeout_s: 30.0
   trajectories: 8
   worlds: []
 variant:

@@ -7,6 +7,8 @@ defaults:
   - tracking: mlflow
   - report: default
   - tune: eta
+  - drive: burger
+  - ros_world: default
   - _self_
   - experiment: paper
   - override hydra/job_logging: stdout
@@ -44,6 +46,10 @@ evaluate:
     random: {random_start: true, seed_offset: 300000}    # random free poses to grid goals >= 1 m away
   # episodes of a start mode use its seed_offset + seed: never a training seed, nor tune's 200000
   backend: pybullet        # the reference engine, whichever engine trained the policy
+  engine: env              # env: the episodes on evaluate.backend in this process | ros2: through ROS 2 topics, the
+                           # policy as pipeline.drive runs it, against a robot already on the graph (python -m
+                           # pipeline.ros_world, or Gazebo); README, "On a robot"
+  ros2_timeout_s: 30.0     # engine ros2: s of wall time to wait for the robot's topics and services
   trajectories: 8          # episodes drawn in each trajectories_<start>.png (random layouts: 1)
   worlds: []               # more worlds than the train world, each from every start mode: conf/env names
                            # (turtlebot3_stage3, ...) or heldout (the train world's held-out random layouts)

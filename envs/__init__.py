@@ -18,7 +18,8 @@ from omegaconf import DictConfig
 
 from envs.batched import BatchedNavEnv
 from envs.config import ConfigError, choose, load_env_cfg
-from envs.nav_env import NaNActionError, NavVecEnv, observation_size
+from envs.nav_env import NaNActionError, NavVecEnv
+from envs.observation import observation_size
 from envs.pybullet_engine import PybulletNavEnv
 from envs.world import World
 

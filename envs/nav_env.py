@@ -18,30 +18,13 @@ from tensordict import TensorDict
 from envs.config import is_int, require
 from envs.geometry import free
 from envs.layout import LayoutSampler
+from envs.observation import beam_angles, clip_ranges, goal_geometry, observation_size, observe, velocity
 from envs.rewards import Reward, StepData, wrap_angle
 from envs.world import World
 
 
 class NaNActionError(ValueError):
     """An action was NaN: the policy that produced it has diverged."""
-
-
-def beam_angles(beams: int, layout: str, dtype: torch.dtype = torch.float32) -> torch.Tensor:
-    """Beam k's angle from the robot's heading (rad, counter-clockwise, k = 0 straight ahead). [beams]
-
-    uniform: k * 2 pi / beams, evenly round the circle. gazebo: Gazebo Classic's ray sensor spreads `samples` rays
-    from min_angle to max_angle inclusive, angle_k = min + k (max - min) / (samples - 1); ROBOTIS's
-    turtlebot3_burger.gazebo.xacro (turtlebot3 noetic) scans 0 -> 6.28319 rad, so k * 2 pi / (beams - 1) and the
-    last beam points where the first does (6.28319 is 2 pi to 3e-6 rad, below a float32's resolution there).
-    """
-    step = 2 * math.pi / (beams - 1 if layout == "gazebo" else beams)
-    return torch.arange(beams, dtype=dtype) * step
-
-
-def observation_size(cfg) -> int:
-    """Length of an observation: the LiDAR beams, distance and heading to the goal, and (obstacle_info)
-    distance and angle of the nearest obstacle."""
-    return int(cfg["lidar"]["beams"]) + 2 + 2 * bool(cfg["observation"]["obstacle_info"])
 
 
 class NavVecEnv(VecEnv):
@@ -183,10 +166,7 @@ class NavVecEnv(VecEnv):
         actions = torch.as_tensor(actions, dtype=torch.float32, device=self.device)
         if torch.isnan(actions).any():
             raise NaNActionError("actions contain NaN: every action must be a number in [-1, 1].")
-        a = actions.clamp(-1.0, 1.0)
-        # a0 in [-1, 1] -> v in [v_min, v_max];  a1 in [-1, 1] -> omega in [-w_max, w_max]
-        v = self.v_min + (a[:, 0] + 1.0) * (0.5 * (self.v_max - self.v_min))
-        w = a[:, 1] * self.w_max
+        v, w = velocity(actions, self.v_min, self.v_max, self.w_max)  # clipped to [-1, 1] (envs/observation.py)
         self._integrate(v, w)
         self.sim_steps += 1
         self.world_steps += 1
@@ -283,8 +263,7 @@ class NavVecEnv(VecEnv):
         ranges = self._cast(ids)
         if self.noise_std > 0:
             ranges = ranges + self.noise_std * torch.randn(ranges.shape, generator=self.gen, device=self.device)
-        # readings below range_min clamp to range_min (so a very close obstacle still reads as collision)
-        return ranges.clamp(self.range_min, self.range_max)
+        return clip_ranges(ranges, self.range_min, self.range_max)
 
     def lidar_origins(self, pose: torch.Tensor) -> torch.Tensor:
         """Where the beams start: the robot centre moved `mount_offset` along its heading. [N, 2]"""
@@ -295,23 +274,12 @@ class NavVecEnv(VecEnv):
         """World-frame angle of every beam. [N, beams]"""
         return pose[:, 2:3] + self.beam_angles
 
-    @staticmethod
-    def _goal_geometry(pose: torch.Tensor, goal: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        # distance |g - p|; heading = wrap(atan2(gy - y, gx - x) - yaw)
-        dx, dy = goal[:, 0] - pose[:, 0], goal[:, 1] - pose[:, 1]
-        return torch.hypot(dx, dy), wrap_angle(torch.atan2(dy, dx) - pose[:, 2])
+    _goal_geometry = staticmethod(goal_geometry)
 
     def _observe(self, pose, goal, ranges, d=None, heading=None) -> torch.Tensor:
         if d is None:
-            d, heading = self._goal_geometry(pose, goal)
-        parts = [ranges, heading.unsqueeze(1), d.unsqueeze(1)]
-        if self.obstacle_info:
-            # ROBOTIS's extra state (noetic environment_stage_2.py): the minimum range and np.argmin(scan_range),
-            # the index 0..beams-1 of its beam, as a number (torch's min returns the first of equal minima, as
-            # np.argmin does)
-            m, k = ranges.min(1)
-            parts += [m.unsqueeze(1), k.to(ranges.dtype).unsqueeze(1)]
-        return torch.cat(parts, 1)
+            d, heading = goal_geometry(pose, goal)
+        return observe(ranges, d, heading, self.obstacle_info)
 
     def sample_goals(self, previous: torch.Tensor, ids: torch.Tensor | None = None) -> torch.Tensor:
         """ROBOTIS respawnGoal: uniform over the static grid, rejecting |dx| < 1 and |dy| < 1 from the previous goal

@@ -29,7 +29,7 @@ class Box:
     h: float
 
 
-# env.lidar.layout: the beams' angles (envs.nav_env.beam_angles)
+# env.lidar.layout: the beams' angles (envs.observation.beam_angles)
 LIDAR_LAYOUTS = ("uniform", "gazebo")
 # what ends an episode's goal: on_reach (respawn a new one and go on | end the episode), on_failure (after a
 # collision or a timeout: keep the goal | draw a new one)

@@ -57,6 +57,18 @@ from pipeline.policy_io import load_policy  # noqa: E402
 from pipeline.tracking import Tracker, check_uri, mask_uri  # noqa: E402
 
 
+def draw_episodes(env_cfg: DictConfig, episodes: int, seed: int, backend: str = "pybullet",
+                  random_start: bool = False) -> tuple[envs.NavVecEnv, torch.Tensor, torch.Tensor]:
+    """The env of `episodes` single-goal episodes and their start poses [episodes, 3] and goals [episodes, 2], drawn
+    from `seed` as `rollout` runs them (the ROS 2 engine, pipeline/ros/engine.py, runs the same ones)."""
+    overrides = {"goal": {"on_reach": "end"}, "robot": {"randomize_spawn": bool(random_start)}}
+    env = envs.make(OmegaConf.merge(env_cfg, overrides), episodes, backend=backend, seed=seed)
+    env.reset()  # the start poses: the spawn, or random free poses drawn from this evaluation's seed
+    # origin: no previous goal to keep away from (uniform over the grid); random: keep away from the start
+    previous = env.pose[:, :2].clone() if random_start else torch.full_like(env.goal, math.inf)
+    return env, env.pose.clone(), env.sample_goals(previous)
+
+
 def rollout(
     policy: torch.nn.Module,
     env_cfg: DictConfig,
@@ -75,13 +87,8 @@ def rollout(
     Returns per-episode tensors: success, collision, timeout, steps, path length, straight-line
     distance start -> goal, return; and the [T, episodes, 2] paths.
     """
-    overrides = {"goal": {"on_reach": "end"}, "robot": {"randomize_spawn": bool(random_start)}}
-    env = envs.make(OmegaConf.merge(env_cfg, overrides), episodes, backend=backend, seed=seed)
-    env.reset()  # the start poses: the spawn, or random free poses drawn from this evaluation's seed
-    # origin: no previous goal to keep away from (uniform over the grid); random: keep away from the start
-    previous = env.pose[:, :2].clone() if random_start else torch.full_like(env.goal, math.inf)
-    goals = env.sample_goals(previous)
-    obs = env.reset_to(env.pose.clone(), goals)["policy"]
+    env, starts, goals = draw_episodes(env_cfg, episodes, seed, backend, random_start)
+    obs = env.reset_to(starts, goals)["policy"]
     start = env.pose[:, :2].clone()
     # random layouts (env.layout): each episode's own obstacles, for its trajectory plot
     layouts = [env.layout.shapes(i) for i in range(episodes)] if env.layout is not None else None
@@ -275,10 +282,35 @@ def validate(cfg: DictConfig) -> tuple[Target, Path, dict[str, dict[str, Any]]]:
     choose(dict.fromkeys(BACKENDS), "evaluate.backend", e.backend)
     starts = _starts(cfg)
     _worlds(cfg)
+    if choose(dict.fromkeys(ENGINES), "evaluate.engine", e.engine) == "ros2":
+        _check_ros2(cfg)
     out = confine(cfg, "evaluate.out_dir", eval_dir(cfg, run_dir))
     check_writable(out, "evaluate.out_dir")
     check_uri(cfg.tracking.uri)
     return target, out, starts
+
+
+ENGINES = ("env", "ros2")
+"""evaluate.engine: env (the episodes on evaluate.backend, all at once) | ros2 (one after another through ROS 2 topics,
+against the robot on the graph: pipeline/ros/engine.py)."""
+
+
+def _check_ros2(cfg: DictConfig) -> None:
+    """evaluate.engine=ros2's own checks: ROS 2 installed, one world (the robot's), its policy.onnx."""
+    from pipeline.drive import load_onnx
+    from pipeline.ros import require_ros
+
+    require_ros("evaluate.engine = 'ros2'")
+    e = cfg.evaluate
+    require(not e.get("worlds"), "evaluate.worlds", OmegaConf.to_container(e.worlds) if e.get("worlds") else None,
+            "must be empty with evaluate.engine=ros2: the robot on the graph is in one world, cfg.env")
+    require(not OmegaConf.select(cfg, "env.layout.randomize"), "evaluate.engine", e.engine,
+            "ros2 runs the episodes in the robot's one world; env.layout.randomize=true draws a layout per episode")
+    t = e.ros2_timeout_s
+    require(isinstance(t, int | float) and not isinstance(t, bool) and math.isfinite(t) and t > 0,
+            "evaluate.ros2_timeout_s", t, "must be a number of seconds > 0")
+    load_onnx(OmegaConf.merge(cfg, {"drive": {"run_dir": str(e.run_dir or cfg.train.run_dir),
+                                              "model_uri": e.model_uri}}), "evaluate")
 
 
 OUTCOMES = ("success", "collision", "timeout")
@@ -373,7 +405,12 @@ def evaluate_start(
     e = cfg.evaluate
     env_cfg = cfg.env if env_cfg is None else env_cfg
     seed = start["seed_offset"] + int(cfg.seed)
-    r, paths = rollout(policy, env_cfg, int(e.episodes), seed, backend=e.backend, random_start=start["random_start"])
+    if e.engine == "ros2":  # the same episodes through ROS 2 topics (pipeline/ros/engine.py)
+        from pipeline.ros.engine import rollout as ros2_rollout
+
+        r, paths = ros2_rollout(cfg, env_cfg, int(e.episodes), seed, random_start=start["random_start"])
+    else:
+        r, paths = rollout(policy, env_cfg, int(e.episodes), seed, backend=e.backend, random_start=start["random_start"])
     m = metrics(r, float(cfg.env.control_dt), float(cfg.env.goal.reach_distance))
     title = (
         f"{cfg.algo.name} / {cfg.shaping.name} / seed {cfg.seed}, {env_cfg.name}, "
@@ -420,7 +457,7 @@ def _evaluate(cfg: DictConfig, target: Target, out: Path, starts: dict[str, dict
         results = {group: evaluate_start(target.policy, cfg, group, s, t / f"trajectories_{group}.png", env)
                    for group, s, env in jobs}
         doc = {"model_uri" if target.is_model else "run_dir": target.source, "algo": cfg.algo.name, "shaping": cfg.shaping.name,
-               "seed": int(cfg.seed), "backend": cfg.evaluate.backend, "world": str(cfg.env.name), "starts": results}
+               "seed": int(cfg.seed), "backend": cfg.evaluate.backend, "engine": cfg.evaluate.engine, "world": str(cfg.env.name), "starts": results}
         (t / "eval.json").write_text(json.dumps(doc, indent=2) + "\n")
         # a group's failures figure exists only where one of its episodes failed
         failure_pngs = [failures_file(Path(f)).name for f in pngs]

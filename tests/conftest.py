@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import random
 import shutil
 import sys
 
@@ -12,6 +13,13 @@ import torch
 import envs
 
 NUM_ENVS = 4
+
+# ROS 2 (tests/ros/): every node a test starts, in this process or a child, discovers its peers on the loopback
+# interface only, in a domain of its own; without these, DDS discovery multicasts on the machine's network. Set once
+# per test process (a module's ros_world child and its test's nodes must share the domain), inherited by children.
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+os.environ["ROS_DOMAIN_ID"] = str(random.SystemRandom().randint(1, 100))
+os.environ.pop("ROS_STATIC_PEERS", None)
 
 
 @pytest.fixture(autouse=True)

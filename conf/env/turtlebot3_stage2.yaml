@@ -56,7 +56,7 @@ lidar:                   # [desc] turtlebot3_burger.gazebo.xacro, its samples se
                          # e-manual has it, over min_angle 0 -> max_angle 6.28319 rad
   beams: 24              # counter-clockwise, k = 0 straight ahead
   # the beams' angles: uniform (k * 2 pi / beams, evenly round the circle) | gazebo (Gazebo Classic's ray sensor,
-  # min_angle to max_angle inclusive: k * 2 pi / (beams - 1), beam 23 on beam 0); envs.nav_env.beam_angles.
+  # min_angle to max_angle inclusive: k * 2 pi / (beams - 1), beam 23 on beam 0); envs.observation.beam_angles.
   # The paper trained in Gazebo, so its policy saw the gazebo layout; reports/lidar_layout/ compares the two
   layout: uniform
   range_min: 0.12        # m, closer readings are clamped here
