@@ -1,0 +1,129 @@
+"""On a real ROS 2 graph (Fast DDS on the loopback interface, this test process's own domain): ros_world and the
+evaluate stage's ROS 2 engine in separate processes give the evaluate stage's own episodes; the drive node's
+safety (the world killed, SIGTERM) and its record and replay.
+
+The tests run in file order on one ros_world process; the last one kills it.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import time
+
+import onnxruntime
+import pytest
+import torch
+
+from pipeline import evaluate
+from pipeline.cli import run_stage
+from pipeline.models import OnnxPolicy
+from tests.ros.conftest import compose, start, stop
+
+EPISODES = 10  # per start mode (origin, random): 20 episodes
+STALE_S, PERIOD = 0.5, 0.2
+
+
+def test_ros_traffic_stays_on_this_machine():
+    """tests/conftest.py confines every node a test starts (here and in children) to localhost and its own domain."""
+    assert os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
+    assert 1 <= int(os.environ["ROS_DOMAIN_ID"]) <= 100
+
+
+def test_closed_loop_equals_the_evaluate_stage(world, run_tmp, monkeypatch):
+    """evaluate.engine=ros2 against ros_world (lockstep, another process) runs the evaluate stage's 20 episodes: each
+    with the same outcome and step count as evaluate.engine=env on the same engine, the same actions up to the float
+    rounding the closed loop amplifies, and an eval.json of the same form that records its engine."""
+    from pipeline.ros import engine
+
+    got = {}
+    real = engine.rollout
+
+    def spy(cfg, env_cfg, episodes, seed, random_start):
+        got[random_start] = real(cfg, env_cfg, episodes, seed, random_start)
+        return got[random_start]
+
+    monkeypatch.setattr(engine, "rollout", spy)
+    cfg = compose(run_tmp, "evaluate.engine=ros2", f"evaluate.episodes={EPISODES}", "evaluate.trajectories=1",
+                  f"evaluate.out_dir={run_tmp / 'artifacts' / 'eval-ros2'}")
+    evaluate.run(cfg)
+    doc = json.loads((run_tmp / "artifacts" / "eval-ros2" / "eval.json").read_text())
+    assert doc["engine"] == "ros2" and set(doc["starts"]) == {"origin", "random"}
+
+    policy = OnnxPolicy(onnxruntime.InferenceSession(str(run_tmp / "artifacts" / "run" / "policy.onnx"),
+                                                     providers=["CPUExecutionProvider"]), None)
+    first, worst, outcomes = [], [], []
+    for name, start_mode in evaluate._starts(cfg).items():
+        actions = []
+
+        def recording(obs):
+            actions.append(policy(obs).clamp(-1, 1))
+            return actions[-1]
+
+        seed = start_mode["seed_offset"] + int(cfg.seed)
+        want, _ = evaluate.rollout(recording, cfg.env, EPISODES, seed, backend="batched",
+                                   random_start=start_mode["random_start"])
+        r, _ = got[start_mode["random_start"]]
+        a = torch.stack(actions)  # [T, episodes, 2]
+        for i in range(EPISODES):
+            outcomes.append(evaluate.outcome(want, i))
+            assert evaluate.outcome(r, i) == outcomes[-1], (name, i)
+            steps = int(want["steps"][i])
+            assert int(r["steps"][i]) == steps, (name, i)
+            err = (r["actions"][i] - a[:steps, i]).abs().amax(1)
+            first.append(float(err[0]))
+            worst.append(float(err.max()))
+        assert doc["starts"][name]["success_rate"] == pytest.approx(float(want["success"].mean()))
+    # the first action sees the same observation (float32 rounding of the scan's angles and the odometry); later
+    # ones drift with the rounding the policy and the loop amplify over 40 steps, far below the actions' scale
+    assert max(first) < 1e-5, first
+    assert sorted(worst)[len(worst) // 2] < 1e-3 and max(worst) < 5e-2, worst
+    assert len(set(outcomes)) >= 2, outcomes  # the policy reaches goals and fails others
+
+
+def _zero(c) -> bool:
+    return c[1] == 0.0 and c[2] == 0.0
+
+
+def test_drive_records_stops_on_sigterm_and_replays(world, run_tmp, listener_at, capsys):
+    """pipeline.drive as its own process drives ros_world; SIGTERM: its last cmd_vel is zero; its bag replays to the
+    same actions, offline."""
+    bag = run_tmp / "bag"
+    listener = listener_at([0.0, 0.0, 0.0])  # the engine left the world paused: restart it at the origin
+    drive = start("pipeline.drive", run_tmp, "drive.goal=[1.2,-0.8]", f"drive.record={bag}")
+    try:
+        listener.wait(lambda: sum(not _zero(c) for c in listener.cmds) >= 20, 60, "20 policy commands")
+    finally:
+        code, out, err = stop(drive, signal.SIGTERM)
+    assert code == 0, err[-2000:]
+    assert _zero(listener.cmds[-1]), listener.cmds[-3:]
+    assert json.loads(out.strip().splitlines()[-1])["signal"] == signal.SIGTERM
+    from pipeline import drive as drive_stage
+
+    capsys.readouterr()
+    result = run_stage(drive_stage.run, compose(run_tmp, f"drive.replay={bag}", "drive.goal=[1.2,-0.8]"))
+    assert result["steps"] >= 20 and result["differ"] == 0, capsys.readouterr().out[-2000:]
+
+
+def test_killing_the_world_stops_the_robot_within_stale_s(world, run_tmp, listener_at):
+    """The world killed mid-run: drive publishes zero within drive.stale_s plus one control period, and only zero
+    after."""
+    listener = listener_at([0.0, 0.0, 0.0])
+    drive = start("pipeline.drive", run_tmp, "drive.goal=[-1.2,1.1]")
+    try:
+        listener.wait(lambda: sum(not _zero(c) for c in listener.cmds) >= 5, 60, "policy commands")
+        killed = time.monotonic()
+        world.send_signal(signal.SIGKILL)
+        world.wait()
+        listener.wait(lambda: any(t > killed and _zero((t, v, w)) for t, v, w in listener.cmds), 5, "a zero")
+        time.sleep(2 * PERIOD)
+    finally:
+        stop(drive, signal.SIGINT)
+    after = [c for c in listener.cmds if c[0] > killed]
+    zero_at = next(t for t, v, w in after if v == 0.0 and w == 0.0)
+    # the last scan reached drive before the kill: stale at most stale_s after it, zero at the next period
+    assert zero_at - killed <= STALE_S + PERIOD + 0.15, zero_at - killed
+    assert all(_zero(c) for c in after if c[0] >= zero_at), after
+    assert math.isfinite(zero_at)
