@@ -1,0 +1,159 @@
+"""pipeline.drive's rules: the Controller by hand (no graph), then the node on a graph in this process, fed scans with
+NaN and 0.0 bursts and a scan it must refuse; and without the ros extra, one sentence and exit 2."""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+
+import numpy as np
+import pytest
+import torch
+
+import envs
+from envs.config import ConfigError
+from envs.observation import Task
+from envs.scan import ScanShape
+from pipeline import drive
+from pipeline.cli import run_stage
+from tests.ros.conftest import compose
+
+LDS01 = ScanShape(0.0, math.radians(1.0), 360)
+
+
+class Fixed:
+    """A policy that always answers `action` (and counts its calls)."""
+
+    def __init__(self, action):
+        self.action, self.calls = np.asarray([action], dtype=np.float32), 0
+
+    def __call__(self, obs):
+        self.calls += 1
+        return self.action
+
+
+def controller(action, invalid="range_max", limits=(0.22, 2.84)):
+    return drive.Controller(Task.from_cfg(envs.load_env_cfg()), Fixed(action), limits, invalid)
+
+
+def free_scan(r: float = 2.0) -> np.ndarray:
+    return np.full(360, r, dtype=np.float32)
+
+
+def test_the_controller_by_hand():
+    ctl = controller([0.0, 0.5])
+    # no goal: zero, the policy never asked
+    assert (ctl.act(free_scan(), LDS01, (0.0, 0.0, 0.0)).reason, ctl.policy.calls) == ("no goal", 0)
+    ctl.goal = (1.0, 0.0)
+    cmd = ctl.act(free_scan(), LDS01, (0.0, 0.0, 0.0))
+    # a = (0, 0.5): v = 0 + (0 + 1) * 0.11 = 0.11 m/s, omega = 0.5 * 2.84 = 1.42 rad/s
+    assert cmd.reason == "policy" and cmd.v == pytest.approx(0.11) and cmd.w == pytest.approx(1.42)
+    # an obstacle at 0.125 m on beam 5 (75 degrees): below collision_range 0.13, zero
+    scan = free_scan()
+    scan[75] = 0.125
+    assert ctl.act(scan, LDS01, (0.0, 0.0, 0.0)).reason == "collision"
+    # 0.19 m from the goal (< reach 0.20): zero, and the goal is done
+    assert ctl.act(free_scan(), LDS01, (0.81, 0.0, 1.0)).reason == "goal reached" and ctl.goal is None
+    # a policy past its range and limits tighter than the env's: clipped to drive.limits
+    ctl = controller([5.0, -9.0], limits=(0.1, 1.0))
+    ctl.goal = (1.0, 0.0)
+    cmd = ctl.act(free_scan(), LDS01, (0.0, 0.0, 0.0))
+    assert (cmd.v, cmd.w) == (0.1, -1.0)
+    # a NaN action: zero
+    ctl = controller([math.nan, 0.0])
+    ctl.goal = (1.0, 0.0)
+    assert ctl.act(free_scan(), LDS01, (0.0, 0.0, 0.0)).reason == "not finite"
+
+
+def test_bursts_of_nan_and_zero_give_finite_clipped_commands_on_a_graph(run_tmp):
+    """A robot node in this process publishes scans with NaN and 0.0 bursts (and infs) and odometry; pipeline.drive's
+    node answers each with a finite command within the Burger's limits, the policy still driving (LDS-01 rule)."""
+    import rclpy
+    from geometry_msgs.msg import Twist
+    from nav_msgs.msg import Odometry
+    from sensor_msgs.msg import LaserScan
+
+    from pipeline.ros.drive_node import DriveNode
+    from pipeline.ros.graph import session
+    from pipeline.ros.messages import odom_msg, read_twist, scan_msg
+
+    cfg = compose(run_tmp, "drive.goal=[1.2,0.3]")
+    ctl = drive.controller(cfg)
+    rng = np.random.default_rng(0)
+    scans = []
+    for k in range(12):
+        s = np.full(360, 1.5, dtype=np.float32)
+        s[rng.choice(360, 120, replace=False)] = [math.nan, 0.0, math.inf][k % 3]  # a third of the samples
+        if k == 5:
+            s[:] = math.nan  # the whole scan
+        if k == 6:
+            s[:] = 0.0
+        scans.append(s)
+    got = []
+    with session() as (executor, _, stop):
+        node = DriveNode(cfg, ctl, stop)
+        robot = rclpy.create_node("lyapnav_test_robot")  # a second node of this process: the robot
+        scan_pub = robot.create_publisher(LaserScan, "scan", 10)
+        odom_pub = robot.create_publisher(Odometry, "odom", 10)
+        robot.create_subscription(Twist, "cmd_vel", lambda m: got.append(read_twist(m)), 10)
+        for n in (node, robot):
+            executor.add_node(n)
+        end = time.monotonic() + 30
+        while scan_pub.get_subscription_count() == 0 or odom_pub.get_subscription_count() == 0:
+            assert time.monotonic() < end
+            executor.spin_once(timeout_sec=0.02)
+        for k, s in enumerate(scans):
+            t = 0.2 * (k + 1)
+            odom_pub.publish(odom_msg((0.0, 0.0, 0.0), 0.0, 0.0, t, "odom", "base_footprint"))
+            scan_pub.publish(scan_msg(s, LDS01, t, "base_scan", 0.12, 3.5, 0.2))
+            before = node.counts["policy"]
+            end = time.monotonic() + 10
+            while node.counts["policy"] == before:
+                assert time.monotonic() < end, f"no command for scan {k}"
+                executor.spin_once(timeout_sec=0.01)
+        node.halt(ack_s=0.2)
+        end = time.monotonic() + 10
+        while not got or got[-1] != (0.0, 0.0):
+            assert time.monotonic() < end, got[-3:]
+            executor.spin_once(timeout_sec=0.01)
+        robot.destroy_node()
+    assert node.counts["policy"] == len(scans) and len(got) >= len(scans)
+    assert all(math.isfinite(v) and math.isfinite(w) and abs(v) <= 0.22 and abs(w) <= 2.84 for v, w in got), got
+
+
+def test_a_scan_that_cannot_give_the_beams_stops_the_node_in_one_sentence(run_tmp):
+    from pipeline.ros.drive_node import DriveNode
+    from pipeline.ros.graph import session, spin
+    from pipeline.ros.messages import odom_msg, scan_msg
+
+    cfg = compose(run_tmp, "drive.goal=[1.2,0.3]")
+    ctl = drive.controller(cfg)
+    with session() as (executor, _, stop):
+        node = DriveNode(cfg, ctl, stop)
+        executor.add_node(node)
+        node.on_odom(odom_msg((0.0, 0.0, 0.0), 0.0, 0.0, 0.2, "odom", "base_footprint"))
+        half = ScanShape(-math.pi / 2, math.radians(1), 181)  # 180 degrees, front only
+        node.on_scan(scan_msg(np.full(181, 1.0), half, 0.2, "base_scan", 0.12, 3.5, 0.2))
+        with pytest.raises(ConfigError, match="topic 'scan' is invalid: its scan covers 181 samples from -90.0"):
+            spin(executor, stop, 5)
+        node.halt(ack_s=0.1)
+
+
+def test_drive_without_the_ros_extra_names_the_install(run_tmp, monkeypatch, capsys):
+    for name in ("rclpy", "geometry_msgs", "geometry_msgs.msg"):
+        monkeypatch.setitem(sys.modules, name, None)  # import rclpy raises ImportError, as without the extra
+    with pytest.raises(SystemExit) as exit_:
+        run_stage(drive.run, compose(run_tmp))
+    err = capsys.readouterr().err.strip().splitlines()
+    assert exit_.value.code == 2 and len(err) == 1, err
+    assert err[0].startswith("error: python -m pipeline.drive is invalid here: it needs ROS 2's Python client")
+    assert 'pip install -e ".[ros]"' in err[0] and err[0].endswith(".")
+
+
+def test_task_clip_matches_the_env(run_tmp):
+    """The node's clip limits default to the Burger's, the env's own: the policy's range maps inside them."""
+    cfg = compose(run_tmp)
+    assert (cfg.drive.limits.v_max, cfg.drive.limits.w_max) == (cfg.env.robot.v_max, cfg.env.robot.w_max)
+    v, w = Task.from_cfg(cfg.env).velocity(torch.tensor([[1.0, -1.0]]))
+    assert (float(v), float(w)) == pytest.approx((0.22, -2.84))
