@@ -282,7 +282,8 @@ def validate(cfg: DictConfig) -> tuple[Target, Path, dict[str, dict[str, Any]]]:
     choose(dict.fromkeys(BACKENDS), "evaluate.backend", e.backend)
     starts = _starts(cfg)
     _worlds(cfg)
-    if choose(dict.fromkeys(ENGINES), "evaluate.engine", e.engine) == "ros2":
+    choose(dict.fromkeys(ENGINES), "evaluate.engine", e.engine)
+    if e.engine == "ros2":
         _check_ros2(cfg)
     out = confine(cfg, "evaluate.out_dir", eval_dir(cfg, run_dir))
     check_writable(out, "evaluate.out_dir")

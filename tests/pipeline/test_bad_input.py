@@ -307,6 +307,67 @@ def _evaluate_run(cfg):
     return evaluate.run(cfg)
 
 
+def _drive_run(cfg):
+    from pipeline import drive
+
+    return drive.run(cfg)
+
+
+def _ros_world_run(cfg):
+    from pipeline import ros_world
+
+    return ros_world.run(cfg)
+
+
+def existing_folder(tmp: Path):
+    (tmp / "bag").mkdir()
+    return [f"drive.record={tmp / 'bag'}"]
+
+
+def shipped_policy(tmp: Path):
+    """tests/ros/data's trained policy as this config's train run (policy.pt and policy.onnx)."""
+    out = tmp / "artifacts" / "runs" / "smoke" / "ppo-lyapunov" / "s0"
+    out.mkdir(parents=True)
+    for f in ("policy.pt", "policy.onnx"):
+        shutil.copy(ROOT / "tests" / "ros" / "data" / f, out / f)
+    return []
+
+
+ROS = [
+    # pipeline.drive, pipeline.ros_world and evaluate.engine=ros2 (issue 32): refused before any node starts
+    ("drive-stale-s-0", _drive_run, None, ["drive.stale_s=0"], "drive.stale_s = 0"),
+    ("drive-goal-one-number", _drive_run, None, ["drive.goal=[1.0]"], "drive.goal = [1.0]"),
+    ("drive-invalid-return-zero", _drive_run, None, ["drive.scan.invalid_return=zero"],
+     "drive.scan.invalid_return = 'zero'"),
+    ("drive-storage-bag", _drive_run, None, ["drive.storage=bag"], "drive.storage = 'bag'"),
+    ("drive-v-max-0", _drive_run, None, ["drive.limits.v_max=0"], "drive.limits.v_max = 0"),
+    ("drive-stamped-maybe", _drive_run, None, ["drive.stamped=maybe"], "drive.stamped = 'maybe'"),
+    ("drive-use-sim-time-1", _drive_run, None, ["drive.use_sim_time=1"], "drive.use_sim_time = 1"),
+    ("drive-duration-negative", _drive_run, None, ["drive.duration_s=-1"], "drive.duration_s = -1"),
+    ("drive-replay-atol-negative", _drive_run, None, ["drive.replay_atol=-1"], "drive.replay_atol = -1"),
+    ("drive-topic-empty", _drive_run, None, ["drive.topics.scan=''"], "drive.topics.scan = ''"),
+    ("drive-record-exists", _drive_run, existing_folder, [], "drive.record"),
+    ("drive-replay-missing", _drive_run, None, ["drive.replay=/no/such/bag"], "drive.replay = '/no/such/bag'"),
+    ("drive-no-policy", _drive_run, None, [], "drive.run_dir"),
+    ("drive-model-no-store", _drive_run, None, ["drive.model_uri=models:/lyapnav-ppo-none/latest"],
+     "drive.model_uri = 'models:/lyapnav-ppo-none/latest'"),
+    ("ros-world-backend-gpu", _ros_world_run, None, ["ros_world.backend=gpu"], "ros_world.backend = 'gpu'"),
+    ("ros-world-lockstep-maybe", _ros_world_run, None, ["ros_world.lockstep=maybe"], "ros_world.lockstep = 'maybe'"),
+    ("ros-world-spawn-two", _ros_world_run, None, ["ros_world.spawn=[1.0,2.0]"], "ros_world.spawn = [1.0, 2.0]"),
+    ("ros-world-republish-0", _ros_world_run, None, ["ros_world.republish_s=0"], "ros_world.republish_s = 0"),
+    ("ros-world-duration-0", _ros_world_run, None, ["ros_world.duration_s=0"], "ros_world.duration_s = 0"),
+    ("ros-world-random-layouts", _ros_world_run, None, ["env.layout.randomize=true"], "env.layout.randomize"),
+    ("evaluate-engine-unknown", _evaluate_run, shipped_policy, ["evaluate.engine=ros3"], "evaluate.engine = 'ros3'"),
+    ("evaluate-ros2-with-worlds", _evaluate_run, shipped_policy, ["evaluate.engine=ros2",
+                                                                  "evaluate.worlds=[turtlebot3_stage1]"],
+     "evaluate.worlds = ['turtlebot3_stage1']"),
+    ("evaluate-ros2-timeout-0", _evaluate_run, shipped_policy, ["evaluate.engine=ros2", "evaluate.ros2_timeout_s=0"],
+     "evaluate.ros2_timeout_s = 0"),
+    ("evaluate-ros2-random-layouts", _evaluate_run, shipped_policy, ["evaluate.engine=ros2",
+                                                                     "env.layout.randomize=true"], "evaluate.engine"),
+]
+
+
 OTHERS = [
     # (id, stage run, setup(tmp) -> overrides, overrides, key)
     ("params-value-override", "params", None, ["train.episodes=5"], "overrides = 'train.episodes=5'"),
@@ -358,6 +419,7 @@ OTHERS = [
     ("build-world-v-max-nan", build_world.run, None, ["env.robot.v_max=nan"], "env.robot.v_max = nan"),
     ("evaluate-damaged-store", _evaluate_run, trained_then_damaged_store, [], "tracking.uri"),
     ("report-damaged-store", _report_run, damaged_store, [], "tracking.uri"),
+    *ROS,
 ]
 
 
