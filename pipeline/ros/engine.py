@@ -37,7 +37,7 @@ from envs.scan import beam_samples, convert_ranges
 from pipeline import drive as drive_stage
 from pipeline.ros.drive_node import GOAL_ECHO, DriveNode
 from pipeline.ros.graph import session
-from pipeline.ros.messages import goal_msg, read_odom, read_scan, seconds
+from pipeline.ros.messages import goal_msg, read_odom, read_scan
 from pipeline.ros.sync import Pairer
 
 WORLD_NODE = "lyapnav_world"
