@@ -17,8 +17,13 @@ NUM_ENVS = 4
 # ROS 2 (tests/ros/): every node a test starts, in this process or a child, discovers its peers on the loopback
 # interface only, in a domain of its own; without these, DDS discovery multicasts on the machine's network. Set once
 # per test process (a module's ros_world child and its test's nodes must share the domain), inherited by children.
+# pytest-xdist's workers share one random run id: each takes its own domain from it, so two workers' graphs (the same
+# topic names) never meet.
+_worker = os.environ.get("PYTEST_XDIST_WORKER", "gw0").removeprefix("gw")
+_run = os.environ.get("PYTEST_XDIST_TESTRUNUID")
+_base = int(_run, 16) if _run else random.SystemRandom().randrange(100)
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-os.environ["ROS_DOMAIN_ID"] = str(random.SystemRandom().randint(1, 100))
+os.environ["ROS_DOMAIN_ID"] = str(1 + (_base + int(_worker if _worker.isdigit() else 0)) % 100)
 os.environ.pop("ROS_STATIC_PEERS", None)
 
 
