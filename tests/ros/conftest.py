@@ -74,29 +74,37 @@ def world(run_tmp):
 
 
 class Listener:
-    """tests/ros/listen.py as a process: its cmd_vel lines (monotonic s, v, omega) collected by a thread."""
+    """tests/ros/listen.py as a process: ros_world's robot put at `spawn`, paused; its cmd_vel lines (monotonic s,
+    v, omega) collected by a thread; `call("pause" | "unpause")` the world's service."""
 
-    def __init__(self, spawn: list[float] | None = None):
+    def __init__(self, spawn: list[float]):
         env = {**os.environ, "PYTHONPATH": str(ROOT)}
-        self.proc = subprocess.Popen([sys.executable, str(Path(__file__).with_name("listen.py")),
-                                      *map(str, spawn or [])], env=env, stdout=subprocess.PIPE, text=True)
+        self.proc = subprocess.Popen([sys.executable, str(Path(__file__).with_name("listen.py")), *map(str, spawn)],
+                                     env=env, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
         self.cmds: list[tuple[float, float, float]] = []
-        self.ready = threading.Event()
+        self.acks: list[str] = []
         self.thread = threading.Thread(target=self._read, daemon=True)
         self.thread.start()
 
     def _read(self) -> None:
         for line in self.proc.stdout:
-            if line.strip() == "ready":
-                self.ready.set()
-            else:
-                self.cmds.append(tuple(float(x) for x in line.split()))
+            words = line.split()
+            if len(words) == 3:
+                self.cmds.append(tuple(float(x) for x in words))
+            elif words:
+                self.acks.append(words[0])
+
+    def call(self, name: str, timeout: float = 30) -> None:
+        n = self.acks.count(f"{name}d")
+        self.proc.stdin.write(f"{name}\n")
+        self.proc.stdin.flush()
+        self.wait(lambda: self.acks.count(f"{name}d") > n, timeout, f"the world's {name}")
 
     def wait(self, condition, timeout: float, what: str) -> None:
         end = time.monotonic() + timeout
         while not condition():
             assert time.monotonic() < end, f"timed out waiting for {what}"
-            time.sleep(0.01)
+            time.sleep(0.005)
 
     def close(self) -> None:
         stop(self.proc)
@@ -105,12 +113,12 @@ class Listener:
 
 @pytest.fixture
 def listener_at():
-    """listener_at([x, y, yaw]): ros_world's robot put there and running, and its cmd_vel listened to."""
+    """listener_at([x, y, yaw]): ros_world's robot put there, paused, and cmd_vel listened to."""
     made = []
 
     def make(spawn: list[float]) -> Listener:
         made.append(Listener(spawn))
-        assert made[-1].ready.wait(60), "the listener could not reach ros_world's services"
+        made[-1].wait(lambda: "ready" in made[-1].acks, 60, "the listener reaching ros_world's services")
         return made[-1]
 
     yield make

@@ -87,33 +87,44 @@ def _zero(c) -> bool:
     return c[1] == 0.0 and c[2] == 0.0
 
 
-def test_drive_records_stops_on_sigterm_and_replays(world, run_tmp, listener_at, capsys):
-    """pipeline.drive as its own process drives ros_world; SIGTERM: its last cmd_vel is zero; its bag replays to the
-    same actions, offline."""
+def _driving(run_tmp, listener, *overrides):
+    """pipeline.drive started with the world paused; once its (stale) zeros reach the listener, the world runs, and
+    this returns when the policy's first command arrives."""
+    drive = start("pipeline.drive", run_tmp, *overrides)
+    listener.wait(lambda: bool(listener.cmds) or drive.poll() is not None, 90, "pipeline.drive's first cmd_vel")
+    listener.call("unpause")
+    listener.wait(lambda: any(not _zero(c) for c in listener.cmds), 30, "a policy command")
+    return drive
+
+
+def test_drive_stops_on_sigterm_records_and_replays(world, run_tmp, listener_at, capsys):
+    """pipeline.drive as its own process drives ros_world; the world paused mid-drive and drive sent SIGTERM: its last
+    cmd_vel is zero, after a policy command; its bag replays to the same actions, offline."""
     bag = run_tmp / "bag"
-    listener = listener_at([0.0, 0.0, 0.0])  # the engine left the world paused: restart it at the origin
-    drive = start("pipeline.drive", run_tmp, "drive.goal=[1.2,-0.8]", f"drive.record={bag}")
+    listener = listener_at([0.0, 0.0, 0.0])
+    drive = _driving(run_tmp, listener, "drive.goal=[-1.2,1.1]", f"drive.record={bag}")
     try:
-        listener.wait(lambda: sum(not _zero(c) for c in listener.cmds) >= 20, 60, "20 policy commands")
+        listener.call("pause")  # no more states: the last command drive sent is the policy's (stale only after 0.5 s)
     finally:
         code, out, err = stop(drive, signal.SIGTERM)
     assert code == 0, err[-2000:]
-    assert _zero(listener.cmds[-1]), listener.cmds[-3:]
-    assert json.loads(out.strip().splitlines()[-1])["signal"] == signal.SIGTERM
+    result = json.loads(out.strip().splitlines()[-1])
+    assert result["signal"] == signal.SIGTERM and result["commands"]["policy"] >= 1, result
+    listener.wait(lambda: _zero(listener.cmds[-1]), 5, "the last cmd_vel")
+    assert not _zero(listener.cmds[-2]) and result["commands"].get("stale", 0) <= 3, (listener.cmds[-3:], result)
     from pipeline import drive as drive_stage
 
     capsys.readouterr()
-    result = run_stage(drive_stage.run, compose(run_tmp, f"drive.replay={bag}", "drive.goal=[1.2,-0.8]"))
-    assert result["steps"] >= 20 and result["differ"] == 0, capsys.readouterr().out[-2000:]
+    replayed = run_stage(drive_stage.run, compose(run_tmp, f"drive.replay={bag}", "drive.goal=[-1.2,1.1]"))
+    assert replayed["steps"] >= result["commands"]["policy"] and replayed["differ"] == 0, capsys.readouterr().out
 
 
 def test_killing_the_world_stops_the_robot_within_stale_s(world, run_tmp, listener_at):
     """The world killed mid-run: drive publishes zero within drive.stale_s plus one control period, and only zero
     after."""
     listener = listener_at([0.0, 0.0, 0.0])
-    drive = start("pipeline.drive", run_tmp, "drive.goal=[-1.2,1.1]")
+    drive = _driving(run_tmp, listener, "drive.goal=[1.2,-1.2]")
     try:
-        listener.wait(lambda: sum(not _zero(c) for c in listener.cmds) >= 5, 60, "policy commands")
         killed = time.monotonic()
         world.send_signal(signal.SIGKILL)
         world.wait()
