@@ -66,6 +66,22 @@ def test_the_controller_by_hand():
     assert ctl.act(free_scan(), LDS01, (0.0, 0.0, 0.0)).reason == "not finite"
 
 
+def test_pairing_by_hand():
+    """A scan pairs with the odometry within half a period of its stamp, whichever arrives second, once."""
+    from pipeline.ros.sync import Pairer
+
+    p = Pairer(0.2)
+    assert p.scan(0.2, "s1") is None  # no odometry yet
+    assert p.odometry(0.05, "o0") is None  # 0.15 s from the scan: more than half a period
+    assert p.odometry(0.19, "o1") == ("s1", "o1", 0.2)
+    assert p.scan(0.2, "s1 again") is None  # a lockstep world's republish of the same step: skipped
+    assert p.scan(0.3, "too soon") is None  # 0.1 s after the last paired one (< 0.75 period)
+    assert p.scan(0.4, "s2") is None  # its odometry (0.19) is too old: wait for the next
+    assert p.odometry(0.45, "o2") == ("s2", "o2", 0.4)  # 0.05 s after the scan: paired
+    # a clock sent back (Gazebo's reset): the scan waits for odometry of its own time
+    assert p.scan(0.1, "after a reset") is None and p.odometry(0.1, "o3") == ("after a reset", "o3", 0.1)
+
+
 def test_bursts_of_nan_and_zero_give_finite_clipped_commands_on_a_graph(run_tmp):
     """A robot node in this process publishes scans with NaN and 0.0 bursts (and infs) and odometry; pipeline.drive's
     node answers each with a finite command within the Burger's limits, the policy still driving (LDS-01 rule)."""

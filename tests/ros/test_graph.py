@@ -111,12 +111,20 @@ def test_drive_stops_on_sigterm_records_and_replays(world, run_tmp, listener_at,
     result = json.loads(out.strip().splitlines()[-1])
     assert result["signal"] == signal.SIGTERM and result["commands"]["policy"] >= 1, result
     listener.wait(lambda: _zero(listener.cmds[-1]), 5, "the last cmd_vel")
-    assert not _zero(listener.cmds[-2]) and result["commands"].get("stale", 0) <= 3, (listener.cmds[-3:], result)
+    # the zero came from the shutdown: right after a policy command, sooner than the watchdog could have sent one
+    before, last = listener.cmds[-2], listener.cmds[-1]
+    assert not _zero(before) and last[0] - before[0] < STALE_S, (listener.cmds[-3:], result)
     from pipeline import drive as drive_stage
 
     capsys.readouterr()
     replayed = run_stage(drive_stage.run, compose(run_tmp, f"drive.replay={bag}", "drive.goal=[-1.2,1.1]"))
     assert replayed["steps"] >= result["commands"]["policy"] and replayed["differ"] == 0, capsys.readouterr().out
+    # replayed towards another goal, the policy acts otherwise: each step that differs is printed, one line each
+    capsys.readouterr()
+    other = run_stage(drive_stage.run, compose(run_tmp, f"drive.replay={bag}", "drive.goal=[1.2,-1.2]"))
+    lines = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("step ")]
+    assert other["differ"] >= 1 and len(lines) == other["differ"] and other["first_differ"] == 0, lines
+    assert lines[0].startswith("step 0 (stamp ") and "recorded action [" in lines[0] and "(policy)" in lines[0]
 
 
 def test_killing_the_world_stops_the_robot_within_stale_s(world, run_tmp, listener_at):
