@@ -104,13 +104,16 @@ stages:
       - pipeline/atomic.py
       - pipeline/cells.py
       - pipeline/cli.py
+      - pipeline/drive.py
       - pipeline/errors.py
       - pipeline/evaluate.py
       - pipeline/lock.py
       - pipeline/models.py
+      - pipeline/outcomes.py
       - pipeline/params.py
       - pipeline/paths.py
       - pipeline/policy_io.py
+      - pipeline/ros
       - pipeline/tracking.py
       - pipeline/variant.py
     params:
@@ -134,6 +137,7 @@ stages:
       - pipeline/cells.py
       - pipeline/cli.py
       - pipeline/errors.py
+      - pipeline/outcomes.py
       - pipeline/params.py
       - pipeline/paths.py
       - pipeline/report

@@ -23,14 +23,17 @@ stages:
       - pipeline/algorithms
       - pipeline/checkpoint.py
       - pipeline/cli.py
+      - pipeline/drive.py
       - pipeline/errors.py
       - pipeline/evaluate.py
       - pipeline/lock.py
       - pipeline/models.py
+      - pipeline/outcomes.py
       - pipeline/paths.py
       - pipeline/policy_io.py
       - pipeline/precision.py
       - pipeline/recorder.py
+      - pipeline/ros
       - pipeline/runners
       - pipeline/shaping.py
       - pipeline/tracking.py

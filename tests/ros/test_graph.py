@@ -55,7 +55,7 @@ def test_closed_loop_equals_the_evaluate_stage(world, run_tmp, monkeypatch):
     policy = OnnxPolicy(onnxruntime.InferenceSession(str(run_tmp / "artifacts" / "run" / "policy.onnx"),
                                                      providers=["CPUExecutionProvider"]), None)
     first, worst, outcomes = [], [], []
-    for name, start_mode in evaluate._starts(cfg).items():
+    for name, start_mode in evaluate.start_modes(cfg).items():
         actions = []
 
         def recording(obs):
