@@ -185,7 +185,6 @@ report:
   sources: null
   contrast: null
   variant_seeds: {}
-  sequential: null
   out_dir: reports
   window: 20
   confidence: 0.95

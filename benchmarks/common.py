@@ -22,6 +22,8 @@ from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
+from pipeline.report import markdown  # the reports' one table renderer
+
 ROOT = Path(__file__).resolve().parents[1]
 REPORT = ROOT / "reports" / "benchmarks.md"
 
@@ -146,10 +148,7 @@ def write_section(name: str, body: str, path: Path | None = None) -> Path:
 def markdown_table(header: Sequence[str], rows: Iterable[Sequence[Any]], align: str | None = None) -> str:
     """A markdown table; `align` is one character per column, "l" or "r" (default: first left, rest right)."""
     align = align or "l" + "r" * (len(header) - 1)
-    rule = ["---" if a == "l" else "---:" for a in align]
-    lines = ["| " + " | ".join(header) + " |", "| " + " | ".join(rule) + " |"]
-    lines += ["| " + " | ".join(str(c) for c in row) + " |" for row in rows]
-    return "\n".join(lines)
+    return markdown.table(header, rows, [" --- " if a == "l" else " ---: " for a in align])
 
 
 _ABSENT = object()

@@ -202,11 +202,9 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         if study.is_finished:
             break
     final = {agents[p[0]]: study.decision(p) for p in pairs}
-    rcfg = with_values(cfg, {"report.variant_seeds": used, "report.sequential": {
-        "method": "AdaStop", "alpha": float(cfg.report.verdict.alpha), "group": int(a.group),
-        "max_interims": int(a.interims), "permutations": int(a.permutations), "interims": interims,
-        "decisions": {n: ADASTOP_VERDICTS[d] for n, d in final.items()}}})
-    result = report.run(rcfg)
+    design = report.Sequential("AdaStop", float(cfg.report.verdict.alpha), int(a.group), int(a.interims),
+                               int(a.permutations), interims, {n: ADASTOP_VERDICTS[d] for n, d in final.items()})
+    result = report.run(with_values(cfg, {"report.variant_seeds": used}), sequential=design)
     return {"interims": len(interims), "decisions": final, "seeds": used, **result}
 
 

@@ -1,7 +1,7 @@
 # @package _global_
 # One arm of the LiDAR layout comparison (reports/lidar_layout/, experiment=lidar_layout): the paper's setting with
 # the beams at k * 2 pi / 23, as Gazebo Classic spreads them (env.lidar.layout=gazebo), PPO without shaping on the
-# default ten seeds (conf/report/matrix/lidar_gazebo.yaml). `dvc exp run -S experiment=lidar_gazebo`, or
+# default ten seeds (report.matrix below). `dvc exp run -S experiment=lidar_gazebo`, or
 #   python -m pipeline.variant variant.stage=train experiment=lidar_gazebo algo=ppo shaping=none (then =evaluate)
 defaults:
   - paper
@@ -11,3 +11,7 @@ env:
     layout: gazebo
 report:
   out_dir: ${reports_dir}/lidar_gazebo
+  # One arm of the LiDAR layout comparison, PPO without shaping on the default ten seeds
+  matrix:
+    algo: [ppo]
+    shaping: [none]

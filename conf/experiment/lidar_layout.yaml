@@ -1,5 +1,5 @@
 # @package _global_
-# Which LiDAR layout for the paper's stage 2? A contrast report (pipeline/report/contrast.py) over two experiments
+# Which LiDAR layout for the paper's stage 2? A contrast report (pipeline/report/arms.py) over two experiments
 # that differ in env.lidar.layout alone: experiment=lidar_uniform (beam k at k * 2 pi / 24) and experiment=lidar_gazebo
 # (k * 2 pi / 23, as Gazebo Classic spreads ROBOTIS's 24 samples over 0 -> 6.28319 rad), PPO without shaping on the
 # same ten seeds. A report-only preset: train and evaluate both arms first, e.g.
@@ -15,3 +15,7 @@ report:
     key: env.lidar.layout
     baseline: lidar_uniform
     treatment: lidar_gazebo
+  # The LiDAR layout contrast (both arms train this matrix): PPO without shaping, ten seeds
+  matrix:
+    algo: [ppo]
+    shaping: [none]

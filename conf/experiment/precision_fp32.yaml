@@ -1,6 +1,6 @@
 # @package _global_
 # One arm of the precision comparison (reports/precision/, experiment=precision): the paper's setting with
-# train.precision=fp32, PPO without shaping on the default ten seeds (conf/report/matrix/precision_fp32.yaml).
+# train.precision=fp32, PPO without shaping on the default ten seeds (report.matrix below).
 #   python -m pipeline.variant variant.stage=train experiment=precision_fp32 algo=ppo shaping=none (then =evaluate)
 defaults:
   - paper
@@ -9,3 +9,7 @@ train:
   precision: fp32
 report:
   out_dir: ${reports_dir}/precision_fp32
+  # One arm of the precision comparison, PPO without shaping on the default ten seeds
+  matrix:
+    algo: [ppo]
+    shaping: [none]

@@ -16,3 +16,7 @@ evaluate:
 tune:
   budget: {episodes: 8, report_every: 4}
   eval: {episodes: 8}
+report:
+  # Every variant once, so the whole pipeline runs in a few minutes.
+  matrix:
+    seed: [0]

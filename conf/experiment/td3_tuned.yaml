@@ -1,5 +1,5 @@
 # @package _global_
-# TD3 tuned to learn the task within the paper's 1000 episodes (conf/report/matrix/td3_tuned.yaml: TD3 with and
+# TD3 tuned to learn the task within the paper's 1000 episodes (report.matrix below: TD3 with and
 # without the Lyapunov shaping on the default ten seeds); everything but the two keys below is conf/algo/td3.yaml,
 # the paper's DDPG setup. `dvc exp run -S experiment=td3_tuned`; its report goes to reports/td3_tuned/.
 #
@@ -25,3 +25,8 @@ algo:
 experiment_name: td3_tuned
 report:
   out_dir: ${reports_dir}/td3_tuned
+  # TD3 with and without the Lyapunov shaping on the default ten seeds
+  matrix:
+    algo: [td3]
+    shaping: [none, lyapunov]
+    seed: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]

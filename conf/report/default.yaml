@@ -1,10 +1,6 @@
 # Report stage: the variants it compares (the DVC pipeline trains and evaluates exactly these) and how
-# it summarises them. conf/report/matrix/<experiment>.yaml, where one exists, narrows the matrix for
-# that experiment preset (smoke: one seed, so `dvc exp run -S experiment=smoke` takes minutes).
-defaults:
-  - _self_
-  - optional matrix: ${experiment}
-
+# it summarises them. An experiment narrows the matrix in its own file, conf/experiment/<name>.yaml, under
+# report.matrix (smoke: one seed, so `dvc exp run -S experiment=smoke` takes minutes): one file per experiment.
 matrix:
   algo: [ppo, ddpg]            # conf/algo/<name>.yaml
   shaping: [none, lyapunov]    # conf/shaping/<name>.yaml; lyapunov_value, potential may be added
@@ -22,8 +18,6 @@ contrast: null
 # per variant (<algo>-<shaping>), seeds instead of matrix.seed: experiment=adaptive stops adding seeds to a decided
 # comparison, so its variants end with different counts
 variant_seeds: {}
-# a sequential study's own primary verdicts (pipeline.adaptive writes them; null: the fixed design's Holm)
-sequential: null
 out_dir: ${reports_dir}      # report.md, metrics.json and results/ (figures, tables, plot series)
 window: 20                   # episodes in the trailing moving average of the reward curves and Table 2
 confidence: 0.95             # level of the curve bands (t over seeds) and of rliable's bootstrap CIs

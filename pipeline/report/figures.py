@@ -170,8 +170,8 @@ def improvement(comparisons: list[Comparison], path: Path, confidence: float) ->
     for ax, group in zip(axes[:, 0], groups):
         rows = [c for c in comparisons if c.group == group]
         # rliable splits each key at the separator into the left and the right label
-        est = {f"{label(c.algo, c.shaping)}: {c.measure.label}|{label(c.algo, 'none')}": c.improvement.p
-               for c in rows}
+        est = {f"{label(c.question.subject, c.question.treatment)}: {c.measure.label}|"
+               f"{label(c.question.subject, c.question.control)}": c.improvement.p for c in rows}
         cis = {k: c.improvement.ci or (c.improvement.p, c.improvement.p) for k, c in zip(est, rows)}
         plot_utils.plot_probability_of_improvement(
             est, cis, pair_separator="|", ax=ax, xticks=[0.0, 0.25, 0.5, 0.75, 1.0],

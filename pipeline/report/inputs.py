@@ -19,8 +19,7 @@ from envs.config import ConfigError, is_int, is_real, require, to_dict
 from pipeline.cells import Cell
 from pipeline.params import first_difference
 from pipeline.paths import check_writable, confine
-from pipeline.report.hypotheses import VERDICTS
-from pipeline.report.measures import BASELINE, MEASURES
+from pipeline.report.measures import MEASURES
 from pipeline.tracking import check_uri
 
 # the reward terms that fix the training-return normalisation, by their function name in conf/reward
@@ -107,7 +106,6 @@ def validate(cfg: DictConfig, runs: list[Cell], differ_in: str | None = None) ->
                 "rerun the evaluation (dvc repro)")
         starts.append(list(e["starts"]))
     check_primary(cfg, [s for s in starts[0] if all(s in other for other in starts)] + ["train"])
-    check_sequential(cfg, runs)
     check_sources(cfg, runs, differ_in)
     check_uri(cfg.tracking.uri)
 
@@ -131,19 +129,6 @@ def validate_verdict(v: DictConfig) -> None:
     grid = list(p.grid)
     require(len(grid) > 0 and all(is_int(n) and n >= 2 for n in grid) and grid == sorted(set(grid)),
             "report.verdict.power.grid", grid, "must list increasing integers >= 2")
-
-
-def check_sequential(cfg: DictConfig, cells: list[Cell]) -> None:
-    """report.sequential (written by pipeline.adaptive): a verdict for every shaped variant of the matrix."""
-    seq = cfg.report.sequential
-    if not seq:
-        return
-    shaped = sorted({c.variant for c in cells if c.shaping != BASELINE})
-    decisions = seq.get("decisions") if isinstance(seq, DictConfig) else None
-    require(isinstance(decisions, DictConfig) and all(decisions.get(v) in VERDICTS for v in shaped),
-            "report.sequential", to_dict(seq) if isinstance(seq, DictConfig) else seq,
-            f"must hold decisions {{<variant>: {' | '.join(VERDICTS)}}} for {', '.join(shaped)} (pipeline.adaptive "
-            "writes it; leave it null for a fixed design)")
 
 
 def check_primary(cfg: DictConfig, groups: list[str]) -> None:

@@ -1,25 +1,26 @@
-"""All the report's numbers, from the loaded runs: curves and Table 2 per variant, per-seed scores,
-their aggregates, and each shaping's comparison with the baseline: P(improvement) and the verdict of its family
-(primary or secondary, pipeline/report/hypotheses.py)."""
+"""All the report's numbers, from an arms specification (pipeline/report/arms.py) and its loaded runs: curves and
+Table 2 per arm, per-seed scores, their aggregates, and each question's comparison of its two arms: P(improvement)
+and both raw tests (pipeline/report/verdicts.py decides them by family)."""
 
 from __future__ import annotations
 
-import math
-from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 from omegaconf import DictConfig
 
 from pipeline.report import hypotheses, stats
+from pipeline.report.arms import Question, Spec
 from pipeline.report.inputs import SeedRun, start_modes
-from pipeline.report.measures import BASELINE, MEASURES, Measure
+from pipeline.report.measures import MEASURES, Measure
 
 
 @dataclass
 class Variant:
-    """One (algo, shaping): its seeds' runs and smoothed training curves."""
+    """One arm (a variant's seeds; in a contrast report, one experiment's): its runs and smoothed training curves."""
 
+    name: str
+    """The arm's name (arms.Spec.arms): "ppo-lyapunov", or "ppo-none gazebo" in a contrast report."""
     algo: str
     shaping: str
     runs: list[SeedRun]
@@ -31,17 +32,13 @@ class Variant:
     table2_avg: stats.Aggregate = field(init=False)
 
     @property
-    def name(self) -> str:
-        return f"{self.algo}-{self.shaping}"
-
-    @property
     def seeds(self) -> list[int]:
         return [r.cell.seed for r in self.runs]
 
 
 @dataclass(frozen=True)
 class Scores:
-    """One measure in one group: every variant's per-seed values and their aggregate."""
+    """One measure in one group: every arm's per-seed values and their aggregate."""
 
     group: str
     measure: Measure
@@ -54,16 +51,15 @@ PRIMARY, SECONDARY = "primary", "secondary"
 
 @dataclass(frozen=True)
 class Comparison:
-    """A shaping against the baseline, for one algorithm and one measure in one group."""
+    """One question of the report (arms.Question) for one measure in one group."""
 
-    algo: str
-    shaping: str
+    question: Question
     group: str
     measure: Measure
     improvement: stats.Improvement
     """P(improvement) with its report.confidence bootstrap CI: descriptive; the verdict rests on `test`."""
     seeds: tuple[int, int]
-    """Seeds of the shaped and of the baseline variant."""
+    """Seeds of the treated and of the baseline arm."""
     iqm_diff: float
     test: hypotheses.Test
     family: str
@@ -72,11 +68,14 @@ class Comparison:
     margin: float
     """The equivalence margin of this measure (report.verdict.margins; 0: none declared)."""
     verdict: str = hypotheses.INCONCLUSIVE
+    decided_by: str | None = None
+    """None: the verdict is the fixed design's, from the Holm-adjusted p-values below; else the sequential method
+    that decided it (arms.Sequential: "AdaStop"), and the p-values below do not hold for it."""
     p_difference_adj: float = 1.0
     """Holm-adjusted within the family."""
     p_equivalence_adj: float = 1.0
     shift: float = 0.0
-    """Hodges-Lehmann shift shaped - unshaped (the median of the pairwise differences)."""
+    """Hodges-Lehmann shift treated - baseline (the median of the pairwise differences)."""
     shift_ci: tuple[float, float] = (0.0, 0.0)
     """The shifts neither one-sided test rejects at the family's first Holm step, alpha / questions."""
     within_margin: bool = False
@@ -85,10 +84,17 @@ class Comparison:
     """Inconclusive questions: seeds a side for report.verdict.power.target at the effect observed (None: more
     than the grid's largest); decided ones: None."""
 
+    @property
+    def key(self) -> tuple[str, str, str]:
+        """(treated arm, group, measure): unique in a report."""
+        return self.question.treated, self.group, self.measure.key
+
 
 @dataclass
 class Summary:
+    spec: Spec
     variants: dict[str, Variant]
+    """Arm name -> its runs and curves, in the spec's order."""
     groups: dict[str, list[Measure]]
     scores: list[Scores]
     comparisons: list[Comparison]
@@ -96,6 +102,8 @@ class Summary:
     """The span of the training-return AUC."""
     alpha: float
     """Family-wise error of each family of verdicts (report.verdict.alpha)."""
+    power_target: float
+    """The power an inconclusive question's seeds_needed is for (report.verdict.power.target)."""
 
 
 def measure_groups(runs: list[SeedRun]) -> dict[str, list[Measure]]:
@@ -105,13 +113,14 @@ def measure_groups(runs: list[SeedRun]) -> dict[str, list[Measure]]:
     return {g: ms for g, ms in groups.items() if ms}
 
 
-def _variants(cfg: DictConfig, runs: list[SeedRun]) -> dict[str, Variant]:
+def _variants(cfg: DictConfig, spec: Spec, runs: list[SeedRun]) -> dict[str, Variant]:
     window, conf = int(cfg.report.window), float(cfg.report.confidence)
     reps, seed = int(cfg.report.rliable.reps), int(cfg.report.rliable.seed)
     variants: dict[str, Variant] = {}
-    for r in runs:
-        variants.setdefault(r.cell.variant, Variant(r.cell.algo, r.cell.shaping, [])).runs.append(r)
-    for v in variants.values():
+    at = 0
+    for name, cs in spec.arms.items():  # runs are loaded in spec.cells order
+        v = variants[name] = Variant(name, cs[0].algo, cs[0].shaping, runs[at: at + len(cs)])
+        at += len(cs)
         # all seeds over the same span (equal unless a run was cut short)
         episodes = min(len(r.returns) for r in v.runs)
         v.curves = np.stack([stats.smooth(r.returns[:episodes], window) for r in v.runs])
@@ -120,37 +129,6 @@ def _variants(cfg: DictConfig, runs: list[SeedRun]) -> dict[str, Variant]:
         v.table2 = {"min": float(v.mean.min()), "max": float(v.mean.max()), "avg": float(v.mean.mean())}
         v.table2_avg = stats.aggregate(v.curves.mean(axis=1), reps, conf, seed, v.name, "table2/avg")
     return variants
-
-
-def _pairs(variants: dict[str, Variant]) -> list[tuple[str, str]]:
-    """(shaped variant, its baseline) for every shaped variant whose algorithm has a baseline run."""
-    return [(n, f"{v.algo}-{BASELINE}") for n, v in variants.items()
-            if v.shaping != BASELINE and f"{v.algo}-{BASELINE}" in variants]
-
-
-def family(cfg: DictConfig, comparisons: list[Comparison], xy: Callable[[Comparison], tuple[np.ndarray, np.ndarray]],
-           name: str) -> list[Comparison]:
-    """One family's verdicts (Holm at report.verdict.alpha over its questions), shift intervals at its first step's
-    level, and the seeds each inconclusive question would need. `xy(c)`: the question's per-seed values, treated
-    (shaped) and baseline."""
-    v = cfg.report.verdict
-    alpha, members = float(v.alpha), [c for c in comparisons if c.family == name]
-    if not members:
-        return []
-    level = alpha / len(members)  # Holm's first step: the strictest any question of the family meets
-    out = []
-    for c, (verdict, adj_d, adj_e) in zip(members, hypotheses.family([c.test for c in members], alpha)):
-        x, y = xy(c)
-        pairs = np.subtract.outer(x, y)
-        needed = None
-        if verdict == hypotheses.INCONCLUSIVE:
-            needed = hypotheses.seeds_needed(x, y, c.measure.higher_is_better, c.margin, level, list(v.power.grid),
-                                             float(v.power.target), int(v.power.sims), int(cfg.report.rliable.seed))
-        out.append(replace(c, verdict=verdict, p_difference_adj=adj_d, p_equivalence_adj=adj_e,
-                           within_margin=verdict in (hypotheses.BETTER, hypotheses.WORSE) and adj_e <= alpha,
-                           shift=float(np.median(pairs)), shift_ci=hypotheses.shift_ci(x, y, level),
-                           seeds_needed=needed))
-    return out
 
 
 def is_primary(cfg: DictConfig, group: str, measure: Measure) -> bool:
@@ -163,47 +141,34 @@ def margin(cfg: DictConfig, measure: Measure) -> float:
     return 0.0 if m is None else float(m.delta)
 
 
-def compare(cfg: DictConfig, algo: str, treated: str, group: str, m: Measure, x: np.ndarray, y: np.ndarray,
-            ax: stats.Aggregate, ay: stats.Aggregate, names: tuple[str, str]) -> Comparison:
-    """One question, undecided yet (`family` decides it): the treated arm's per-seed values x against the
-    baseline's y, their aggregates ax, ay; `names` (treated, baseline) seed P(improvement)'s resampling."""
+def compare(cfg: DictConfig, q: Question, group: str, m: Measure, per: dict[str, np.ndarray],
+            aggs: dict[str, stats.Aggregate]) -> Comparison:
+    """One question asked of one measure, undecided yet (verdicts.decide decides it): the treated arm's per-seed
+    values against the baseline's; the arms' names seed P(improvement)'s resampling."""
     r = cfg.report
     delta = margin(cfg, m)
+    x, y = per[q.treated], per[q.baseline]
     imp = stats.improvement(x, y, m.higher_is_better, int(r.rliable.reps), float(r.confidence), int(r.rliable.seed),
-                            *names, group, m.key)
-    return Comparison(algo, treated, group, m, imp, (len(x), len(y)), ax.iqm - ay.iqm,
+                            q.treated, q.baseline, group, m.key)
+    return Comparison(q, group, m, imp, (len(x), len(y)), aggs[q.treated].iqm - aggs[q.baseline].iqm,
                       hypotheses.test(x, y, m.higher_is_better, delta),
                       PRIMARY if is_primary(cfg, group, m) else SECONDARY, delta)
 
 
-def summarise(cfg: DictConfig, runs: list[SeedRun]) -> Summary:
+def summarise(cfg: DictConfig, spec: Spec, runs: list[SeedRun]) -> Summary:
+    """Every arm's per-seed values and aggregates per group and measure, and every question of the spec asked of
+    each (P(improvement), both raw tests), undecided: verdicts.decide decides them by family. `runs`: spec.cells
+    loaded, in that order."""
     r = cfg.report
     conf, reps, seed = float(r.confidence), int(r.rliable.reps), int(r.rliable.seed)
-    variants = _variants(cfg, runs)
+    variants = _variants(cfg, spec, runs)
     groups = measure_groups(runs)
-    pairs = _pairs(variants)
-    scores, comparisons, values = [], [], {}
+    scores, comparisons = [], []
     for group, measures in groups.items():
         for m in measures:
-            per = {n: np.array([m.per_seed(r, group) for r in v.runs]) for n, v in variants.items()}
-            values.update({(group, m.key, v.algo, v.shaping): per[n] for n, v in variants.items()})
+            per = {n: np.array([m.per_seed(x, group) for x in v.runs]) for n, v in variants.items()}
             aggs = {n: stats.aggregate(x, reps, conf, seed, n, group, m.key) for n, x in per.items()}
             scores.append(Scores(group, m, per, aggs))
-            for n, base in pairs:
-                v = variants[n]
-                comparisons.append(compare(cfg, v.algo, v.shaping, group, m, per[n], per[base], aggs[n], aggs[base],
-                                           (n, base)))
-    def xy(c: Comparison) -> tuple[np.ndarray, np.ndarray]:
-        return values[(c.group, c.measure.key, c.algo, c.shaping)], values[(c.group, c.measure.key, c.algo, BASELINE)]
-
-    decided = {(c.algo, c.shaping, c.group, c.measure.key): c
-               for name in (PRIMARY, SECONDARY) for c in family(cfg, comparisons, xy, name)}
-    if r.sequential:
-        # a sequential study's seeds were chosen by its interim decisions: the fixed design's tests do not hold
-        # for its primaries, AdaStop's decisions do (pipeline.adaptive)
-        for k, c in decided.items():
-            if c.family == PRIMARY:
-                decided[k] = replace(c, verdict=str(r.sequential.decisions[f"{c.algo}-{c.shaping}"]),
-                                     p_difference_adj=math.nan, p_equivalence_adj=math.nan, seeds_needed=None)
-    comparisons = [decided[(c.algo, c.shaping, c.group, c.measure.key)] for c in comparisons]
-    return Summary(variants, groups, scores, comparisons, runs[0].span, float(r.verdict.alpha))
+            comparisons += [compare(cfg, q, group, m, per, aggs) for q in spec.questions]
+    return Summary(spec, variants, groups, scores, comparisons, min(x.span for x in runs), float(r.verdict.alpha),
+                   float(r.verdict.power.target))

@@ -12,10 +12,10 @@ from typing import Any
 
 import numpy as np
 
-from pipeline.report.measures import GROUP_LABELS, PAPER_TABLE2, algo_label, group_label, label, margin_text, split_group
+from pipeline.report.measures import GROUP_LABELS, PAPER_TABLE2, group_label, label, margin_text, split_group
 from pipeline.report import hypotheses
 from pipeline.report.stats import Aggregate
-from pipeline.report.summary import Summary
+from pipeline.report.summary import Comparison, Summary
 
 
 @dataclass(frozen=True)
@@ -52,27 +52,33 @@ def _seeds(n: tuple[int, int]) -> str:
     return f"{n[0]} vs {n[1]}"
 
 
-def verdict_text(c, subject: str = "shaping") -> str:
+def verdict_text(c: Comparison, subject: str, power_target: float) -> str:
     """A comparison's verdict as the report writes it: the margin of an equivalence, the seeds an inconclusive
-    question would need; a difference names the treatment, `subject` ("shaping better", "gazebo worse")."""
+    question would need (for `power_target`); a difference names the treatment, `subject` ("shaping better",
+    "gazebo worse")."""
     margin = margin_text(c.measure, c.margin)
     said = {hypotheses.BETTER: f"{subject} better", hypotheses.WORSE: f"{subject} worse"}.get(c.verdict, c.verdict)
     if c.verdict == hypotheses.EQUIVALENT:
         return f"equivalent within ±{margin}"
     if c.within_margin:  # both tests rejected: a real difference, smaller than the margin
         return f"{said}, by less than ±{margin}"
-    if c.verdict == hypotheses.INCONCLUSIVE and math.isnan(c.p_difference_adj):
-        return "inconclusive (AdaStop: undecided at its last interim)"
+    if c.verdict == hypotheses.INCONCLUSIVE and c.decided_by:
+        return f"inconclusive ({c.decided_by}: undecided at its last interim)"
     if c.verdict == hypotheses.INCONCLUSIVE:
         need = c.seeds_needed
-        return "inconclusive (" + (f"~{need} seeds a side for 80% power" if need else "over the power grid's seeds") \
-            + ")"
+        return "inconclusive (" + (f"~{need} seeds a side for {pct(power_target)} power" if need
+                                   else "over the power grid's seeds") + ")"
     return said
 
 
-def _p(x: float) -> str:
-    # nan: a sequential study's primary, decided by AdaStop rather than by these p-values
-    return "AdaStop" if math.isnan(x) else f"{x:.2g}" if x < 0.01 else f"{x:.3f}"
+def _p(c: Comparison, x: float) -> str:
+    # a sequential study's primary is decided by its method, not by these p-values
+    return c.decided_by if c.decided_by else f"{x:.2g}" if x < 0.01 else f"{x:.3f}"
+
+
+def p_adjusted(c: Comparison) -> tuple[float | None, float | None]:
+    """The Holm-adjusted p-values as CSV and metrics.json hold them: none where a sequential method decided."""
+    return (None, None) if c.decided_by else (num(c.p_difference_adj), num(c.p_equivalence_adj))
 
 
 def _agg_csv(a: Aggregate) -> list[float | None]:
@@ -126,29 +132,28 @@ def pct(level: float) -> str:
     return f"{100 * level:.4g}%"
 
 
-def verdict_table(summary: Summary, family: str, confidence: float, arms: tuple[str, str] | None = None) -> Table:
+def verdict_table(summary: Summary, family: str, confidence: float) -> Table:
     """One family's questions: means, the shift and its interval, P(improvement), both tests' Holm-adjusted
-    p-values, the verdict and the seeds an inconclusive one would need. `arms` (treatment, baseline) names a contrast
-    report's two arms (its comparisons' algo is the variant); None: shaping against none."""
+    p-values, the verdict and the seeds an inconclusive one would need; the arms named as the spec names them."""
+    spec = summary.spec
     rows, csv_rows = [], []
-    treated, base = arms or ("shaped", "unshaped")
-    subject = arms[0] if arms else "shaping"  # the side a difference is named for
+    treated, base = spec.labels
     for c in (c for c in summary.comparisons if c.family == family):
-        imp, m, t = c.improvement, c.measure, c.test
+        imp, m, t, q = c.improvement, c.measure, c.test, c.question
         lo, hi = c.shift_ci
         margin = f"±{margin_text(m, c.margin)}" if c.margin > 0 else "none"
-        who, what = (c.algo, f"{arms[0]} vs {arms[1]}") if arms else (algo_label(c.algo), f"{c.shaping} vs none")
-        rows.append([who, what, f"{m.label} {group_label(c.group)}",
+        rows.append([q.title, f"{q.treatment} vs {q.control}", f"{m.label} {group_label(c.group)}",
                      f"{m.diff(t.mean_diff)}", f"{m.diff(c.shift)} [{_bound(lo, m.diff)}, {_bound(hi, m.diff)}]",
-                     f"{imp.p:.2f} {fmt_ci(imp.ci, '{:.2f}'.format)}", _p(c.p_difference_adj),
-                     f"{_p(c.p_equivalence_adj)} ({margin})", f"**{verdict_text(c, subject)}**", _seeds(c.seeds)])
-        csv_rows.append([c.algo, c.shaping, c.group, m.key, c.family, num(t.mean_diff), num(c.shift), num(lo),
+                     f"{imp.p:.2f} {fmt_ci(imp.ci, '{:.2f}'.format)}", _p(c, c.p_difference_adj),
+                     f"{_p(c, c.p_equivalence_adj)} ({margin})",
+                     f"**{verdict_text(c, spec.subject, summary.power_target)}**", _seeds(c.seeds)])
+        adj_d, adj_e = p_adjusted(c)
+        csv_rows.append([q.subject, q.treatment, c.group, m.key, c.family, num(t.mean_diff), num(c.shift), num(lo),
                          num(hi), num(imp.p), *(num(x) for x in imp.ci or (None, None)), num(t.p_difference),
-                         num(c.p_difference_adj), num(t.p_equivalence), num(c.p_equivalence_adj), num(c.margin),
-                         c.verdict, c.seeds_needed, *c.seeds])
+                         adj_d, num(t.p_equivalence), adj_e, num(c.margin), c.verdict, c.seeds_needed, *c.seeds])
     return Table(
         f"verdicts_{family}",
-        ["variant" if arms else "algorithm", "arms" if arms else "shaping", "measure", f"mean {treated} - {base}",
+        [*spec.columns, "measure", f"mean {treated} - {base}",
          f"shift [{pct(1 - 2 * summary.alpha / max(len(rows), 1))} interval]",
          f"P(improvement) [{int(100 * confidence)}% CI]", "p difference (Holm)", "p equivalence (Holm, margin)",
          "verdict", "seeds"],
@@ -170,7 +175,7 @@ def generalisation(summary: Summary, train_world: str) -> Table | None:
         return None
     keys = ("success_rate", "collision_rate", "spl")
     scores = {(s.group, s.measure.key): s for s in summary.scores}
-    verdicts = {(c.group, c.measure.key, c.algo, c.shaping): c for c in summary.comparisons}
+    verdicts = {(c.group, c.measure.key, c.question.treated): c for c in summary.comparisons}
     rows, csv_rows = [], []
     for g in groups:
         start, world = split_group(g)
@@ -183,8 +188,9 @@ def generalisation(summary: Summary, train_world: str) -> Table | None:
                 a, f = s.aggregates[name], s.measure.value
                 row.append(f"{f(a.iqm)} {fmt_ci(a.iqm_ci, f)}")
                 crow += [num(a.iqm), *(num(x) for x in a.iqm_ci or (None, None))]
-            c = verdicts.get((g, "success_rate", v.algo, v.shaping))
-            row.append("-" if c is None else f"P = {c.improvement.p:.2f}: {verdict_text(c)} ({_seeds(c.seeds)})")
+            c = verdicts.get((g, "success_rate", name))
+            row.append("-" if c is None else f"P = {c.improvement.p:.2f}: "
+                       f"{verdict_text(c, summary.spec.subject, summary.power_target)} ({_seeds(c.seeds)})")
             crow.append(None if c is None else c.verdict)
             rows.append(row)
             csv_rows.append(crow)
@@ -209,6 +215,55 @@ def seed_values(summary: Summary) -> Table:
                      for r, x in zip(v.runs, s.values[name])]
     return Table("seeds", [], [], ["variant", "algo", "shaping", "experiment", "seed", "group", "measure", "value"],
                  rows)
+
+
+def contrast_means(summary: Summary, confidence: float) -> Table:
+    """A contrast report's means: per question and measure, both arms' mean over seeds with its CI."""
+    treated, base = summary.spec.labels
+    rows, csv_rows = [], []
+    for s in summary.scores:
+        m = s.measure
+        for q in summary.spec.questions:
+            b, t = s.aggregates[q.baseline], s.aggregates[q.treated]
+            nb, nt = len(s.values[q.baseline]), len(s.values[q.treated])
+            rows.append([q.subject, f"{m.label} {group_label(s.group)}",
+                         f"{m.value(b.mean)} {fmt_ci(b.mean_ci, m.value)}",
+                         f"{m.value(t.mean)} {fmt_ci(t.mean_ci, m.value)}", f"{nb}"])
+            csv_rows.append([q.subject, s.group, m.key, num(b.mean), num(b.iqm), num(t.mean), num(t.iqm), nb, nt])
+    return Table(
+        "means",
+        ["variant", "measure", f"{base}: mean [{int(100 * confidence)}% CI]",
+         f"{treated}: mean [{int(100 * confidence)}% CI]", "seeds a side"],
+        rows, ["variant", "group", "measure", f"mean_{base}", f"iqm_{base}", f"mean_{treated}", f"iqm_{treated}",
+               f"seeds_{base}", f"seeds_{treated}"], csv_rows)
+
+
+def contrast_seeds(summary: Summary) -> Table:
+    """A contrast report's per-seed values: every arm's seed of every measure, the arm by its key's value."""
+    treated, base = summary.spec.labels
+    questions = summary.spec.questions
+    sides = ((base, [q.baseline for q in questions]), (treated, [q.treated for q in questions]))
+    rows = []
+    for s in summary.scores:
+        for side, arms in sides:
+            for arm in arms:
+                v = summary.variants[arm]
+                rows += [[v.algo + "-" + v.shaping, side, seed, s.group, s.measure.key, num(float(x))]
+                         for seed, x in zip(v.seeds, s.values[arm], strict=True)]
+    return Table("seeds", [], [], ["variant", "arm", "seed", "group", "measure", "value"], rows)
+
+
+def contrast_metrics(summary: Summary) -> dict[str, Any]:
+    """A contrast report's metrics.json: its key and arms, and every question's verdict and adjusted p-values."""
+    c0 = summary.spec.contrast
+    treated, base = c0.names
+    out: dict[str, Any] = {"contrast": {"key": c0.key, "baseline": base, "treatment": treated}, "verdicts": {}}
+    for c in summary.comparisons:
+        adj_d, adj_e = p_adjusted(c)
+        out["verdicts"][f"{c.question.subject}/{c.group}/{c.measure.key}"] = {
+            "family": c.family, "verdict": verdict_text(c, treated, summary.power_target), "shift": num(c.shift),
+            "p_difference_holm": adj_d, "p_equivalence_holm": adj_e}
+    return out
 
 
 def curve_rows(summary: Summary) -> dict[str, Table]:
@@ -238,14 +293,15 @@ def metrics(summary: Summary) -> dict[str, Any]:
             entry["variants"][v.shaping] = _agg_json(s.aggregates[name], len(v.runs))
     for c in summary.comparisons:
         ci = c.improvement.ci or (None, None)
-        out[c.algo][c.group][c.measure.key]["improvement"][c.shaping] = {
+        q, (adj_d, adj_e) = c.question, p_adjusted(c)
+        out[q.subject][c.group][c.measure.key]["improvement"][q.treatment] = {
             "p": num(c.improvement.p), "p_ci_low": num(ci[0]), "p_ci_high": num(ci[1]),
             "family": c.family, "verdict": c.verdict, "seeds_needed": c.seeds_needed,
             "seeds_shaped": c.seeds[0], "seeds_unshaped": c.seeds[1],
             "mean_diff": num(c.test.mean_diff), "shift": num(c.shift),
             "shift_ci_low": num(c.shift_ci[0]), "shift_ci_high": num(c.shift_ci[1]), "margin": num(c.margin),
-            "p_difference": num(c.test.p_difference), "p_difference_holm": num(c.p_difference_adj),
-            "p_equivalence": num(c.test.p_equivalence), "p_equivalence_holm": num(c.p_equivalence_adj),
+            "p_difference": num(c.test.p_difference), "p_difference_holm": adj_d,
+            "p_equivalence": num(c.test.p_equivalence), "p_equivalence_holm": adj_e,
         }
     return out
 

@@ -61,9 +61,9 @@ def copy_repo(dest: Path) -> Path:
             shutil.copy2(ROOT / rel, dest / rel)
     # the tiny preset: the smoke preset renamed, with a short evaluation and a two-cell matrix
     smoke = yaml.safe_load((dest / "conf/experiment/smoke.yaml").read_text())
-    tiny = {**smoke, "experiment_name": "tiny", "evaluate": {"episodes": 8, "trajectories": 4}}
+    tiny = {**smoke, "experiment_name": "tiny", "evaluate": {"episodes": 8, "trajectories": 4},
+            "report": {"matrix": TINY_MATRIX}}  # one file per experiment: its matrix in it
     (dest / "conf/experiment/tiny.yaml").write_text("# @package _global_\n" + yaml.safe_dump(tiny))
-    (dest / "conf/report/matrix/tiny.yaml").write_text(yaml.safe_dump(TINY_MATRIX))
     for cmd in (["git", "init", "-q"], ["git", "add", "-A"], ["git", "commit", "-qm", "clone"]):
         assert sh(dest, *cmd).returncode == 0
     return dest
@@ -150,8 +150,9 @@ def test_matrix_value_naming_no_config_is_one_sentence(smoke_pipeline, tmp_path)
     # a preset's matrix that names a shaping with no conf/shaping/<name>.yaml
     repo = tmp_path / "badmatrix"
     shutil.copytree(smoke_pipeline, repo, symlinks=True, ignore=shutil.ignore_patterns("artifacts", "mlruns"))
-    bad = {**TINY_MATRIX, "shaping": ["none", "lyapunovv"]}
-    (repo / "conf/report/matrix/tiny.yaml").write_text(yaml.safe_dump(bad))
+    tiny = yaml.safe_load((repo / "conf/experiment/tiny.yaml").read_text())
+    tiny["report"]["matrix"]["shaping"] = ["none", "lyapunovv"]
+    (repo / "conf/experiment/tiny.yaml").write_text("# @package _global_\n" + yaml.safe_dump(tiny))
     before = (repo / "params.yaml").read_text()
     proc = sh(repo, sys.executable, "-m", "pipeline.params", "experiment=tiny")
     assert proc.returncode == 2

@@ -423,12 +423,48 @@ def test_per_variant_seeds_cannot_reenter_a_pooled_report(two_sources):
     assert not (two_sources / "reports/pooled").exists()
 
 
-def test_a_sequential_block_without_every_verdict_is_refused_before_any_write(runs, tmp_path):
-    runs.report.sequential = {"method": "AdaStop", "decisions": {"ppo-lyapunov": "shaping better"}}
-    with pytest.raises(ConfigError, match=r"^report.sequential = .* is invalid: must hold decisions .* for "
-                                          r"ddpg-lyapunov, ppo-lyapunov"):
-        report.run(runs)
+SEQUENTIAL = dict(method="AdaStop", alpha=0.05, group=3, max_interims=1, permutations=100,
+                  interims=[{"interim": 1, "seeds": [0, 1, 2], "variants": ["ppo-none", "ppo-lyapunov", "ddpg-none",
+                                                                           "ddpg-lyapunov"], "cells_run": 12,
+                             "decisions": {"ppo-lyapunov": "larger", "ddpg-lyapunov": "equal"}}],
+                  decisions={"ppo-lyapunov": "shaping better", "ddpg-lyapunov": "inconclusive"})
+
+
+def test_a_sequential_design_without_every_verdict_is_refused_before_any_write(runs, tmp_path):
+    design = report.Sequential(**{**SEQUENTIAL, "decisions": {"ppo-lyapunov": "shaping better"}})
+    with pytest.raises(ValueError, match=r"needs a decision .* for every shaped variant; ddpg-lyapunov has none"):
+        report.run(runs, sequential=design)
     assert not (tmp_path / "reports").exists()
+
+
+def test_a_sequential_studys_decisions_are_an_explicit_field_not_nan_p_values(runs):
+    # issue 34, item 4: AdaStop's decisions reach the report as an argument (not config keys), and each primary
+    # says which method decided it while keeping the fixed design's p-values, never NaN
+    from pipeline.report import arms, verdicts
+    from pipeline.report.summary import summarise
+    from pipeline.report.inputs import load
+
+    design = report.Sequential(**SEQUENTIAL)
+    spec = report.spec(runs, design)
+    summary = verdicts.decide(runs, summarise(runs, spec, load(runs, spec.cells)))
+    primary = {c.question.treated: c for c in summary.comparisons if c.family == "primary"}
+    assert {n: (c.verdict, c.decided_by) for n, c in primary.items()} == {
+        "ppo-lyapunov": ("shaping better", "AdaStop"), "ddpg-lyapunov": ("inconclusive", "AdaStop")}
+    # the fixed design's Holm over the 2 primaries: PPO's 3 vs 3 separated, 2 x 0.1
+    assert primary["ppo-lyapunov"].p_difference_adj == pytest.approx(0.2)
+    assert all(c.decided_by is None for c in summary.comparisons if c.family == "secondary")
+    assert spec.kind == arms.SHAPING and spec.sequential is design
+    out = Path(runs.report.out_dir)
+    report.run(runs, sequential=design)
+    md = (out / "report.md").read_text()
+    assert "| PPO | lyapunov vs none | success rate from random free start poses | +40.0 pp |" in md
+    assert "| AdaStop | AdaStop (±3.0 pp) | **shaping better** | 3 vs 3 |" in md
+    assert "**inconclusive (AdaStop: undecided at its last interim)** | 3 vs 3 |" in md
+    assert "| 1 | 0-2 | ppo-none, ppo-lyapunov, ddpg-none, ddpg-lyapunov | 12 | ppo-lyapunov: larger; " \
+           "ddpg-lyapunov: equal |" in md
+    metrics = json.loads((out / "metrics.json").read_text())
+    ppo = metrics["ppo"]["random"]["success_rate"]["improvement"]["lyapunov"]
+    assert (ppo["verdict"], ppo["p_difference_holm"], ppo["p_difference"]) == ("shaping better", None, 0.1)
 
 
 # --- issue 22, item 10: cut or non-strict inputs refused, a killed report's staging folder cleared ---------------
@@ -459,3 +495,69 @@ def test_a_killed_reports_staging_folder_is_removed_by_the_next_report(runs):
     (out / "notes").mkdir()  # not ours: stays
     report.run(runs)
     assert not list(out.glob(f"{report.STAGING}*")) and (out / "notes").is_dir() and (out / "report.md").is_file()
+
+
+# --- issue 34: one report path (item 4), one file per experiment (item 7) -------------------------------------------
+
+def test_main_and_contrast_reports_are_arms_specifications_through_one_path(two_arms, tmp_path):
+    from pipeline.report import arms, verdicts
+    from pipeline.report.inputs import load
+    from pipeline.report.summary import summarise
+
+    cfg = make_cfg(two_arms, "experiment=lidar_layout", seeds=SIX)
+    spec = report.spec(cfg)
+    # a contrast: an arm per (variant, experiment), named by the key's value; one question per variant
+    assert spec.kind == arms.CONTRAST and list(spec.arms) == ["ppo-none uniform", "ppo-none gazebo"]
+    assert [(q.treated, q.baseline, q.subject, q.treatment, q.control) for q in spec.questions] == [
+        ("ppo-none gazebo", "ppo-none uniform", "ppo-none", "gazebo", "uniform")]
+    assert {c.experiment for c in spec.arms["ppo-none gazebo"]} == {"lidar_gazebo"}
+    summary = verdicts.decide(cfg, summarise(cfg, spec, load(cfg, spec.cells)))
+    # the same Summary as the main report's: every arm with its runs and curves, scores keyed by arm
+    assert list(summary.variants) == list(spec.arms) and summary.variants["ppo-none gazebo"].curves.shape == (6, 4)
+    primary = next(c for c in summary.comparisons if c.family == "primary")
+    assert primary.verdict == "shaping better" and primary.decided_by is None  # named "gazebo better" in the text
+    assert primary.p_difference_adj == pytest.approx(2 / 924)
+    # the main report: an arm per variant, a question per shaping of an algorithm with a `none` run
+    main = make_cfg(tmp_path / "main")
+    fake_runs(main)
+    s = report.spec(main)
+    assert s.kind == arms.SHAPING and list(s.arms) == ["ppo-none", "ppo-lyapunov", "ddpg-none", "ddpg-lyapunov"]
+    assert [(q.treated, q.baseline, q.title) for q in s.questions] == [
+        ("ppo-lyapunov", "ppo-none", "PPO"), ("ddpg-lyapunov", "ddpg-none", "DDPG")]
+
+
+def test_every_report_renders_its_tables_through_the_shared_macros():
+    from benchmarks import common
+    from pipeline.report import markdown
+
+    templates = sorted((ROOT / "pipeline/report/templates").glob("*.md.j2"))
+    assert {t.name for t in templates} == {"report.md.j2", "contrast.md.j2", "macros.md.j2"}
+    for t in templates:
+        if t.name != "macros.md.j2":
+            assert t.read_text().startswith('{%- import "macros.md.j2" as macros -%}'), t.name
+            assert "macro " not in t.read_text(), f"{t.name} defines its own macro"
+    # no markdown table written by hand anywhere in the pipeline: the macro is the one renderer
+    for path in (ROOT / "pipeline").rglob("*.py"):
+        assert '" | ".join(' not in path.read_text(), path
+    assert common.markdown_table(["a", "b"], [[1, 2.5]]) == "| a | b |\n| --- | ---: |\n| 1 | 2.5 |"
+    assert markdown.table(["a"], [["x"], ["y"]], ["---"]) == "| a |\n|---|\n| x |\n| y |"
+
+
+def test_an_experiment_is_one_file_its_matrix_in_it():
+    import yaml
+
+    from pipeline.params import compose
+
+    assert not (CONF_DIR / "report/matrix").exists()
+    assert "defaults" not in yaml.safe_load((CONF_DIR / "report/default.yaml").read_text())
+    default = yaml.safe_load((CONF_DIR / "report/default.yaml").read_text())["matrix"]
+    declared = {}
+    for path in sorted((CONF_DIR / "experiment").glob("*.yaml")):
+        doc = yaml.safe_load(path.read_text())
+        declared[path.stem] = (doc.get("report") or {}).get("matrix")
+    assert declared["smoke"] == {"seed": [0]} and declared["four_algos"]["algo"] == ["ppo", "ddpg", "td3", "sac"]
+    for name in ("smoke", "four_algos", "lidar_layout", "td3_tuned_replication", "paper"):
+        # an experiment's own matrix keys over the default's (td3_tuned_replication inherits td3_tuned's algo)
+        want = {**default, **(declared.get("td3_tuned") if name == "td3_tuned_replication" else {}),
+                **(declared[name] or {})}
+        assert compose([f"experiment={name}"])["report"]["matrix"] == want, name

@@ -114,6 +114,7 @@ def test_seeds_needed_grows_as_the_effect_shrinks():
 
 def test_a_primary_verdict_does_not_move_when_a_secondary_measure_joins(tmp_path, monkeypatch):
     from pipeline.report import summary as summary_mod
+    from pipeline.report import verdicts
     from pipeline.report.inputs import load
     from pipeline.report.measures import MEASURES, Measure, _eval, _pp, _rate
     from tests.pipeline.test_report import fake_runs, make_cfg
@@ -122,12 +123,13 @@ def test_a_primary_verdict_does_not_move_when_a_secondary_measure_joins(tmp_path
 
     cfg = make_cfg(tmp_path, "report.verdict.power.sims=20")
     fake_runs(cfg)
-    runs = load(cfg, report.cells(cfg))
+    spec = report.spec(cfg)
+    runs = load(cfg, spec.cells)
 
     def primaries(measures):
         monkeypatch.setattr(summary_mod, "MEASURES", measures)
-        s = summary_mod.summarise(cfg, runs)
-        return [(c.algo, c.verdict, c.p_difference_adj, c.p_equivalence_adj, c.seeds_needed)
+        s = verdicts.decide(cfg, summary_mod.summarise(cfg, spec, runs))
+        return [(c.question.subject, c.verdict, c.p_difference_adj, c.p_equivalence_adj, c.seeds_needed)
                 for c in s.comparisons if c.family == summary_mod.PRIMARY], len(s.comparisons)
 
     timeout = Measure("timeout_rate", "timeout rate", False, _rate, _pp, _eval("timeout_rate"), "eval", (0.0, 1.0))

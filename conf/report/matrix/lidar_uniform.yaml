@@ -1,3 +1,0 @@
-# experiment=lidar_uniform: one arm of the LiDAR layout comparison, PPO without shaping on the default ten seeds
-algo: [ppo]
-shaping: [none]

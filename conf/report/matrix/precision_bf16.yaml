@@ -1,3 +1,0 @@
-# experiment=precision_bf16: one arm of the precision comparison, PPO without shaping on the default ten seeds
-algo: [ppo]
-shaping: [none]

@@ -1,2 +1,0 @@
-# experiment=quick: the paper's setting on three seeds
-seed: [0, 1, 2]
