@@ -3,6 +3,8 @@ arm against a baseline arm). Every report is one of these fed through summarise 
 
 - the main report (and a pooled one, whose cells come from several experiments' run dirs): an arm per variant of
   report.matrix, a question per shaping against `none` of the same algorithm;
+- which algorithm? (the main report's second family): per shaping, every pair of its algorithms, on the primary
+  measure;
 - a sequential study (pipeline.adaptive): the main report's arms and questions, its primaries decided by AdaStop
   (`Sequential`, handed over by the stage, not read from config);
 - a contrast report (report.contrast): per variant of report.matrix one arm per experiment, a question per variant,
@@ -20,9 +22,12 @@ from envs.config import require, to_dict
 from pipeline.cells import Cell, cells, with_values
 from pipeline.report.hypotheses import VERDICTS
 from pipeline.report.inputs import run_value
-from pipeline.report.measures import BASELINE, algo_label
+from pipeline.report.measures import BASELINE, algo_label, label
 
 SHAPING, CONTRAST = "shaping", "contrast"
+ALGORITHM = "algorithm"
+"""A question between two algorithms of one shaping (the paper's "PPO beats DDPG"): asked of the primary measure
+only, in a Holm family of its own."""
 CONTRAST_ARMS = ("baseline", "treatment")
 
 
@@ -41,7 +46,11 @@ class Question:
     control: str
     """The baseline's value of what is varied: `none`, or the baseline's value of the contrast key."""
     title: str
-    """The subject as the verdict tables write it: "PPO", "ppo-none"."""
+    """The subject as the verdict tables write it: "PPO", "ppo-none", "w/o RS"."""
+    named: str
+    """The word a difference is named for: "shaping better", "gazebo worse", "PPO better"."""
+    between: str = SHAPING
+    """What the question varies: SHAPING, CONTRAST (an experiment's config key) or ALGORITHM."""
 
 
 @dataclass(frozen=True)
@@ -104,10 +113,6 @@ class Spec:
         """The verdict tables' first two headers: what a question is about, and what it varies."""
         return ("variant", "arms") if self.contrast else ("algorithm", "shaping")
 
-    @property
-    def subject(self) -> str:
-        """The side a difference is named for: "shaping better", "gazebo worse"."""
-        return self.contrast.names[0] if self.contrast else "shaping"
 
 
 def shaping_spec(cfg: DictConfig, sequential: Sequential | None = None) -> Spec:
@@ -117,10 +122,18 @@ def shaping_spec(cfg: DictConfig, sequential: Sequential | None = None) -> Spec:
     for c in cells(cfg):
         by_variant.setdefault(c.variant, []).append(c)
     algo = {c.variant: (c.algo, c.shaping) for cs in by_variant.values() for c in cs}
-    questions = [Question(n, f"{a}-{BASELINE}", a, s, BASELINE, algo_label(a)) for n, (a, s) in algo.items()
-                 if s != BASELINE and f"{a}-{BASELINE}" in by_variant]
+    questions = [Question(n, f"{a}-{BASELINE}", a, s, BASELINE, algo_label(a), "shaping")
+                 for n, (a, s) in algo.items() if s != BASELINE and f"{a}-{BASELINE}" in by_variant]
+    algos = list(dict.fromkeys(a for a, _ in algo.values()))
+    shapings = list(dict.fromkeys(s for _, s in algo.values()))
+    # which algorithm? every pair of algorithms (in matrix order) per shaping both were trained with
+    questions += [Question(f"{a}-{s}", f"{b}-{s}", s, a, b, label(a, s).removeprefix(algo_label(a) + " "),
+                           algo_label(a), ALGORITHM)
+                  for s in shapings for i, a in enumerate(algos) for b in algos[i + 1:]
+                  if f"{a}-{s}" in by_variant and f"{b}-{s}" in by_variant]
     if sequential is not None:
-        undecided = [q.treated for q in questions if sequential.decisions.get(q.treated) not in VERDICTS]
+        undecided = [q.treated for q in questions
+                     if q.between == SHAPING and sequential.decisions.get(q.treated) not in VERDICTS]
         if undecided:
             raise ValueError(f"a sequential study needs a decision ({' | '.join(VERDICTS)}) for every shaped variant; "
                              f"{', '.join(undecided)} has none")
@@ -180,5 +193,5 @@ def contrast_spec(cfg: DictConfig, key: str, by_arm: dict[str, list[Cell]]) -> S
     for arm, name in (("baseline", base), ("treatment", treated)):
         for v in variants:
             arms[f"{v} {name}"] = [c for c in by_arm[arm] if c.variant == v]
-    questions = [Question(f"{v} {treated}", f"{v} {base}", v, treated, base, v) for v in variants]
+    questions = [Question(f"{v} {treated}", f"{v} {base}", v, treated, base, v, treated, CONTRAST) for v in variants]
     return Spec(CONTRAST, arms, questions, contrast=contrast, variants=variants)

@@ -15,7 +15,7 @@ from pipeline.report import figures, markdown, tables
 from pipeline.report.arms import CONTRAST, SHAPING
 from pipeline.report.inputs import SeedRun
 from pipeline.report.measures import MEASURES, PAPER_FIGURES, group_label, label, margin_text, measure
-from pipeline.report.summary import PRIMARY, SECONDARY, Summary
+from pipeline.report.summary import ALGORITHM, PRIMARY, SECONDARY, Summary
 
 GROUP_TEXT = {
     "eval": "IQM (the mean of the middle 50% of seeds) and mean over seeds, each with its {conf}% stratified "
@@ -98,14 +98,14 @@ def shaping_report(cfg: DictConfig, summary: Summary, runs: list[SeedRun], out: 
     for group in summary.groups:
         figures.aggregates(summary, group, res / f"aggregates_{group}.png", conf)
         figures.profiles(summary, group, res / f"profiles_{group}.png", reps, conf, seed)
-    figures.improvement(summary.comparisons, res / "improvement.png", conf)
+    figures.improvement([c for c in summary.comparisons if c.family != ALGORITHM], res / "improvement.png", conf)
 
     groups = _groups(cfg, summary, runs)
-    primary, secondary = (tables.verdict_table(summary, f, conf) for f in (PRIMARY, SECONDARY))
+    primary, secondary, versus = (tables.verdict_table(summary, f, conf) for f in (PRIMARY, SECONDARY, ALGORITHM))
     table2 = tables.table2(summary, conf)
     general = tables.generalisation(summary, str(runs[0].eval.get("world", cfg.env.name)))
     per_seed = tables.seed_values(summary)
-    for t in (primary, secondary, table2, per_seed, *(g["table"] for g in groups), *([general] if general else [])):
+    for t in (primary, secondary, *([versus] if versus.rows else []), table2, per_seed, *(g["table"] for g in groups), *([general] if general else [])):
         t.write_csv(res)
     for t in tables.curve_rows(summary).values():
         t.write_csv(res / "curves")
@@ -132,6 +132,7 @@ def shaping_report(cfg: DictConfig, summary: Summary, runs: list[SeedRun], out: 
                     "group": group_label(str(cfg.report.verdict.primary.group)),
                     "questions": sum(c.family == PRIMARY for c in summary.comparisons)},
         "secondaries": sum(c.family == SECONDARY for c in summary.comparisons),
+        "algorithm_table": versus if versus.rows else None,
         "margins": _margins(cfg, [m.key for m in MEASURES if m.key in cfg.report.verdict.margins]),
         "power": cfg.report.verdict.power,
         "power_pct": tables.pct(summary.power_target),

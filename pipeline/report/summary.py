@@ -10,7 +10,7 @@ import numpy as np
 from omegaconf import DictConfig
 
 from pipeline.report import hypotheses, stats
-from pipeline.report.arms import Question, Spec
+from pipeline.report.arms import ALGORITHM, Question, Spec
 from pipeline.report.inputs import SeedRun, start_modes
 from pipeline.report.measures import MEASURES, Measure
 
@@ -47,6 +47,9 @@ class Scores:
 
 
 PRIMARY, SECONDARY = "primary", "secondary"
+FAMILIES = (PRIMARY, SECONDARY, ALGORITHM)
+"""The Holm families, each at family-wise report.verdict.alpha: the shapings' primary questions, their secondary
+(exploratory) ones, and the algorithms against each other on the primary measure."""
 
 
 @dataclass(frozen=True)
@@ -63,8 +66,9 @@ class Comparison:
     iqm_diff: float
     test: hypotheses.Test
     family: str
-    """PRIMARY (report.verdict.primary: one question per algorithm, declared before the data) or SECONDARY
-    (every other measure: exploratory, its own family, so it can never move a primary's verdict)."""
+    """PRIMARY (report.verdict.primary: one question per algorithm, declared before the data), SECONDARY
+    (every other measure: exploratory, its own family, so it can never move a primary's verdict) or ALGORITHM
+    (two algorithms of one shaping on the primary measure, a family of its own)."""
     margin: float
     """The equivalence margin of this measure (report.verdict.margins; 0: none declared)."""
     verdict: str = hypotheses.INCONCLUSIVE
@@ -85,9 +89,9 @@ class Comparison:
     than the grid's largest); decided ones: None."""
 
     @property
-    def key(self) -> tuple[str, str, str]:
-        """(treated arm, group, measure): unique in a report."""
-        return self.question.treated, self.group, self.measure.key
+    def key(self) -> tuple[str, str, str, str]:
+        """(treated arm, baseline arm, group, measure): unique in a report."""
+        return self.question.treated, self.question.baseline, self.group, self.measure.key
 
 
 @dataclass
@@ -150,9 +154,9 @@ def compare(cfg: DictConfig, q: Question, group: str, m: Measure, per: dict[str,
     x, y = per[q.treated], per[q.baseline]
     imp = stats.improvement(x, y, m.higher_is_better, int(r.rliable.reps), float(r.confidence), int(r.rliable.seed),
                             q.treated, q.baseline, group, m.key)
+    family = ALGORITHM if q.between == ALGORITHM else PRIMARY if is_primary(cfg, group, m) else SECONDARY
     return Comparison(q, group, m, imp, (len(x), len(y)), aggs[q.treated].iqm - aggs[q.baseline].iqm,
-                      hypotheses.test(x, y, m.higher_is_better, delta),
-                      PRIMARY if is_primary(cfg, group, m) else SECONDARY, delta)
+                      hypotheses.test(x, y, m.higher_is_better, delta), family, delta)
 
 
 def summarise(cfg: DictConfig, spec: Spec, runs: list[SeedRun]) -> Summary:
@@ -169,6 +173,7 @@ def summarise(cfg: DictConfig, spec: Spec, runs: list[SeedRun]) -> Summary:
             per = {n: np.array([m.per_seed(x, group) for x in v.runs]) for n, v in variants.items()}
             aggs = {n: stats.aggregate(x, reps, conf, seed, n, group, m.key) for n, x in per.items()}
             scores.append(Scores(group, m, per, aggs))
-            comparisons += [compare(cfg, q, group, m, per, aggs) for q in spec.questions]
+            comparisons += [compare(cfg, q, group, m, per, aggs) for q in spec.questions
+                            if q.between != ALGORITHM or is_primary(cfg, group, m)]
     return Summary(spec, variants, groups, scores, comparisons, min(x.span for x in runs), float(r.verdict.alpha),
                    float(r.verdict.power.target))

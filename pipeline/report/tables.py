@@ -12,10 +12,10 @@ from typing import Any
 
 import numpy as np
 
-from pipeline.report.measures import GROUP_LABELS, PAPER_TABLE2, group_label, label, margin_text, split_group
+from pipeline.report.measures import GROUP_LABELS, PAPER_TABLE2, algo_label, group_label, label, margin_text, split_group
 from pipeline.report import hypotheses
 from pipeline.report.stats import Aggregate
-from pipeline.report.summary import Comparison, Summary
+from pipeline.report.summary import ALGORITHM, Comparison, Summary
 
 
 @dataclass(frozen=True)
@@ -69,6 +69,12 @@ def verdict_text(c: Comparison, subject: str, power_target: float) -> str:
         return "inconclusive (" + (f"~{need} seeds a side for {pct(power_target)} power" if need
                                    else "over the power grid's seeds") + ")"
     return said
+
+
+def verdict_value(c: Comparison) -> str:
+    """The verdict as CSV and metrics.json hold it: hypotheses.VERDICTS, an algorithm question's difference named
+    for its first algorithm ("first better") rather than for shaping."""
+    return c.verdict.replace(hypotheses.BETTER.split()[0], "first") if c.family == ALGORITHM else c.verdict
 
 
 def _p(c: Comparison, x: float) -> str:
@@ -135,30 +141,37 @@ def pct(level: float) -> str:
 def verdict_table(summary: Summary, family: str, confidence: float) -> Table:
     """One family's questions: means, the shift and its interval, P(improvement), both tests' Holm-adjusted
     p-values, the verdict and the seeds an inconclusive one would need; the arms named as the spec names them."""
-    spec = summary.spec
+    spec, algorithms = summary.spec, family == ALGORITHM
     rows, csv_rows = [], []
-    treated, base = spec.labels
+    # an algorithm question's sides are two algorithms of one shaping; the others' the spec's two arms
+    (treated, base), columns = (("first", "second"), ("shaping", "algorithms")) if algorithms else \
+        (spec.labels, spec.columns)
     for c in (c for c in summary.comparisons if c.family == family):
         imp, m, t, q = c.improvement, c.measure, c.test, c.question
         lo, hi = c.shift_ci
         margin = f"±{margin_text(m, c.margin)}" if c.margin > 0 else "none"
-        rows.append([q.title, f"{q.treatment} vs {q.control}", f"{m.label} {group_label(c.group)}",
+        what = (f"{algo_label(q.treatment)} vs {algo_label(q.control)}" if algorithms
+                else f"{q.treatment} vs {q.control}")
+        rows.append([q.title, what, f"{m.label} {group_label(c.group)}",
                      f"{m.diff(t.mean_diff)}", f"{m.diff(c.shift)} [{_bound(lo, m.diff)}, {_bound(hi, m.diff)}]",
                      f"{imp.p:.2f} {fmt_ci(imp.ci, '{:.2f}'.format)}", _p(c, c.p_difference_adj),
                      f"{_p(c, c.p_equivalence_adj)} ({margin})",
-                     f"**{verdict_text(c, spec.subject, summary.power_target)}**", _seeds(c.seeds)])
+                     f"**{verdict_text(c, q.named, summary.power_target)}**", _seeds(c.seeds)])
         adj_d, adj_e = p_adjusted(c)
-        csv_rows.append([q.subject, q.treatment, c.group, m.key, c.family, num(t.mean_diff), num(c.shift), num(lo),
+        csv_rows.append([q.subject, q.treatment, *([q.control] if algorithms else []), c.group, m.key, c.family,
+                         num(t.mean_diff), num(c.shift), num(lo),
                          num(hi), num(imp.p), *(num(x) for x in imp.ci or (None, None)), num(t.p_difference),
-                         adj_d, num(t.p_equivalence), adj_e, num(c.margin), c.verdict, c.seeds_needed, *c.seeds])
+                         adj_d, num(t.p_equivalence), adj_e, num(c.margin), verdict_value(c), c.seeds_needed,
+                         *c.seeds])
     return Table(
         f"verdicts_{family}",
-        [*spec.columns, "measure", f"mean {treated} - {base}",
+        [*columns, "measure", f"mean {treated} - {base}",
          f"shift [{pct(1 - 2 * summary.alpha / max(len(rows), 1))} interval]",
          f"P(improvement) [{int(100 * confidence)}% CI]", "p difference (Holm)", "p equivalence (Holm, margin)",
          "verdict", "seeds"],
         rows,
-        ["algo", "shaping", "group", "measure", "family", "mean_diff", "shift", "shift_ci_low", "shift_ci_high",
+        [*(("shaping", "algo", "versus") if algorithms else ("algo", "shaping")), "group", "measure", "family",
+         "mean_diff", "shift", "shift_ci_low", "shift_ci_high",
          "p_improvement", "p_ci_low", "p_ci_high", "p_difference", "p_difference_holm", "p_equivalence",
          "p_equivalence_holm", "margin", "verdict", "seeds_needed", f"seeds_{treated}", f"seeds_{base}"],
         csv_rows,
@@ -175,7 +188,7 @@ def generalisation(summary: Summary, train_world: str) -> Table | None:
         return None
     keys = ("success_rate", "collision_rate", "spl")
     scores = {(s.group, s.measure.key): s for s in summary.scores}
-    verdicts = {(c.group, c.measure.key, c.question.treated): c for c in summary.comparisons}
+    verdicts = {(c.group, c.measure.key, c.question.treated): c for c in summary.comparisons if c.family != ALGORITHM}
     rows, csv_rows = [], []
     for g in groups:
         start, world = split_group(g)
@@ -190,7 +203,7 @@ def generalisation(summary: Summary, train_world: str) -> Table | None:
                 crow += [num(a.iqm), *(num(x) for x in a.iqm_ci or (None, None))]
             c = verdicts.get((g, "success_rate", name))
             row.append("-" if c is None else f"P = {c.improvement.p:.2f}: "
-                       f"{verdict_text(c, summary.spec.subject, summary.power_target)} ({_seeds(c.seeds)})")
+                       f"{verdict_text(c, c.question.named, summary.power_target)} ({_seeds(c.seeds)})")
             crow.append(None if c is None else c.verdict)
             rows.append(row)
             csv_rows.append(crow)
@@ -284,7 +297,8 @@ def _agg_json(a: Aggregate, seeds: int) -> dict[str, Any]:
 
 def metrics(summary: Summary) -> dict[str, Any]:
     """metrics.json: [algo][group][measure] -> {"variants": {shaping: IQM, mean, CIs, seeds},
-    "improvement": {shaping: P(improvement) over the baseline, its CI, verdict, seeds}}."""
+    "improvement": {shaping: P(improvement) over the baseline, its CI, verdict, seeds}, and for the primary measure
+    "versus": {shaping: {other algorithm: the same for this algorithm against that one}}}."""
     out: dict[str, Any] = {}
     for s in summary.scores:
         for name, v in summary.variants.items():
@@ -292,18 +306,27 @@ def metrics(summary: Summary) -> dict[str, Any]:
                 s.measure.key, {"variants": {}, "improvement": {}})
             entry["variants"][v.shaping] = _agg_json(s.aggregates[name], len(v.runs))
     for c in summary.comparisons:
-        ci = c.improvement.ci or (None, None)
-        q, (adj_d, adj_e) = c.question, p_adjusted(c)
-        out[q.subject][c.group][c.measure.key]["improvement"][q.treatment] = {
-            "p": num(c.improvement.p), "p_ci_low": num(ci[0]), "p_ci_high": num(ci[1]),
-            "family": c.family, "verdict": c.verdict, "seeds_needed": c.seeds_needed,
-            "seeds_shaped": c.seeds[0], "seeds_unshaped": c.seeds[1],
-            "mean_diff": num(c.test.mean_diff), "shift": num(c.shift),
-            "shift_ci_low": num(c.shift_ci[0]), "shift_ci_high": num(c.shift_ci[1]), "margin": num(c.margin),
-            "p_difference": num(c.test.p_difference), "p_difference_holm": adj_d,
-            "p_equivalence": num(c.test.p_equivalence), "p_equivalence_holm": adj_e,
-        }
+        q = c.question
+        entry = out[q.treatment if c.family == ALGORITHM else q.subject][c.group][c.measure.key]
+        if c.family == ALGORITHM:  # [algo][group][measure]["versus"][shaping][other algo]
+            entry.setdefault("versus", {}).setdefault(q.subject, {})[q.control] = _comparison_json(c)
+        else:
+            entry["improvement"][q.treatment] = _comparison_json(c)
     return out
+
+
+def _comparison_json(c: Comparison) -> dict[str, Any]:
+    ci = c.improvement.ci or (None, None)
+    adj_d, adj_e = p_adjusted(c)
+    return {
+        "p": num(c.improvement.p), "p_ci_low": num(ci[0]), "p_ci_high": num(ci[1]),
+        "family": c.family, "verdict": verdict_value(c), "seeds_needed": c.seeds_needed,
+        "seeds_shaped": c.seeds[0], "seeds_unshaped": c.seeds[1],
+        "mean_diff": num(c.test.mean_diff), "shift": num(c.shift),
+        "shift_ci_low": num(c.shift_ci[0]), "shift_ci_high": num(c.shift_ci[1]), "margin": num(c.margin),
+        "p_difference": num(c.test.p_difference), "p_difference_holm": adj_d,
+        "p_equivalence": num(c.test.p_equivalence), "p_equivalence_holm": adj_e,
+    }
 
 
 def write_metrics(path: Path, data: dict[str, Any]) -> None:

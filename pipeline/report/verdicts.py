@@ -10,7 +10,7 @@ import numpy as np
 from omegaconf import DictConfig
 
 from pipeline.report import hypotheses
-from pipeline.report.summary import PRIMARY, SECONDARY, Comparison, Summary
+from pipeline.report.summary import FAMILIES, PRIMARY, Comparison, Summary
 
 
 def family(cfg: DictConfig, summary: Summary, name: str) -> list[Comparison]:
@@ -41,11 +41,11 @@ def family(cfg: DictConfig, summary: Summary, name: str) -> list[Comparison]:
 def decide(cfg: DictConfig, summary: Summary) -> Summary:
     """Every question decided within its family; a sequential study's primaries by its method's decisions (its
     seeds were chosen by its interim decisions: the fixed design's tests do not hold for them)."""
-    decided = {c.key: c for name in (PRIMARY, SECONDARY) for c in family(cfg, summary, name)}
+    decided = {c.key: c for name in FAMILIES for c in family(cfg, summary, name)}
     seq = summary.spec.sequential
     if seq is not None:
         for k, c in decided.items():
-            if c.family == PRIMARY:
+            if c.family == PRIMARY:  # the algorithm family stays the fixed design's, as the secondaries
                 decided[k] = replace(c, verdict=seq.decisions[c.question.treated], decided_by=seq.method,
                                      seeds_needed=None)
     return replace(summary, comparisons=[decided[c.key] for c in summary.comparisons])

@@ -210,6 +210,11 @@ def test_four_algorithms_from_the_matrix_get_every_table_figure_and_verdict(tmp_
         assert len(list(csv.DictReader(fh))) == 4
     with open(out / "results/verdicts_secondary.csv") as fh:
         assert len(list(csv.DictReader(fh))) == 4 * (3 * 2 + 1) - 4
+    # which algorithm? every pair of the 4 per shaping: 2 x 6 questions, one family
+    with open(out / "results/verdicts_algorithm.csv") as fh:
+        pairs = [(r["shaping"], r["algo"], r["versus"]) for r in csv.DictReader(fh)]
+    assert len(pairs) == 12 and pairs[:3] == [("none", "ppo", "ddpg"), ("none", "ppo", "td3"), ("none", "ppo", "sac")]
+    assert "Its 12 questions are a Holm family of their own" in md
     with open(out / "results/table2.csv") as fh:
         assert {row["variant"] for row in csv.DictReader(fh)} == {f"{a}-{s}" for a in ("ppo", "ddpg", "td3", "sac")
                                                                   for s in ("none", "lyapunov")}
@@ -522,8 +527,10 @@ def test_main_and_contrast_reports_are_arms_specifications_through_one_path(two_
     fake_runs(main)
     s = report.spec(main)
     assert s.kind == arms.SHAPING and list(s.arms) == ["ppo-none", "ppo-lyapunov", "ddpg-none", "ddpg-lyapunov"]
-    assert [(q.treated, q.baseline, q.title) for q in s.questions] == [
-        ("ppo-lyapunov", "ppo-none", "PPO"), ("ddpg-lyapunov", "ddpg-none", "DDPG")]
+    assert [(q.treated, q.baseline, q.title, q.between) for q in s.questions] == [
+        ("ppo-lyapunov", "ppo-none", "PPO", "shaping"), ("ddpg-lyapunov", "ddpg-none", "DDPG", "shaping"),
+        # and which algorithm? (issue 33) per shaping, PPO against DDPG
+        ("ppo-none", "ddpg-none", "w/o RS", "algorithm"), ("ppo-lyapunov", "ddpg-lyapunov", "with RS", "algorithm")]
 
 
 def test_every_report_renders_its_tables_through_the_shared_macros():
@@ -561,3 +568,30 @@ def test_an_experiment_is_one_file_its_matrix_in_it():
         want = {**default, **(declared.get("td3_tuned") if name == "td3_tuned_replication" else {}),
                 **(declared[name] or {})}
         assert compose([f"experiment={name}"])["report"]["matrix"] == want, name
+
+
+# --- issue 33: which algorithm? --------------------------------------------------------------------------------------
+
+def test_which_algorithm_is_asked_per_shaping_in_a_holm_family_of_its_own(tmp_path):
+    cfg = make_cfg(tmp_path, seeds=SIX)
+    fake_runs(cfg)
+    out = Path(cfg.report.out_dir)
+    report.run(cfg)
+    with open(out / "results/verdicts_algorithm.csv") as fh:
+        rows = {r["shaping"]: r for r in csv.DictReader(fh)}
+    # from random starts: PPO shaped 0.9 on all 6 seeds, DDPG shaped 0.4-0.6: fully separated, 2 of C(12, 6) = 924
+    # orderings as extreme, two-sided; Holm over the family's 2 questions doubles the smaller p
+    lyap = rows["lyapunov"]
+    assert (lyap["algo"], lyap["versus"], lyap["group"], lyap["measure"]) == ("ppo", "ddpg", "random", "success_rate")
+    assert float(lyap["p_difference"]) == pytest.approx(2 / 924, abs=1e-6)
+    assert float(lyap["p_difference_holm"]) == pytest.approx(4 / 924, abs=1e-6) and lyap["verdict"] == "first better"
+    # without shaping both have 0.4, 0.5, 0.6 on every three seeds: no difference, U test p = 1
+    assert float(rows["none"]["p_difference"]) == 1.0 and rows["none"]["verdict"] == "inconclusive"
+    md = (out / "report.md").read_text()
+    assert "## Which algorithm?" in md and "Its 2 questions are a Holm family of their own" in md
+    assert "| with RS | PPO vs DDPG | success rate from random free start poses | +40.0 pp |" in md
+    assert "**PPO better** | 6 vs 6 |" in md
+    versus = json.loads((out / "metrics.json").read_text())["ppo"]["random"]["success_rate"]["versus"]
+    assert versus["lyapunov"]["ddpg"]["verdict"] == "first better"
+    # the shaping families are untouched: still 2 primaries (one per algorithm), 12 secondaries
+    assert "2 in all" in md and "The other 12 questions" in md
