@@ -191,6 +191,10 @@ report:
   rliable:
     reps: 2000
     seed: 0
+  failing:
+    below: 0.8
+    content: 0.9
+    confidence: 0.95
   verdict:
     primary:
       group: random

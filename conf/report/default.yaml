@@ -24,6 +24,10 @@ confidence: 0.95             # level of the curve bands (t over seeds) and of rl
 rliable:                     # IQM / mean CIs and profile bands (stratified bootstrap)
   reps: 2000                 # bootstrap resamples per quantity
   seed: 0                    # seeds each quantity's resampling: the same inputs give the same report
+failing:                     # seeds that fail, per arm, on the primary measure (pipeline/report/failing.py)
+  below: 0.8                 # a seed fails below this value of it (above, for a lower-is-better measure)
+  content: 0.9               # the tolerance interval: where this share of all seeds lies ...
+  confidence: 0.95           # ... with this confidence (nonparametric: order statistics of the seeds)
 verdict:                     # what the report concludes (pipeline/report/hypotheses.py)
   # the question each algorithm's study is for, declared before the data: tested with Holm at family-wise
   # `alpha` among the algorithms' primaries only; every other (group, measure) is secondary, exploratory, in a

@@ -25,7 +25,7 @@ from typing import Any
 from omegaconf import DictConfig, OmegaConf
 
 from pipeline.cells import cells
-from pipeline.report import arms, render, verdicts
+from pipeline.report import arms, failing, render, verdicts
 from pipeline.report.arms import Sequential, Spec
 from pipeline.report.inputs import load, validate
 from pipeline.report.mlflow_log import log_report
@@ -56,6 +56,7 @@ def run(cfg: DictConfig, sequential: Sequential | None = None) -> dict[str, Any]
     two experiments per variant) into report.out_dir and an MLflow run: summarise -> verdicts -> render.
     `sequential`: AdaStop's design and decisions (pipeline.adaptive), which decide the primaries."""
     check_uri(cfg.tracking.uri)  # first: a damaged store is named as such, whatever else is missing
+    failing.validate(cfg)
     s = spec(cfg, sequential)
     runs = load(cfg, s.cells)
     summary = verdicts.decide(cfg, summarise(cfg, s, runs))

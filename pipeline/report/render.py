@@ -11,7 +11,7 @@ from typing import Any
 from omegaconf import DictConfig
 
 from pipeline.cells import sources
-from pipeline.report import figures, markdown, tables
+from pipeline.report import failing, figures, markdown, tables
 from pipeline.report.arms import CONTRAST, SHAPING
 from pipeline.report.inputs import SeedRun
 from pipeline.report.measures import MEASURES, PAPER_FIGURES, group_label, label, margin_text, measure
@@ -105,7 +105,8 @@ def shaping_report(cfg: DictConfig, summary: Summary, runs: list[SeedRun], out: 
     table2 = tables.table2(summary, conf)
     general = tables.generalisation(summary, str(runs[0].eval.get("world", cfg.env.name)))
     per_seed = tables.seed_values(summary)
-    for t in (primary, secondary, *([versus] if versus.rows else []), table2, per_seed, *(g["table"] for g in groups), *([general] if general else [])):
+    failing_table = tables.failing_seeds(summary, cfg)
+    for t in (primary, secondary, *([versus] if versus.rows else []), failing_table, table2, per_seed, *(g["table"] for g in groups), *([general] if general else [])):
         t.write_csv(res)
     for t in tables.curve_rows(summary).values():
         t.write_csv(res / "curves")
@@ -133,6 +134,8 @@ def shaping_report(cfg: DictConfig, summary: Summary, runs: list[SeedRun], out: 
                     "questions": sum(c.family == PRIMARY for c in summary.comparisons)},
         "secondaries": sum(c.family == SECONDARY for c in summary.comparisons),
         "algorithm_table": versus if versus.rows else None,
+        "failing_table": failing_table,
+        "failing": _failing(cfg, "variant"),
         "margins": _margins(cfg, [m.key for m in MEASURES if m.key in cfg.report.verdict.margins]),
         "power": cfg.report.verdict.power,
         "power_pct": tables.pct(summary.power_target),
@@ -162,11 +165,22 @@ def _primary(cfg: DictConfig) -> str:
     return f"{measure(str(p.measure)).label} {group_label(str(p.group))}"
 
 
+def _failing(cfg: DictConfig, arm: str) -> dict[str, Any]:
+    """The seeds-that-fail section's text values (templates/macros.md.j2, failing)."""
+    f, p = cfg.report.failing, cfg.report.verdict.primary
+    m = measure(str(p.measure))
+    return {"arm": arm, "primary": _primary(cfg), "side": "below" if m.higher_is_better else "above",
+            "below": m.value(float(f.below)), "confidence_pct": tables.pct(float(cfg.report.confidence)),
+            "content": tables.pct(float(f.content)), "level": tables.pct(float(f.confidence)),
+            "needed": failing.seeds_for(float(f.content), float(f.confidence))}
+
+
 def contrast_report(cfg: DictConfig, summary: Summary, runs: list[SeedRun], out: Path) -> dict[str, Any]:
     """A contrast report: report.md, metrics.json and results/ (verdict tables, means, per-seed values) into `out`;
     returns metrics.json's content."""
     conf, c = float(cfg.report.confidence), summary.spec.contrast
     t = {f: tables.verdict_table(summary, f, conf) for f in (PRIMARY, SECONDARY)}
+    t["failing"] = tables.failing_seeds(summary, cfg)
     t["means"] = tables.contrast_means(summary, conf)
     t["seeds"] = tables.contrast_seeds(summary)
     metrics = tables.contrast_metrics(summary)
@@ -191,6 +205,8 @@ def contrast_report(cfg: DictConfig, summary: Summary, runs: list[SeedRun], out:
         "primary_table": t[PRIMARY],
         "secondary_table": t[SECONDARY],
         "means_table": t["means"],
+        "failing_table": t["failing"],
+        "failing": _failing(cfg, "arm (a variant in one experiment)"),
     }))
     return metrics
 

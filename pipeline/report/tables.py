@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from pipeline.report.measures import GROUP_LABELS, PAPER_TABLE2, algo_label, group_label, label, margin_text, split_group
-from pipeline.report import hypotheses
+from pipeline.report import failing, hypotheses
 from pipeline.report.stats import Aggregate
 from pipeline.report.summary import ALGORITHM, Comparison, Summary
 
@@ -228,6 +228,34 @@ def seed_values(summary: Summary) -> Table:
                      for r, x in zip(v.runs, s.values[name])]
     return Table("seeds", [], [], ["variant", "algo", "shaping", "experiment", "seed", "group", "measure", "value"],
                  rows)
+
+
+def failing_seeds(summary: Summary, cfg) -> Table:
+    """Per arm, on the primary measure: the seeds below report.failing.below (their share and its Clopper-Pearson
+    interval at report.confidence) and the nonparametric tolerance interval of the seeds."""
+    f, conf, p = cfg.report.failing, float(cfg.report.confidence), cfg.report.verdict.primary
+    s = next(s for s in summary.scores if s.group == str(p.group) and s.measure.key == str(p.measure))
+    m, content, level = s.measure, float(f.content), float(f.confidence)
+    rows, csv_rows = [], []
+    for name, v in summary.variants.items():
+        r = failing.failing(s.values[name], float(f.below), m.higher_is_better, content, level, conf)
+        lo, hi = r.tolerance
+        where = f"[{m.value(lo)}, {m.value(hi)}]"
+        if not r.reached:  # too few seeds for the declared confidence: [min, max] and what it gives
+            where += f" (min to max: {pct(r.achieved)} confidence)"
+        rows.append([name if summary.spec.contrast else label(v.algo, v.shaping), str(r.seeds),
+                     f"{r.failed} ({pct(r.failed / r.seeds)}) {fmt_ci(r.ci, pct)}", where])
+        csv_rows.append([name, r.seeds, r.failed, num(r.failed / r.seeds), num(r.ci[0]), num(r.ci[1]), num(lo), num(hi),
+                         num(r.achieved), r.reached])
+    side = "below" if m.higher_is_better else "above"
+    return Table(
+        "failing",
+        ["variant", "seeds", f"seeds {side} {m.value(float(f.below))} [{int(100 * conf)}% CI]",
+         f"{pct(content)} of seeds within ({pct(level)} confidence)"],
+        rows,
+        ["variant", "seeds", "failed", "share", "share_ci_low", "share_ci_high", "tolerance_low", "tolerance_high",
+         "tolerance_confidence", "tolerance_reached"],
+        csv_rows)
 
 
 def contrast_means(summary: Summary, confidence: float) -> Table:

@@ -354,6 +354,11 @@ OTHERS = [
     ("tune-max-retry-true", tune.run, None, ["tune.heartbeat.max_retry=true"], "tune.heartbeat.max_retry = True"),
     ("report-window-true", _report_run, None, ["report.window=true"], "report.window = True"),
     ("report-rliable-seed-true", _report_run, None, ["report.rliable.seed=true"], "report.rliable.seed = True"),
+    # issue 33: seeds that fail
+    ("report-failing-below-abc", _report_run, None, ["report.failing.below=abc"], "report.failing.below = 'abc'"),
+    ("report-failing-content-1", _report_run, None, ["report.failing.content=1"], "report.failing.content = 1"),
+    ("report-failing-confidence-0", _report_run, None, ["report.failing.confidence=0"],
+     "report.failing.confidence = 0"),
     ("build-world-radius-negative", build_world.run, None, ["env.obstacles.radius=-0.15"], "env.obstacles.radius"),
     ("build-world-v-max-nan", build_world.run, None, ["env.robot.v_max=nan"], "env.robot.v_max = nan"),
     ("evaluate-damaged-store", _evaluate_run, trained_then_damaged_store, [], "tracking.uri"),

@@ -340,6 +340,10 @@ def test_a_contrast_report_decides_between_two_experiments_with_the_reports_verd
     assert float(row["mean_uniform"]) == pytest.approx(0.5) and float(row["mean_gazebo"]) == pytest.approx(0.75)
     with open(out / "results/seeds.csv") as fh:
         assert sum(1 for r in csv.DictReader(fh) if r["group"] == "random" and r["measure"] == "success_rate") == 12
+    # seeds that fail, per arm (issue 33): uniform 0.4-0.6 from random starts, all below 0.8; gazebo 0.65-0.85
+    with open(out / "results/failing.csv") as fh:
+        fail = {r["variant"]: r["failed"] for r in csv.DictReader(fh)}
+    assert fail == {"ppo-none uniform": "6", "ppo-none gazebo": "4"} and "## Seeds that fail" in md
 
 
 def test_contrast_arms_that_differ_in_another_key_are_refused_before_any_write(two_arms):
@@ -595,3 +599,15 @@ def test_which_algorithm_is_asked_per_shaping_in_a_holm_family_of_its_own(tmp_pa
     assert versus["lyapunov"]["ddpg"]["verdict"] == "first better"
     # the shaping families are untouched: still 2 primaries (one per algorithm), 12 secondaries
     assert "2 in all" in md and "The other 12 questions" in md
+    # seeds that fail (issue 33): PPO unshaped 0.4-0.6 from random starts on all 6 seeds, below 0.8: 6 of 6, the
+    # exact interval's lower end solves p^6 = 0.025; PPO shaped 0.9 on every seed: 0 of 6
+    with open(out / "results/failing.csv") as fh:
+        fail = {r["variant"]: r for r in csv.DictReader(fh)}
+    assert (fail["ppo-none"]["failed"], fail["ppo-lyapunov"]["failed"]) == ("6", "0")
+    assert float(fail["ppo-none"]["share_ci_low"]) == pytest.approx(0.025 ** (1 / 6), abs=1e-6)
+    assert float(fail["ppo-lyapunov"]["share_ci_high"]) == pytest.approx(1 - 0.025 ** (1 / 6), abs=1e-6)
+    # 6 seeds: [min, max] holds 90% of seeds with 1 - (6 * 0.9^5 - 5 * 0.9^6) = 11.4% confidence only
+    assert fail["ppo-none"]["tolerance_reached"] == "False"
+    assert float(fail["ppo-none"]["tolerance_confidence"]) == pytest.approx(1 - (6 * 0.9**5 - 5 * 0.9**6), abs=1e-6)
+    assert "## Seeds that fail" in md and "| PPO w/o RS | 6 | 6 (100%) [54.07%, 100%] | [40.0%, 60.0%] (min to max: " \
+        "11.43% confidence) |" in md

@@ -3,6 +3,8 @@ answer is known (the verdicts: test_report_hypotheses.py)."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from scipy.stats import trim_mean
@@ -78,3 +80,32 @@ def test_intervals_are_seeded_per_quantity_and_leave_numpy_alone():
     assert (np.random.get_state()[1] == before).all()
     assert stats.improvement(x, y, True, REPS, CONF, 7, "a", "b") == first
     assert stats.aggregate(x, REPS, CONF, 7, "a") == stats.aggregate(x, REPS, CONF, 7, "a")
+
+
+# --- issue 33: seeds that fail ----------------------------------------------------------------------------------
+
+def test_clopper_pearson_and_the_order_statistic_tolerance_interval_by_hand():
+    from pipeline.report import failing as f
+
+    # 0 of 10: the upper end solves (1 - p)^10 = 0.025, p = 1 - 0.025^(1/10) = 0.30850
+    assert f.clopper_pearson(0, 10, 0.95) == (0.0, pytest.approx(1 - 0.025 ** 0.1))
+    # 10 of 10 mirrors it; 3 of 10: lower end solves P(X >= 3 | p) = 0.025, upper P(X <= 3 | p) = 0.025
+    assert f.clopper_pearson(10, 10, 0.95) == (pytest.approx(0.025 ** 0.1), 1.0)
+    lo, hi = f.clopper_pearson(3, 10, 0.95)
+    assert sum(math.comb(10, j) * lo**j * (1 - lo) ** (10 - j) for j in range(3, 11)) == pytest.approx(0.025)
+    assert sum(math.comb(10, j) * hi**j * (1 - hi) ** (10 - j) for j in range(0, 4)) == pytest.approx(0.025)
+    # [min, max] of n seeds covers Beta(n - 1, 2): P(C >= q) = 1 - (n q^(n-1) - (n - 1) q^n)
+    for n in (10, 20, 45, 46):
+        assert f.coverage_confidence(n, 1, 0.9) == pytest.approx(1 - (n * 0.9 ** (n - 1) - (n - 1) * 0.9**n))
+    assert f.coverage_confidence(45, 1, 0.9) < 0.95 < f.coverage_confidence(46, 1, 0.9)
+    assert f.seeds_for(0.9, 0.95) == 46  # Wilks' two-sided 90% / 95%
+    x = np.linspace(0.0, 1.0, 10)  # 10 seeds: [min, max] with 26.4% confidence only
+    r = f.failing(x, 0.8, True, 0.9, 0.95, 0.95)
+    assert (r.failed, r.seeds, r.reached) == (8, 10, False) and r.tolerance == (0.0, 1.0)
+    assert r.achieved == pytest.approx(1 - (10 * 0.9**9 - 9 * 0.9**10))
+    # 100 seeds reach 95% at a narrower pair: the largest r with P(Beta(101 - 2r, 2r) >= 0.9) >= 0.95
+    r = f.failing(np.arange(100.0), 50, True, 0.9, 0.95, 0.95)
+    assert r.reached and r.failed == 50 and r.tolerance == (1.0, 98.0)  # X_(2), X_(99)
+    assert f.coverage_confidence(100, 2, 0.9) >= 0.95 > f.coverage_confidence(100, 3, 0.9)
+    # a lower-is-better measure fails above the threshold
+    assert f.failing(np.array([0.1, 0.5, 0.9]), 0.4, False, 0.9, 0.95, 0.95).failed == 2
