@@ -19,6 +19,7 @@ correction and a continuity correction.
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Hashable, Sequence
 from dataclasses import dataclass
@@ -173,6 +174,10 @@ class Test:
     """TOST within the margin; 1 without one."""
     mean_diff: float
     """Mean over shaped seeds minus mean over unshaped seeds, in the measure's own orientation."""
+    median_diff: float
+    """Median over shaped seeds minus median over unshaped seeds, in the measure's own orientation."""
+    p_mean: float
+    """Two-sided permutation test of the mean difference (mean_permutation_p): beside the rank test, descriptive."""
 
 
 def test(x: np.ndarray, y: np.ndarray, higher_is_better: bool, margin: float) -> Test:
@@ -180,7 +185,34 @@ def test(x: np.ndarray, y: np.ndarray, higher_is_better: bool, margin: float) ->
     sign = 1.0 if higher_is_better else -1.0
     sx, sy = sign * np.asarray(x, float), sign * np.asarray(y, float)
     g, l = rank_pvalues(sx, sy)
-    return Test(g, l, float(two_sided(g, l)), tost_p(sx, sy, margin), float(np.mean(x) - np.mean(y)))
+    return Test(g, l, float(two_sided(g, l)), tost_p(sx, sy, margin), float(np.mean(x) - np.mean(y)),
+                float(np.median(x) - np.median(y)), mean_permutation_p(sx, sy))
+
+
+# relabellings up to which the mean-difference test enumerates every one (10 vs 10 seeds: C(20, 10) = 184756)
+PERMUTATIONS_EXACT = 200_000
+PERMUTATIONS_SAMPLED = 100_000
+
+
+def mean_permutation_p(x: np.ndarray, y: np.ndarray, seed: int = 0) -> float:
+    """Two-sided permutation p-value of the difference of means: the share of relabellings of the pooled seeds into
+    groups of len(x) and len(y) whose |mean difference| is at least the observed one. Exact (every relabelling) up
+    to PERMUTATIONS_EXACT of them; beyond, PERMUTATIONS_SAMPLED random ones from a generator seeded by `seed`,
+    counting the observed one: (1 + hits) / (1 + draws)."""
+    x, y = np.asarray(x, float).ravel(), np.asarray(y, float).ravel()
+    z, n = np.concatenate([x, y]), len(x)
+    total = z.sum()
+
+    def diffs(sums: np.ndarray) -> np.ndarray:  # mean of the x group - mean of the y group, from the x sums
+        return np.round(sums / n - (total - sums) / len(y), ROUND)
+
+    observed = abs(diffs(np.array([x.sum()]))[0])
+    if math.comb(len(z), n) <= PERMUTATIONS_EXACT:
+        picks = np.array(list(itertools.combinations(range(len(z)), n)))
+        return float(np.mean(np.abs(diffs(z[picks].sum(axis=1))) >= observed))
+    rng = np.random.default_rng(seed)
+    sums = np.array([rng.permutation(z)[:n].sum() for _ in range(PERMUTATIONS_SAMPLED)])
+    return float((1 + np.sum(np.abs(diffs(sums)) >= observed)) / (1 + PERMUTATIONS_SAMPLED))
 
 
 def decide(t: Test, adj_difference: float, adj_equivalence: float, alpha: float) -> str:

@@ -78,6 +78,9 @@ class Comparison:
     p_difference_adj: float = 1.0
     """Holm-adjusted within the family."""
     p_equivalence_adj: float = 1.0
+    p_mean_adj: float = 1.0
+    """The mean-difference permutation test's p, Holm-adjusted within the family (beside the rank test's; the
+    verdict rests on the rank test)."""
     shift: float = 0.0
     """Hodges-Lehmann shift treated - baseline (the median of the pairwise differences)."""
     shift_ci: tuple[float, float] = (0.0, 0.0)

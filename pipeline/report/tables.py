@@ -27,6 +27,8 @@ class Table:
     rows: list[list[str]]
     csv_header: list[str]
     csv_rows: list[list[Any]]
+    notes: tuple[str, ...] = ()
+    """Sentences the report prints under the table (a verdict table: where its two tests disagree)."""
 
     def write_csv(self, folder: Path) -> None:
         with open(folder / f"{self.name}.csv", "w", newline="") as fh:
@@ -77,9 +79,33 @@ def verdict_value(c: Comparison) -> str:
     return c.verdict.replace(hypotheses.BETTER.split()[0], "first") if c.family == ALGORITHM else c.verdict
 
 
+def _pv(x: float) -> str:
+    return f"{x:.2g}" if x < 0.01 else f"{x:.3f}"
+
+
 def _p(c: Comparison, x: float) -> str:
     # a sequential study's primary is decided by its method, not by these p-values
-    return c.decided_by if c.decided_by else f"{x:.2g}" if x < 0.01 else f"{x:.3f}"
+    return c.decided_by if c.decided_by else _pv(x)
+
+
+def disagreement(c: Comparison, what: str, alpha: float) -> str | None:
+    """A sentence where the rank test and the mean-difference test (or the medians and the means) disagree on a
+    question; None where they agree (or a sequential method decided it)."""
+    if c.decided_by:
+        return None
+    m, t = c.measure, c.test
+    ranks = c.verdict in (hypotheses.BETTER, hypotheses.WORSE)
+    means = c.p_mean_adj <= alpha
+    both = f"(means {m.diff(t.mean_diff)}, medians {m.diff(t.median_diff)})"
+    if ranks and not means:
+        return (f"{what}: the rank test shows a difference, the mean-difference test does not (Holm p = "
+                f"{_pv(c.p_mean_adj)}): the effect is in the ranks, not in the means {both}.")
+    if means and not ranks:
+        return (f"{what}: the mean-difference test shows a difference (Holm p = {_pv(c.p_mean_adj)}), the rank test "
+                f"does not: the means move, the ranks do not {both}; the verdict rests on the rank test.")
+    if t.mean_diff * t.median_diff < 0:
+        return f"{what}: the means and the medians move in opposite directions {both}."
+    return None
 
 
 def p_adjusted(c: Comparison) -> tuple[float | None, float | None]:
@@ -146,6 +172,7 @@ def verdict_table(summary: Summary, family: str, confidence: float) -> Table:
     # an algorithm question's sides are two algorithms of one shaping; the others' the spec's two arms
     (treated, base), columns = (("first", "second"), ("shaping", "algorithms")) if algorithms else \
         (spec.labels, spec.columns)
+    notes: list[str | None] = []
     for c in (c for c in summary.comparisons if c.family == family):
         imp, m, t, q = c.improvement, c.measure, c.test, c.question
         lo, hi = c.shift_ci
@@ -153,28 +180,32 @@ def verdict_table(summary: Summary, family: str, confidence: float) -> Table:
         what = (f"{algo_label(q.treatment)} vs {algo_label(q.control)}" if algorithms
                 else f"{q.treatment} vs {q.control}")
         rows.append([q.title, what, f"{m.label} {group_label(c.group)}",
-                     f"{m.diff(t.mean_diff)}", f"{m.diff(c.shift)} [{_bound(lo, m.diff)}, {_bound(hi, m.diff)}]",
-                     f"{imp.p:.2f} {fmt_ci(imp.ci, '{:.2f}'.format)}", _p(c, c.p_difference_adj),
+                     f"{m.diff(t.mean_diff)}", f"{m.diff(t.median_diff)}",
+                     f"{m.diff(c.shift)} [{_bound(lo, m.diff)}, {_bound(hi, m.diff)}]",
+                     f"{imp.p:.2f} {fmt_ci(imp.ci, '{:.2f}'.format)}", _p(c, c.p_difference_adj), _pv(c.p_mean_adj),
                      f"{_p(c, c.p_equivalence_adj)} ({margin})",
                      f"**{verdict_text(c, q.named, summary.power_target)}**", _seeds(c.seeds)])
         adj_d, adj_e = p_adjusted(c)
         csv_rows.append([q.subject, q.treatment, *([q.control] if algorithms else []), c.group, m.key, c.family,
-                         num(t.mean_diff), num(c.shift), num(lo),
+                         num(t.mean_diff), num(t.median_diff), num(c.shift), num(lo),
                          num(hi), num(imp.p), *(num(x) for x in imp.ci or (None, None)), num(t.p_difference),
-                         adj_d, num(t.p_equivalence), adj_e, num(c.margin), verdict_value(c), c.seeds_needed,
-                         *c.seeds])
+                         adj_d, num(t.p_mean), num(c.p_mean_adj), num(t.p_equivalence), adj_e, num(c.margin),
+                         verdict_value(c), c.seeds_needed, *c.seeds])
+        notes.append(disagreement(c, f"{q.title} {what}, {m.label} {group_label(c.group)}", summary.alpha))
     return Table(
         f"verdicts_{family}",
-        [*columns, "measure", f"mean {treated} - {base}",
+        [*columns, "measure", f"mean {treated} - {base}", f"median {treated} - {base}",
          f"shift [{pct(1 - 2 * summary.alpha / max(len(rows), 1))} interval]",
-         f"P(improvement) [{int(100 * confidence)}% CI]", "p difference (Holm)", "p equivalence (Holm, margin)",
-         "verdict", "seeds"],
+         f"P(improvement) [{int(100 * confidence)}% CI]", "p difference (Holm)", "p mean difference (Holm)",
+         "p equivalence (Holm, margin)", "verdict", "seeds"],
         rows,
         [*(("shaping", "algo", "versus") if algorithms else ("algo", "shaping")), "group", "measure", "family",
-         "mean_diff", "shift", "shift_ci_low", "shift_ci_high",
-         "p_improvement", "p_ci_low", "p_ci_high", "p_difference", "p_difference_holm", "p_equivalence",
+         "mean_diff", "median_diff", "shift", "shift_ci_low", "shift_ci_high",
+         "p_improvement", "p_ci_low", "p_ci_high", "p_difference", "p_difference_holm", "p_mean", "p_mean_holm",
+         "p_equivalence",
          "p_equivalence_holm", "margin", "verdict", "seeds_needed", f"seeds_{treated}", f"seeds_{base}"],
         csv_rows,
+        tuple(n for n in notes if n),
     )
 
 
@@ -350,7 +381,8 @@ def _comparison_json(c: Comparison) -> dict[str, Any]:
         "p": num(c.improvement.p), "p_ci_low": num(ci[0]), "p_ci_high": num(ci[1]),
         "family": c.family, "verdict": verdict_value(c), "seeds_needed": c.seeds_needed,
         "seeds_shaped": c.seeds[0], "seeds_unshaped": c.seeds[1],
-        "mean_diff": num(c.test.mean_diff), "shift": num(c.shift),
+        "mean_diff": num(c.test.mean_diff), "median_diff": num(c.test.median_diff), "shift": num(c.shift),
+        "p_mean": num(c.test.p_mean), "p_mean_holm": num(c.p_mean_adj),
         "shift_ci_low": num(c.shift_ci[0]), "shift_ci_high": num(c.shift_ci[1]), "margin": num(c.margin),
         "p_difference": num(c.test.p_difference), "p_difference_holm": adj_d,
         "p_equivalence": num(c.test.p_equivalence), "p_equivalence_holm": adj_e,

@@ -22,8 +22,10 @@ def family(cfg: DictConfig, summary: Summary, name: str) -> list[Comparison]:
         return []
     values = {(s.group, s.measure.key): s.values for s in summary.scores}
     level = alpha / len(members)  # Holm's first step: the strictest any question of the family meets
+    adj_mean = hypotheses.holm([c.test.p_mean for c in members])
     out = []
-    for c, (verdict, adj_d, adj_e) in zip(members, hypotheses.family([c.test for c in members], alpha)):
+    for c, (verdict, adj_d, adj_e), adj_m in zip(members, hypotheses.family([c.test for c in members], alpha),
+                                                 adj_mean):
         per = values[(c.group, c.measure.key)]
         x, y = per[c.question.treated], per[c.question.baseline]
         pairs = np.subtract.outer(x, y)
@@ -31,7 +33,7 @@ def family(cfg: DictConfig, summary: Summary, name: str) -> list[Comparison]:
         if verdict == hypotheses.INCONCLUSIVE:
             needed = hypotheses.seeds_needed(x, y, c.measure.higher_is_better, c.margin, level, list(v.power.grid),
                                              float(v.power.target), int(v.power.sims), int(cfg.report.rliable.seed))
-        out.append(replace(c, verdict=verdict, p_difference_adj=adj_d, p_equivalence_adj=adj_e,
+        out.append(replace(c, verdict=verdict, p_difference_adj=adj_d, p_equivalence_adj=adj_e, p_mean_adj=float(adj_m),
                            within_margin=verdict in (hypotheses.BETTER, hypotheses.WORSE) and adj_e <= alpha,
                            shift=float(np.median(pairs)), shift_ci=hypotheses.shift_ci(x, y, level),
                            seeds_needed=needed))

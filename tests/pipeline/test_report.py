@@ -144,7 +144,9 @@ def test_table2_curves_and_evaluation_from_the_runs(runs):
     assert auc["mean"] == round((1.5 + 1 + 150) / 350, 6) and auc["iqm"] == auc["mean"]
     md = (out / "report.md").read_text()
     head, secondary = md.split("### Secondary (exploratory)")
-    assert "| PPO | lyapunov vs none | success rate from random free start poses | +40.0 pp | +40.0 pp [" in head
+    # the mean difference, the median difference (issue 33), the shift and its interval
+    assert "| PPO | lyapunov vs none | success rate from random free start poses | +40.0 pp | +40.0 pp | +40.0 pp [" \
+        in head
     assert "| DDPG | lyapunov vs none | success rate from random free start poses | +0.0 pp |" in head
     assert "| PPO | lyapunov vs none | success rate from the ROBOTIS origin | +40.0 pp |" in secondary
     assert "**inconclusive (~" in head and "seeds a side for 80% power)** | 3 vs 3 |" in head
@@ -467,7 +469,8 @@ def test_a_sequential_studys_decisions_are_an_explicit_field_not_nan_p_values(ru
     report.run(runs, sequential=design)
     md = (out / "report.md").read_text()
     assert "| PPO | lyapunov vs none | success rate from random free start poses | +40.0 pp |" in md
-    assert "| AdaStop | AdaStop (±3.0 pp) | **shaping better** | 3 vs 3 |" in md
+    # the mean-difference test stays the fixed design's, Holm over the 2 primaries: 2 x 0.1
+    assert "| AdaStop | 0.200 | AdaStop (±3.0 pp) | **shaping better** | 3 vs 3 |" in md
     assert "**inconclusive (AdaStop: undecided at its last interim)** | 3 vs 3 |" in md
     assert "| 1 | 0-2 | ppo-none, ppo-lyapunov, ddpg-none, ddpg-lyapunov | 12 | ppo-lyapunov: larger; " \
            "ddpg-lyapunov: equal |" in md

@@ -3,6 +3,7 @@ the report's families: a primary verdict never moves when a secondary measure jo
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -139,3 +140,40 @@ def test_a_primary_verdict_does_not_move_when_a_secondary_measure_joins(tmp_path
     fewer, n_fewer = primaries(without_spl)
     assert n_more == n + 4 and n_fewer == n - 4  # 2 algorithms x 2 start modes per eval measure
     assert base == more == fewer and len(base) == 2
+
+
+# --- issue 33: the mean-difference permutation test beside the rank test ----------------------------------------
+
+def test_mean_permutation_p_by_hand_and_where_it_disagrees_with_the_rank_test():
+    from pipeline.report import tables
+    from pipeline.report.arms import Question
+    from pipeline.report.measures import measure
+    from pipeline.report.stats import Improvement
+    from pipeline.report.summary import Comparison
+
+    # 3 vs 3, fully separated: of the C(6, 3) = 20 relabellings only the observed one and its mirror reach |3|
+    assert h.mean_permutation_p([1, 2, 3], [4, 5, 6]) == pytest.approx(2 / 20)
+    # x = [0, 0, 12] against y = [1, 2, 3]: |mean difference| = |4 - 2| = 2, i.e. |2 sum - 18| / 3 >= 2 for an x
+    # sum <= 6 or >= 12: without the 12, the sums 1 {0,0,1}, 2, 3, 3 {0,1,2} x2, 4 x2, 5 x2, 6 {1,2,3}: 10 subsets;
+    # with it, 12..17: the other 10 -- every split is as extreme, p = 1
+    assert h.mean_permutation_p([0, 0, 12], [1, 2, 3]) == 1.0
+    z = [0, 0, 12, 1, 2, 3]
+    splits = list(itertools.combinations(range(6), 3))
+    hits = sum(abs(sum(z[i] for i in s) / 3 - (18 - sum(z[i] for i in s)) / 3) >= 2 - 1e-12 for s in splits)
+    assert h.mean_permutation_p([0, 0, 12], [1, 2, 3]) == pytest.approx(hits / 20)
+    # the same in both orders, sampled beyond PERMUTATIONS_EXACT (20 vs 20) within its Monte Carlo error
+    rng = np.random.default_rng(1)
+    x, y = rng.normal(0.3, 1, 20), rng.normal(0, 1, 20)
+    sampled = h.mean_permutation_p(x, y)
+    assert sampled == h.mean_permutation_p(x, y) and abs(sampled - h.mean_permutation_p(y, x)) < 0.01
+    # a whole-seed effect: the rank test rejects, the means do not (one failed seed drags a mean): the text says so
+    m = measure("success_rate")
+    t = h.Test(0.001, 0.999, 0.002, 1.0, 0.05, 0.10, 0.3)
+    c = Comparison(Question("a-b", "a-none", "a", "b", "none", "A", "shaping"), "random", m, Improvement(0.9, None),
+                   (10, 10), 0.1, t, "primary", 0.03, verdict=h.BETTER, p_difference_adj=0.004, p_mean_adj=0.3)
+    note = tables.disagreement(c, "A b vs none", 0.05)
+    assert note == ("A b vs none: the rank test shows a difference, the mean-difference test does not (Holm p = "
+                    "0.300): the effect is in the ranks, not in the means (means +5.0 pp, medians +10.0 pp).")
+    from dataclasses import replace
+
+    assert tables.disagreement(replace(c, p_mean_adj=0.01), "x", 0.05) is None  # both show it
