@@ -228,11 +228,18 @@ report:
       - 20
       - 25
       - 30
+      - 35
       - 40
+      - 45
       - 50
+      - 55
       - 60
+      - 70
       - 80
+      - 90
       - 100
+      - 120
+      - 150
 tune:
   name: eta
   study_name: eta-ppo-lyapunov-paper

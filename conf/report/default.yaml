@@ -58,8 +58,10 @@ verdict:                     # what the report concludes (pipeline/report/hypoth
         the seeds of one variant spread by about 1
   # an inconclusive question prints the seeds a side it would need: the smallest count in `grid` at which
   # `sims` studies drawn with replacement from the observed seeds decide it (its lean: a difference on the
-  # observed side, or equivalence) at Holm's first-step level in at least `target` of them
+  # observed side, or equivalence) at Holm's first-step level in at least `target` of them (power at the
+  # observed effect), and the same with each study drawn from a resample of the seeds (assurance: the effect's
+  # own uncertainty counted); a grid in steps of 5 to 60, so "~40" is not a jump from 30
   power:
     target: 0.8
     sims: 400
-    grid: [5, 10, 15, 20, 25, 30, 40, 50, 60, 80, 100]
+    grid: [5, 10, 15, 20, 25, 30, 35, 40, 45, 50, 55, 60, 70, 80, 90, 100, 120, 150]

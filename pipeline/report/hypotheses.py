@@ -234,15 +234,27 @@ def family(tests: Sequence[Test], alpha: float) -> list[tuple[str, float, float]
     return [(decide(t, adj[i], adj[k + i], alpha), float(adj[i]), float(adj[k + i])) for i, t in enumerate(tests)]
 
 
+def _draw(v: np.ndarray, n: int, sims: int, rng: np.random.Generator, resample: bool) -> np.ndarray:
+    """sims studies of n seeds drawn with replacement from the observed seeds v; with `resample`, each study draws
+    from its own bootstrap resample of v (a population as uncertain as the effect the seeds estimate)."""
+    if not resample:
+        return v[rng.integers(0, len(v), (sims, n))]
+    population = rng.integers(0, len(v), (sims, len(v)))
+    return v[np.take_along_axis(population, rng.integers(0, len(v), (sims, n)), axis=1)]
+
+
 def power(x: np.ndarray, y: np.ndarray, higher_is_better: bool, margin: float, alpha: float, n: int, sims: int,
-          rng: np.random.Generator) -> float:
+          rng: np.random.Generator, assurance: bool = False) -> float:
     """Share of simulated studies with n seeds a side, drawn with replacement from the observed seeds, that decide
-    the question at level alpha the way the observed effect leans: a difference on its side, or equivalence."""
+    the question at level alpha the way the observed effect leans: a difference on its side, or equivalence. This is
+    power at the observed effect (plug-in); with `assurance`, each study first resamples the observed seeds of both
+    arms, so the effect itself varies as its estimate does (assurance: power averaged over the effect's
+    uncertainty)."""
     sign = 1.0 if higher_is_better else -1.0
     sx, sy = sign * np.asarray(x, float), sign * np.asarray(y, float)
     lean_better = float(np.mean(sx)) >= float(np.mean(sy))
-    bx = sx[rng.integers(0, len(sx), (sims, n))]
-    by = np.round(sy[rng.integers(0, len(sy), (sims, n))], ROUND)
+    bx = _draw(sx, n, sims, rng, assurance)
+    by = np.round(_draw(sy, n, sims, rng, assurance), ROUND)
     g, l = normal_pvalues(bx, by)
     diff = two_sided(g, l) <= alpha
     side = (g < l) if lean_better else (l < g)
@@ -253,10 +265,12 @@ def power(x: np.ndarray, y: np.ndarray, higher_is_better: bool, margin: float, a
 
 
 def seeds_needed(x: np.ndarray, y: np.ndarray, higher_is_better: bool, margin: float, alpha: float,
-                 grid: Sequence[int], target: float, sims: int, seed: int) -> int | None:
-    """The smallest seed count a side in `grid` whose simulated power (see `power`) reaches `target`; None if none
-    does. Each count draws from its own generator seeded by (seed, count): the answer does not depend on the grid."""
+                 grid: Sequence[int], target: float, sims: int, seed: int, assurance: bool = False) -> int | None:
+    """The smallest seed count a side in `grid` whose simulated power (see `power`; its assurance with `assurance`)
+    reaches `target`; None if none does. Each count draws from its own generator seeded by (seed, count) (and 1 for
+    assurance): the answer does not depend on the grid."""
     for n in grid:
-        if power(x, y, higher_is_better, margin, alpha, n, sims, np.random.default_rng([seed, n])) >= target:
+        rng = np.random.default_rng([seed, n, 1] if assurance else [seed, n])
+        if power(x, y, higher_is_better, margin, alpha, n, sims, rng, assurance) >= target:
             return int(n)
     return None

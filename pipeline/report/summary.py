@@ -90,6 +90,9 @@ class Comparison:
     seeds_needed: int | None = None
     """Inconclusive questions: seeds a side for report.verdict.power.target at the effect observed (None: more
     than the grid's largest); decided ones: None."""
+    seeds_assured: int | None = None
+    """Inconclusive questions: seeds a side for that target as assurance (the effect resampled too; None: more than
+    the grid's largest); decided ones: None."""
 
     @property
     def key(self) -> tuple[str, str, str, str]:

@@ -67,9 +67,11 @@ def verdict_text(c: Comparison, subject: str, power_target: float) -> str:
     if c.verdict == hypotheses.INCONCLUSIVE and c.decided_by:
         return f"inconclusive ({c.decided_by}: undecided at its last interim)"
     if c.verdict == hypotheses.INCONCLUSIVE:
-        need = c.seeds_needed
-        return "inconclusive (" + (f"~{need} seeds a side for {pct(power_target)} power" if need
-                                   else "over the power grid's seeds") + ")"
+        need, assured = c.seeds_needed, c.seeds_assured
+        power = f"~{need} seeds a side for {pct(power_target)} power" if need else "over the power grid's seeds"
+        if need:  # assurance needs at least as many: say how many, or that the grid holds too few
+            power += f", ~{assured} for {pct(power_target)} assurance" if assured else ", more for assurance"
+        return f"inconclusive ({power})"
     return said
 
 
@@ -190,7 +192,7 @@ def verdict_table(summary: Summary, family: str, confidence: float) -> Table:
                          num(t.mean_diff), num(t.median_diff), num(c.shift), num(lo),
                          num(hi), num(imp.p), *(num(x) for x in imp.ci or (None, None)), num(t.p_difference),
                          adj_d, num(t.p_mean), num(c.p_mean_adj), num(t.p_equivalence), adj_e, num(c.margin),
-                         verdict_value(c), c.seeds_needed, *c.seeds])
+                         verdict_value(c), c.seeds_needed, c.seeds_assured, *c.seeds])
         notes.append(disagreement(c, f"{q.title} {what}, {m.label} {group_label(c.group)}", summary.alpha))
     return Table(
         f"verdicts_{family}",
@@ -203,7 +205,8 @@ def verdict_table(summary: Summary, family: str, confidence: float) -> Table:
          "mean_diff", "median_diff", "shift", "shift_ci_low", "shift_ci_high",
          "p_improvement", "p_ci_low", "p_ci_high", "p_difference", "p_difference_holm", "p_mean", "p_mean_holm",
          "p_equivalence",
-         "p_equivalence_holm", "margin", "verdict", "seeds_needed", f"seeds_{treated}", f"seeds_{base}"],
+         "p_equivalence_holm", "margin", "verdict", "seeds_needed", "seeds_assured", f"seeds_{treated}",
+         f"seeds_{base}"],
         csv_rows,
         tuple(n for n in notes if n),
     )
@@ -380,6 +383,7 @@ def _comparison_json(c: Comparison) -> dict[str, Any]:
     return {
         "p": num(c.improvement.p), "p_ci_low": num(ci[0]), "p_ci_high": num(ci[1]),
         "family": c.family, "verdict": verdict_value(c), "seeds_needed": c.seeds_needed,
+        "seeds_assured": c.seeds_assured,
         "seeds_shaped": c.seeds[0], "seeds_unshaped": c.seeds[1],
         "mean_diff": num(c.test.mean_diff), "median_diff": num(c.test.median_diff), "shift": num(c.shift),
         "p_mean": num(c.test.p_mean), "p_mean_holm": num(c.p_mean_adj),

@@ -29,14 +29,16 @@ def family(cfg: DictConfig, summary: Summary, name: str) -> list[Comparison]:
         per = values[(c.group, c.measure.key)]
         x, y = per[c.question.treated], per[c.question.baseline]
         pairs = np.subtract.outer(x, y)
-        needed = None
+        needed = assured = None
         if verdict == hypotheses.INCONCLUSIVE:
-            needed = hypotheses.seeds_needed(x, y, c.measure.higher_is_better, c.margin, level, list(v.power.grid),
-                                             float(v.power.target), int(v.power.sims), int(cfg.report.rliable.seed))
+            needed, assured = (hypotheses.seeds_needed(x, y, c.measure.higher_is_better, c.margin, level,
+                                                       list(v.power.grid), float(v.power.target), int(v.power.sims),
+                                                       int(cfg.report.rliable.seed), assurance)
+                               for assurance in (False, True))
         out.append(replace(c, verdict=verdict, p_difference_adj=adj_d, p_equivalence_adj=adj_e, p_mean_adj=float(adj_m),
                            within_margin=verdict in (hypotheses.BETTER, hypotheses.WORSE) and adj_e <= alpha,
                            shift=float(np.median(pairs)), shift_ci=hypotheses.shift_ci(x, y, level),
-                           seeds_needed=needed))
+                           seeds_needed=needed, seeds_assured=assured))
     return out
 
 
@@ -49,5 +51,5 @@ def decide(cfg: DictConfig, summary: Summary) -> Summary:
         for k, c in decided.items():
             if c.family == PRIMARY:  # the algorithm family stays the fixed design's, as the secondaries
                 decided[k] = replace(c, verdict=seq.decisions[c.question.treated], decided_by=seq.method,
-                                     seeds_needed=None)
+                                     seeds_needed=None, seeds_assured=None)
     return replace(summary, comparisons=[decided[c.key] for c in summary.comparisons])

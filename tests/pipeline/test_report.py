@@ -149,7 +149,7 @@ def test_table2_curves_and_evaluation_from_the_runs(runs):
         in head
     assert "| DDPG | lyapunov vs none | success rate from random free start poses | +0.0 pp |" in head
     assert "| PPO | lyapunov vs none | success rate from the ROBOTIS origin | +40.0 pp |" in secondary
-    assert "**inconclusive (~" in head and "seeds a side for 80% power)** | 3 vs 3 |" in head
+    assert "**inconclusive (~" in head and "seeds a side for 80% power, " in head and "assurance)** | 3 vs 3 |" in head
     assert "success rate: ±3.0 pp: 3 pp, twice the binomial sd" in head  # the margin and why
     assert "## Evaluation from the ROBOTIS origin" in md
     assert "## Evaluation from random free start poses" in md

@@ -177,3 +177,17 @@ def test_mean_permutation_p_by_hand_and_where_it_disagrees_with_the_rank_test():
     from dataclasses import replace
 
     assert tables.disagreement(replace(c, p_mean_adj=0.01), "x", 0.05) is None  # both show it
+
+
+def test_assurance_counts_the_effects_own_uncertainty_by_hand():
+    # shaped seeds {1, 0}, unshaped {0, 0}: 60 seeds a side drawn from the observed ones always separate enough to
+    # decide (power 1); resampling the two shaped seeds first gives {0, 0} a quarter of the time, and then nothing
+    # can be decided: assurance = 1 - 1/4 (4000 studies: sd 0.7 pp)
+    x, y = np.array([1.0, 0.0]), np.array([0.0, 0.0])
+    assert h.power(x, y, True, 0.0, 0.05, 60, 4000, np.random.default_rng(0)) == 1.0
+    assert h.power(x, y, True, 0.0, 0.05, 60, 4000, np.random.default_rng(0), assurance=True) == \
+        pytest.approx(0.75, abs=0.025)
+    # so its seed count is never below plug-in power's on the same grid, and here none reaches 80%
+    grid = [10, 20, 40, 60]
+    assert h.seeds_needed(x, y, True, 0.0, 0.05, grid, 0.8, 400, 0) == 10
+    assert h.seeds_needed(x, y, True, 0.0, 0.05, grid, 0.8, 400, 0, assurance=True) is None
