@@ -185,13 +185,16 @@ report:
   sources: null
   contrast: null
   variant_seeds: {}
-  sequential: null
   out_dir: reports
   window: 20
   confidence: 0.95
   rliable:
     reps: 2000
     seed: 0
+  failing:
+    below: 0.8
+    content: 0.9
+    confidence: 0.95
   verdict:
     primary:
       group: random
@@ -225,11 +228,18 @@ report:
       - 20
       - 25
       - 30
+      - 35
       - 40
+      - 45
       - 50
+      - 55
       - 60
+      - 70
       - 80
+      - 90
       - 100
+      - 120
+      - 150
 tune:
   name: eta
   study_name: eta-ppo-lyapunov-paper

@@ -1,10 +1,6 @@
 # Report stage: the variants it compares (the DVC pipeline trains and evaluates exactly these) and how
-# it summarises them. conf/report/matrix/<experiment>.yaml, where one exists, narrows the matrix for
-# that experiment preset (smoke: one seed, so `dvc exp run -S experiment=smoke` takes minutes).
-defaults:
-  - _self_
-  - optional matrix: ${experiment}
-
+# it summarises them. An experiment narrows the matrix in its own file, conf/experiment/<name>.yaml, under
+# report.matrix (smoke: one seed, so `dvc exp run -S experiment=smoke` takes minutes): one file per experiment.
 matrix:
   algo: [ppo, ddpg]            # conf/algo/<name>.yaml
   shaping: [none, lyapunov]    # conf/shaping/<name>.yaml; lyapunov_value, potential may be added
@@ -22,14 +18,16 @@ contrast: null
 # per variant (<algo>-<shaping>), seeds instead of matrix.seed: experiment=adaptive stops adding seeds to a decided
 # comparison, so its variants end with different counts
 variant_seeds: {}
-# a sequential study's own primary verdicts (pipeline.adaptive writes them; null: the fixed design's Holm)
-sequential: null
 out_dir: ${reports_dir}      # report.md, metrics.json and results/ (figures, tables, plot series)
 window: 20                   # episodes in the trailing moving average of the reward curves and Table 2
 confidence: 0.95             # level of the curve bands (t over seeds) and of rliable's bootstrap CIs
 rliable:                     # IQM / mean CIs and profile bands (stratified bootstrap)
   reps: 2000                 # bootstrap resamples per quantity
   seed: 0                    # seeds each quantity's resampling: the same inputs give the same report
+failing:                     # seeds that fail, per arm, on the primary measure (pipeline/report/failing.py)
+  below: 0.8                 # a seed fails below this value of it (above, for a lower-is-better measure)
+  content: 0.9               # the tolerance interval: where this share of all seeds lies ...
+  confidence: 0.95           # ... with this confidence (nonparametric: order statistics of the seeds)
 verdict:                     # what the report concludes (pipeline/report/hypotheses.py)
   # the question each algorithm's study is for, declared before the data: tested with Holm at family-wise
   # `alpha` among the algorithms' primaries only; every other (group, measure) is secondary, exploratory, in a
@@ -60,8 +58,10 @@ verdict:                     # what the report concludes (pipeline/report/hypoth
         the seeds of one variant spread by about 1
   # an inconclusive question prints the seeds a side it would need: the smallest count in `grid` at which
   # `sims` studies drawn with replacement from the observed seeds decide it (its lean: a difference on the
-  # observed side, or equivalence) at Holm's first-step level in at least `target` of them
+  # observed side, or equivalence) at Holm's first-step level in at least `target` of them (power at the
+  # observed effect), and the same with each study drawn from a resample of the seeds (assurance: the effect's
+  # own uncertainty counted); a grid in steps of 5 to 60, so "~40" is not a jump from 30
   power:
     target: 0.8
     sims: 400
-    grid: [5, 10, 15, 20, 25, 30, 40, 50, 60, 80, 100]
+    grid: [5, 10, 15, 20, 25, 30, 35, 40, 45, 50, 55, 60, 70, 80, 90, 100, 120, 150]
