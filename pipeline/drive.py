@@ -25,15 +25,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import hydra
 import numpy as np
 import torch
 from omegaconf import DictConfig, ListConfig
 
-from envs.config import CONF_DIR, choose, is_real, require
+from envs.config import choose, is_real, require
 from envs.observation import Task, goal_geometry, observation_size
 from envs.scan import INVALID_RETURN, ScanShape, beam_samples, convert_ranges
-from pipeline.cli import hydra_main, run_stage
+from pipeline.cli import stage_main
 
 log = logging.getLogger("lyapnav.drive")
 
@@ -194,10 +193,5 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     return drive(cfg, ctl)
 
 
-@hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name="config")
-def main(cfg: DictConfig) -> None:
-    run_stage(run, cfg)
-
-
 if __name__ == "__main__":
-    hydra_main(main)
+    stage_main(run)

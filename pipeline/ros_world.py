@@ -22,12 +22,11 @@ from __future__ import annotations
 
 from typing import Any
 
-import hydra
 from omegaconf import DictConfig, ListConfig, OmegaConf
 
 import envs
-from envs.config import CONF_DIR, choose, is_real, require
-from pipeline.cli import hydra_main, run_stage
+from envs.config import choose, is_real, require
+from pipeline.cli import stage_main
 
 # the LDS-01 (ROBOTIS-GIT/hls_lfcd_lds_driver 024d643b, src/hlds_laser_publisher.cpp): angle_min 0, increment
 # 2 pi / 360, 360 samples, range_min 0.12, range_max 3.5, a zero reading as 0.0
@@ -77,11 +76,6 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     return serve(cfg, world_env(cfg, str(cfg.ros_world.backend)), checked["spawn"])
 
 
-@hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name="config")
-def main(cfg: DictConfig) -> None:
-    run_stage(run, cfg)
-
-
 if __name__ == "__main__":
-    hydra_main(main)
+    stage_main(run)
 
