@@ -6,10 +6,13 @@ Default: every committed report with a results/seeds.csv (reports/ and reports/*
 rounded to 6 digits (tables.num); a success or collision rate over n evaluation episodes (evaluate.episodes of the
 report's experiment, which the report's text must state where it states one) is k / n, so k = round(rate * n), and
 the rounding is accepted only where |rate - k / n| <= 0.5e-6 (anything else is refused in one sentence). The
-recovered k / n then go through the report's own verdict code (summary.compare and summary.family, so
-pipeline/report/hypotheses.py), once exactly and once cast to float32 as the rates were before eval.json held counts:
-that second pass gives the committed verdicts_*.csv back (every p-value and verdict), which shows the path is the
-report's. SPL and the training-return AUC are not counts: both passes use their 6-digit values, so their shifts and
+recovered k / n then go through the report's own verdict code (an arms.Spec of seeds.csv's arms and questions, each
+asked by summary.compare and decided by verdicts.decide, so pipeline/report/hypotheses.py), once exactly and once
+cast to float32 as the rates were before eval.json held counts: that second pass gives the committed verdicts_*.csv
+back (every p-value and verdict, in the committed columns; a seeds_needed can be smaller on today's finer power grid,
+and is accepted only where the committed count's own simulation reaches the target), which shows the path is the
+report's. Only the committed families (primary, secondary) are recomputed. SPL and the training-return AUC are
+not counts: both passes use their 6-digit values, so their shifts and
 means are as exact as that rounding (1e-6 off the committed ones in places).
 
 Writes <out>/<report>/verdicts_primary.csv and verdicts_secondary.csv (the report's own table format) and
@@ -35,9 +38,11 @@ from envs.config import ConfigError, require
 from pipeline.cli import run_stage
 from pipeline.outcomes import OUTCOMES
 from pipeline.params import recompose
-from pipeline.report import stats, tables
-from pipeline.report.measures import BASELINE, MEASURES, measure
-from pipeline.report.summary import PRIMARY, SECONDARY, Comparison, Summary, compare, family
+from pipeline.report import hypotheses, stats, tables
+from pipeline.report.arms import CONTRAST, SHAPING, Contrast, Question, Spec
+from pipeline.report.measures import BASELINE, MEASURES, algo_label, measure
+from pipeline.report.summary import PRIMARY, SECONDARY, Comparison, Scores, Summary, compare
+from pipeline.report.verdicts import decide
 
 ROOT = Path(__file__).resolve().parents[2]
 ROUNDING = 0.5e-6
@@ -119,49 +124,56 @@ def read(folder: Path, overrides: tuple[str, ...] = ()) -> Committed:
     return Committed(folder, experiment, cfg, arms, values)
 
 
-def comparisons(report: Committed, cast: Any = float) -> list[Comparison]:
-    """Every question of the report, decided by family as the report decides them; `cast` each rate first
-    (float: exact; float32: as the rates were stored before eval.json held counts)."""
+def spec_of(report: Committed) -> Spec:
+    """The report's arms and questions as its seeds.csv holds them (arms.shaping_spec / contrast_spec reads them from
+    run dirs, which a committed report does not carry): an arm per variant (a contrast: per variant and experiment),
+    a question per shaping against `none` (a contrast: per variant, treatment against baseline). The which-algorithm
+    questions are left out: committed reports' tables have none, and their Holm family is their own."""
+    keys = list(dict.fromkeys((v, arm) for _, _, v, arm in report.values))
+    if report.arms:
+        treated, base = report.arms
+        variants = list(dict.fromkeys(v for v, _ in keys))
+        c = report.cfg.report.contrast
+        contrast = Contrast(str(c.key), (str(c.baseline), str(c.treatment)), (base, treated))
+        arms = {f"{v} {name}": [] for name in (base, treated) for v in variants}
+        questions = [Question(f"{v} {treated}", f"{v} {base}", v, treated, base, v, treated, CONTRAST)
+                     for v in variants]
+        return Spec(CONTRAST, arms, questions, contrast=contrast, variants=variants)
+    arms = {v: [] for v, _ in keys}
+    questions = [Question(v, f"{algo}-{BASELINE}", algo, shaping, BASELINE, algo_label(algo), "shaping")
+                 for v in arms for algo, shaping in [v.split("-", 1)]
+                 if shaping != BASELINE and f"{algo}-{BASELINE}" in arms]
+    return Spec(SHAPING, arms, questions, variants=list(arms))
+
+
+def summary_of(report: Committed, cast: Any = float) -> Summary:
+    """Every question of the report asked (summary.compare) and decided by family (verdicts.decide) as the report
+    does, from seeds.csv's values; `cast` each rate first (float: exact; float32: as the rates were stored before
+    eval.json held counts)."""
     cfg, r = report.cfg, report.cfg.report
     conf, reps, seed = float(r.confidence), int(r.rliable.reps), int(r.rliable.seed)
+    spec = spec_of(report)
 
-    def x(key: tuple[str, str, str, str]) -> np.ndarray:
-        return np.array([float(cast(v)) if key[1] in RATES else v for _, v in report.values[key]])
+    def arm_key(name: str) -> tuple[str, str]:  # arm name -> seeds.csv's (variant, arm)
+        return tuple(name.rsplit(" ", 1)) if report.arms else (name, name.split("-", 1)[1])
 
     groups = list(dict.fromkeys(g for g, _, _, _ in report.values))
-    variants = list(dict.fromkeys(v for _, _, v, _ in report.values))
-    out, arrays = [], {}
+    scores, found = [], []
     for group in groups:
         kind = "train" if group == "train" else "eval"
         for m in (m for m in MEASURES if m.group == kind):
-            for v in variants:
-                if report.arms:  # a contrast: per variant, the treatment's seeds against the baseline's
-                    (treated, base), algo = report.arms, v
-                    names = (f"{v} {treated}", f"{v} {base}")
-                    kx, ky = (group, m.key, v, treated), (group, m.key, v, base)
-                else:  # shaping against none, per algorithm
-                    algo, treated = v.split("-", 1)
-                    if treated == BASELINE or f"{algo}-{BASELINE}" not in variants:
-                        continue
-                    names = (v, f"{algo}-{BASELINE}")
-                    kx, ky = (group, m.key, v, treated), (group, m.key, names[1], BASELINE)
-                xs, ys = x(kx), x(ky)
-                ax, ay = (stats.aggregate(a, reps, conf, seed, nm, group, m.key) for a, nm in ((xs, names[0]), (ys, names[1])))
-                c = compare(cfg, algo, treated, group, m, xs, ys, ax, ay, names)
-                arrays[(c.algo, c.shaping, c.group, c.measure.key)] = (xs, ys)
-                out.append(c)
-
-    def xy(c: Comparison) -> tuple[np.ndarray, np.ndarray]:
-        return arrays[(c.algo, c.shaping, c.group, c.measure.key)]
-
-    decided = {(c.algo, c.shaping, c.group, c.measure.key): c for f in (PRIMARY, SECONDARY) for c in family(cfg, out, xy, f)}
-    return [decided[(c.algo, c.shaping, c.group, c.measure.key)] for c in out]
+            per = {n: np.array([float(cast(v)) if m.key in RATES else v
+                                for _, v in report.values[(group, m.key, *arm_key(n))]]) for n in spec.arms}
+            aggs = {n: stats.aggregate(x, reps, conf, seed, n, group, m.key) for n, x in per.items()}
+            scores.append(Scores(group, m, per, aggs))
+            found += [compare(cfg, q, group, m, per, aggs) for q in spec.questions]
+    summary = Summary(spec, {}, {}, scores, found, 0, float(r.verdict.alpha), float(r.verdict.power.target))
+    return decide(cfg, summary)
 
 
-def verdict_tables(report: Committed, found: list[Comparison]) -> dict[str, tables.Table]:
-    summary = Summary({}, {}, [], found, 0, float(report.cfg.report.verdict.alpha))
-    return {f: tables.verdict_table(summary, f, float(report.cfg.report.confidence), arms=report.arms)
-            for f in (PRIMARY, SECONDARY)}
+def verdict_tables(report: Committed, summary: Summary) -> dict[str, tables.Table]:
+    """The committed families' verdict tables (primary, secondary), in the report's own format."""
+    return {f: tables.verdict_table(summary, f, float(report.cfg.report.confidence)) for f in (PRIMARY, SECONDARY)}
 
 
 def csv_rows(table: tables.Table) -> list[dict[str, str]]:
@@ -184,6 +196,21 @@ def within_rounding(row: dict[str, str], column: str, value: str) -> bool:
         return False
 
 
+def finer_grid(cfg: DictConfig, summary: Summary, row: dict[str, str], column: str, value: str,
+               c: Comparison) -> bool:
+    """A seeds_needed that the power grid explains: the report was written on a coarser report.verdict.power.grid
+    (each count simulates from its own generator, so a finer grid can only find a smaller count); accepted where the
+    recomputed count is smaller and the committed count's own simulation, recomputed, reaches the target."""
+    if column != "seeds_needed" or not (row[column].isdigit() and value.isdigit()) or int(value) >= int(row[column]):
+        return False
+    v, n = cfg.report.verdict, int(row[column])
+    per = next(s.values for s in summary.scores if (s.group, s.measure.key) == (c.group, c.measure.key))
+    level = float(v.alpha) / sum(1 for o in summary.comparisons if o.family == c.family)
+    return hypotheses.seeds_needed(per[c.question.treated], per[c.question.baseline], c.measure.higher_is_better,
+                                   c.margin, level, [n], float(v.power.target), int(v.power.sims),
+                                   int(cfg.report.rliable.seed)) == n
+
+
 def committed_rows(folder: Path, fam: str) -> list[dict[str, str]]:
     with open(folder / "results" / f"verdicts_{fam}.csv") as fh:
         return list(csv.DictReader(fh))
@@ -201,20 +228,27 @@ def recount(folders: list[Path], out: Path, overrides: tuple[str, ...] = ()) -> 
     changes, mismatches, same_as_committed = [], [], {}
     for rep in reports:
         name = "paper (reports/)" if rep.folder.resolve() == (ROOT / "reports").resolve() else rep.folder.name
-        exact = verdict_tables(rep, comparisons(rep))
-        as32 = verdict_tables(rep, comparisons(rep, np.float32))
+        exact = verdict_tables(rep, summary_of(rep))
+        s32 = summary_of(rep, np.float32)
+        as32 = verdict_tables(rep, s32)
         folder = out / (rep.folder.name if name != "paper (reports/)" else "paper")
         folder.mkdir(parents=True, exist_ok=True)
         for t in exact.values():
             t.write_csv(folder)
-        differ = [(b, k, a[k]) for f in exact for b, a in zip(committed_rows(rep.folder, f), csv_rows(as32[f]), strict=True)
+        # the committed columns only (the report's tables have gained some since: median_diff, p_mean, ...)
+        differ = [(b, k, a[k], c) for f in exact
+                  for b, a, c in zip(committed_rows(rep.folder, f), csv_rows(as32[f]),
+                                     [c for c in s32.comparisons if c.family == f], strict=True)
                   for k in b if a[k] != b[k]]
-        rounding = [d for d in differ if within_rounding(*d)]
-        same_as_committed[name] = "yes" if not differ else (
-            f"yes but {len(rounding)} SPL or AUC figures 1e-6 apart (seeds.csv's rounding of them)"
-            if len(rounding) == len(differ) else "NO")
-        mismatches += [f"{name} {question(b)}: {k} {b[k]} committed, {v} recomputed" for b, k, v in differ
-                       if not within_rounding(b, k, v)]
+        rounding = [d for d in differ if within_rounding(*d[:3])]
+        grid = [d for d in differ if finer_grid(rep.cfg, s32, *d)]
+        same_as_committed[name] = "yes" if not differ else "NO" if len(rounding) + len(grid) < len(differ) else (
+            "yes but " + " and ".join(
+                [f"{len(rounding)} SPL or AUC figures 1e-6 apart (seeds.csv's rounding of them)"] * bool(rounding)
+                + [f"{len(grid)} seeds_needed smaller on today's finer report.verdict.power.grid (each committed count "
+                   "checked: its own simulated power reaches the target)"] * bool(grid)))
+        mismatches += [f"{name} {question(b)}: {k} {b[k]} committed, {v} recomputed" for b, k, v, c in differ
+                       if not within_rounding(b, k, v) and not finer_grid(rep.cfg, s32, b, k, v, c)]
         for fam in (PRIMARY, SECONDARY):
             for before, f32, after in zip(committed_rows(rep.folder, fam), csv_rows(as32[fam]), csv_rows(exact[fam]),
                                           strict=True):

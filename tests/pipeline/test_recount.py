@@ -26,8 +26,9 @@ def test_recover_takes_k_over_n_within_the_rounding_only():
 
 
 def test_recount_gives_the_reports_own_verdicts_back(tmp_path, capsys):
-    """A report written from eval.json's counts, recounted from its seeds.csv alone: the same verdict tables, byte for
-    byte; a seeds.csv whose rate is no count is refused with exit 2 and nothing written."""
+    """A report written from eval.json's counts, recounted from its seeds.csv alone: the same verdict tables, every
+    column (but the AUC's power counts, see below); a seeds.csv whose rate is no count is refused with exit 2 and
+    nothing written."""
     cfg = make_cfg(tmp_path)
     fake_runs(cfg)
     report.run(cfg)
@@ -36,8 +37,14 @@ def test_recount_gives_the_reports_own_verdicts_back(tmp_path, capsys):
     result = recount.recount([folder], out, OVERRIDES)
     assert result["reports"] == 1 and result["verdicts_changed"] == 0
     for fam in ("primary", "secondary"):
-        ours = (out / folder.name / f"verdicts_{fam}.csv").read_text()
-        assert ours == (folder / "results" / f"verdicts_{fam}.csv").read_text()
+        ours = list(csv.DictReader((out / folder.name / f"verdicts_{fam}.csv").open()))
+        theirs = list(csv.DictReader((folder / "results" / f"verdicts_{fam}.csv").open()))
+        assert len(ours) == len(theirs) and list(ours[0]) == list(theirs[0])
+        for a, b in zip(ours, theirs):
+            # the training-return AUC is no count: seeds.csv holds it to 6 digits, and the assurance simulation
+            # (each study drawn from a bootstrap resample) can land on another grid step from 1e-7 apart
+            loose = ("seeds_needed", "seeds_assured") if a["measure"] == "return_auc" else ()
+            assert {k: v for k, v in a.items() if k not in loose} == {k: v for k, v in b.items() if k not in loose}
     assert "| reports | ppo lyapunov, success rate random |" in (out / "recount.md").read_text()
 
     damaged = tmp_path / "damaged"
