@@ -28,6 +28,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -66,12 +67,21 @@ def _wait(executor, condition, timeout: float, what: str) -> None:
         executor.spin_once(timeout_sec=0.005)
 
 
+@contextmanager
+def _probe(name: str):
+    """This benchmark's own node on the graph: (executor, node), all of it shut down on exit."""
+    import rclpy
+
+    from pipeline.ros.graph import session
+
+    with session(lambda: rclpy.create_node(name)) as (executor, (node,), _):
+        yield executor, node
+
+
 def latency(run_dir: Path, scans: int, rate_hz: float, artifacts: Path) -> list[float]:
     """Seconds from each scan's publish to its cmd_vel's arrival."""
-    import rclpy
     from geometry_msgs.msg import Twist
     from nav_msgs.msg import Odometry
-    from rclpy.executors import SingleThreadedExecutor
     from sensor_msgs.msg import LaserScan
 
     from envs.scan import ScanShape
@@ -79,68 +89,54 @@ def latency(run_dir: Path, scans: int, rate_hz: float, artifacts: Path) -> list[
 
     drive = _start("pipeline.drive", f"artifacts_dir={artifacts}", f"drive.run_dir={run_dir}",
                    "drive.goal=[1.2,0.0]")
-    rclpy.init()
-    node = rclpy.create_node("lyapnav_bench_probe")
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    got: list[float] = []
-    node.create_subscription(Twist, "cmd_vel", lambda m: got.append(time.perf_counter()), 10)
-    scan_pub = node.create_publisher(LaserScan, "scan", 10)
-    odom_pub = node.create_publisher(Odometry, "odom", 10)
-    shape, free = ScanShape(0.0, 2 * math.pi / 360, 360), np.full(360, 2.0, dtype=np.float32)
-    out: list[float] = []
-    try:
-        _wait(executor, lambda: scan_pub.get_subscription_count() > 0 and odom_pub.get_subscription_count() > 0,
-              120, "pipeline.drive subscribing")
-        for k in range(scans + 5):  # the first 5: warm-up (discovery, onnxruntime's first runs)
-            t = 0.2 * (k + 1)
-            got.clear()
-            odom_pub.publish(odom_msg((0.0, 0.0, 0.0), 0.0, 0.0, t, "odom", "base_footprint"))
-            msg = scan_msg(free, shape, t, "base_scan", 0.12, 3.5, 0.2)
-            sent = time.perf_counter()
-            scan_pub.publish(msg)
-            _wait(executor, lambda: bool(got), 5, f"a cmd_vel for scan {k}")
-            if k >= 5:
-                out.append(got[0] - sent)
-            end = sent + 1.0 / rate_hz
-            while time.perf_counter() < end:
-                executor.spin_once(timeout_sec=max(0.0, end - time.perf_counter()))
-    finally:
-        _stop(drive)
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown()
+    with _probe("lyapnav_bench_probe") as (executor, node):
+        got: list[float] = []
+        node.create_subscription(Twist, "cmd_vel", lambda m: got.append(time.perf_counter()), 10)
+        scan_pub = node.create_publisher(LaserScan, "scan", 10)
+        odom_pub = node.create_publisher(Odometry, "odom", 10)
+        shape, free = ScanShape(0.0, 2 * math.pi / 360, 360), np.full(360, 2.0, dtype=np.float32)
+        out: list[float] = []
+        try:
+            _wait(executor, lambda: scan_pub.get_subscription_count() > 0 and odom_pub.get_subscription_count() > 0,
+                  120, "pipeline.drive subscribing")
+            for k in range(scans + 5):  # the first 5: warm-up (discovery, onnxruntime's first runs)
+                t = 0.2 * (k + 1)
+                got.clear()
+                odom_pub.publish(odom_msg((0.0, 0.0, 0.0), 0.0, 0.0, t, "odom", "base_footprint"))
+                msg = scan_msg(free, shape, t, "base_scan", 0.12, 3.5, 0.2)
+                sent = time.perf_counter()
+                scan_pub.publish(msg)
+                _wait(executor, lambda: bool(got), 5, f"a cmd_vel for scan {k}")
+                if k >= 5:
+                    out.append(got[0] - sent)
+                end = sent + 1.0 / rate_hz
+                while time.perf_counter() < end:
+                    executor.spin_once(timeout_sec=max(0.0, end - time.perf_counter()))
+        finally:
+            _stop(drive)
     return out
 
 
 def lockstep(run_dir: Path, seconds: float, artifacts: Path) -> tuple[float, dict]:
     """(control steps per second of ros_world + drive in lockstep, drive's command counts)."""
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
     from rosgraph_msgs.msg import Clock
 
     world = _start("pipeline.ros_world", f"artifacts_dir={artifacts}")
     drive = _start("pipeline.drive", f"artifacts_dir={artifacts}", f"drive.run_dir={run_dir}",
                    "drive.goal=[1.2,-1.2]")
-    rclpy.init()
-    node = rclpy.create_node("lyapnav_bench_clock")
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    ticks: list[float] = []
-    node.create_subscription(Clock, "/clock", lambda m: ticks.append(time.perf_counter()), 100)
-    try:
-        _wait(executor, lambda: len(ticks) >= 20, 120, "the closed loop running")
-        warm = time.perf_counter() + min(2.0, seconds)
-        _wait(executor, lambda: time.perf_counter() >= warm, seconds + 10, "the warm-up")
-        start, n0 = time.perf_counter(), len(ticks)
-        _wait(executor, lambda: time.perf_counter() >= start + seconds, seconds + 10, "the window")
-        rate = (len(ticks) - n0) / (time.perf_counter() - start)
-    finally:
-        counts = _stop(drive).get("commands", {})
-        _stop(world)
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown()
+    with _probe("lyapnav_bench_clock") as (executor, node):
+        ticks: list[float] = []
+        node.create_subscription(Clock, "/clock", lambda m: ticks.append(time.perf_counter()), 100)
+        try:
+            _wait(executor, lambda: len(ticks) >= 20, 120, "the closed loop running")
+            warm = time.perf_counter() + min(2.0, seconds)
+            _wait(executor, lambda: time.perf_counter() >= warm, seconds + 10, "the warm-up")
+            start, n0 = time.perf_counter(), len(ticks)
+            _wait(executor, lambda: time.perf_counter() >= start + seconds, seconds + 10, "the window")
+            rate = (len(ticks) - n0) / (time.perf_counter() - start)
+        finally:
+            counts = _stop(drive).get("commands", {})
+            _stop(world)
     return rate, counts
 
 
@@ -173,7 +169,9 @@ def main(argv: list[str] | None = None) -> None:
         common.markdown_table(["measure", "value"], rows), "",
         "The control period is 200 ms (the LDS-01's 5 Hz); the latency is the node's whole path: DDS in, pairing, "
         "scan conversion, observation, onnxruntime, cmd_vel out. Lockstep steps/s is how fast the closed loop runs "
-        "when nothing waits for wall time (the ROS 2 evaluation engine's speed).",
+        "when nothing waits for wall time (the ROS 2 evaluation engine's speed); once drive reaches its goal it "
+        "sends zeros without running the policy (the commands row counts each path), so most of that window's steps "
+        "skip onnxruntime, which the latency rows include.",
     ])
     path = common.write_section("ros", body, args.report)
     print(json.dumps({"report": str(path), "latency_p50_ms": float(np.percentile(ms, 50)),

@@ -18,7 +18,7 @@ from sensor_msgs.msg import LaserScan
 
 from envs.config import ConfigError
 from pipeline.drive import Command, Controller
-from pipeline.ros.graph import Stop, session, spin
+from pipeline.ros.graph import Stop, serve_node
 from pipeline.ros.messages import TWIST_TYPES, read_odom, read_scan, seconds, twist_msg
 from pipeline.ros.sync import Pairer
 
@@ -126,15 +126,8 @@ def drive(cfg: DictConfig, ctl: Controller) -> dict[str, Any]:
     recorder = Recorder(cfg.drive.record, str(cfg.drive.storage), bool(cfg.drive.stamped)) \
         if cfg.drive.record else None
     try:
-        with session() as (executor, _, stop):
-            node = DriveNode(cfg, ctl, stop, recorder)
-            executor.add_node(node)
-            try:
-                spin(executor, stop, cfg.drive.duration_s)
-            finally:
-                node.halt()
-                executor.remove_node(node)
-                node.destroy_node()
+        node, stop = serve_node(lambda stop: DriveNode(cfg, ctl, stop, recorder), cfg.drive.duration_s,
+                                last=lambda n: n.halt())
     finally:
         if recorder is not None:
             recorder.close()

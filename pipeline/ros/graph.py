@@ -57,6 +57,23 @@ def session(*nodes_of: Callable[[], Node]) -> Iterator[tuple[SingleThreadedExecu
             signal.signal(s, handler)
 
 
+def serve_node(make: Callable[[Stop], Node], duration_s: float | None,
+               last: Callable[[Node], None] | None = None) -> tuple[Node, Stop]:
+    """One node (made with the session's Stop) spun until `duration_s`, SIGINT or SIGTERM; `last(node)` runs before it
+    is destroyed (drive's final zero). Returns the node, for its counts, and the Stop, for the signal."""
+    with session() as (executor, _, stop):
+        node = make(stop)
+        executor.add_node(node)
+        try:
+            spin(executor, stop, duration_s)
+        finally:
+            if last is not None:
+                last(node)
+            executor.remove_node(node)
+            node.destroy_node()
+    return node, stop
+
+
 def spin(executor: SingleThreadedExecutor, stop: Stop, duration_s: float | None = None) -> None:
     """Run callbacks until `stop` or `duration_s` of wall time; a callback's recorded error is raised here."""
     end = None if duration_s is None else time.monotonic() + duration_s

@@ -19,7 +19,7 @@ from std_srvs.srv import Empty
 import envs
 from envs.observation import action_of, velocity
 from envs.scan import ScanShape
-from pipeline.ros.graph import Stop, session, spin
+from pipeline.ros.graph import Stop, serve_node
 from pipeline.ros.messages import TWIST_TYPES, clock_msg, odom_msg, read_twist, scan_msg
 from pipeline.ros_world import FAR_GOAL, LDS01_SAMPLES
 
@@ -123,15 +123,10 @@ class WorldNode(Node):
 def serve(cfg: DictConfig, env: envs.NavVecEnv, spawn: list[float]) -> dict[str, Any]:
     """Serve the world until ros_world.duration_s, SIGINT or SIGTERM."""
     torch.set_num_threads(1)  # one robot: 360 rays, nothing to share among threads
-    with session() as (executor, _, stop):
-        node = WorldNode(cfg, env, spawn, stop)
-        executor.add_node(node)
-        try:
-            spin(executor, stop, cfg.ros_world.duration_s)
-        finally:
-            executor.remove_node(node)
-            node.destroy_node()
-            env.close()
+    try:
+        node, stop = serve_node(lambda stop: WorldNode(cfg, env, spawn, stop), cfg.ros_world.duration_s)
+    finally:
+        env.close()
     return {"steps": node.steps, "sim_time_s": round(node.t, 6), "signal": stop.signal}
 
 
