@@ -45,7 +45,7 @@ import torch  # noqa: E402
 from omegaconf import DictConfig, ListConfig, OmegaConf  # noqa: E402
 
 import envs  # noqa: E402
-from envs.config import CONF_DIR, load_group_file, choose, is_int, require  # noqa: E402
+from envs.config import CONF_DIR, load_group_file, choose, is_int, is_real, require  # noqa: E402
 from envs.geometry import draw as draw_shapes  # noqa: E402
 from pipeline.cli import stage_main  # noqa: E402
 from pipeline.errors import NaNError  # noqa: E402
@@ -295,7 +295,7 @@ def _check_ros2(cfg: DictConfig) -> None:
     require(not OmegaConf.select(cfg, "env.layout.randomize"), "evaluate.engine", e.engine,
             "ros2 runs the episodes in the robot's one world; env.layout.randomize=true draws a layout per episode")
     t = e.ros2_timeout_s
-    require(isinstance(t, int | float) and not isinstance(t, bool) and math.isfinite(t) and t > 0,
+    require(is_real(t) and t > 0,
             "evaluate.ros2_timeout_s", t, "must be a number of seconds > 0")
     load_onnx(OmegaConf.merge(cfg, {"drive": {"run_dir": str(e.run_dir or cfg.train.run_dir),
                                               "model_uri": e.model_uri}}), "evaluate")

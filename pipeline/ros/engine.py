@@ -35,6 +35,7 @@ from envs.observation import Task, goal_geometry
 from envs.rewards import Reward, StepData
 from envs.scan import beam_samples, convert_ranges
 from pipeline import drive as drive_stage
+from pipeline.outcomes import OUTCOMES
 from pipeline.ros.drive_node import GOAL_ECHO, DriveNode
 from pipeline.ros.graph import session
 from pipeline.ros.messages import goal_msg, read_odom, read_scan
@@ -208,7 +209,7 @@ def rollout(cfg: DictConfig, env_cfg: DictConfig, episodes: int, seed: int, rand
 
 def _result(record: list[Episode], starts: torch.Tensor, goals: torch.Tensor, task: Task):
     n = len(record)
-    r = {k: torch.zeros(n) for k in ("success", "collision", "timeout", "steps", "path", "return")}
+    r = {k: torch.zeros(n) for k in (*OUTCOMES, "steps", "path", "return")}  # evaluate.rollout's keys
     length = max(len(ep.states) for ep in record)
     paths = torch.zeros(length, n, 2)
     actions = []
