@@ -106,14 +106,8 @@ def load_onnx(cfg: DictConfig, key_prefix: str = "drive") -> NumpyPolicy:
     d = cfg.drive
     num_obs = observation_size(cfg.env)
     if d.model_uri:
-        from pipeline.models import load_policy_model
-        from pipeline.tracking import check_uri
+        from pipeline.models import load_policy_model  # which checks tracking.uri's store first
 
-        check_uri(cfg.tracking.uri)
-        uri = str(cfg.tracking.uri)
-        # MLflow would create an empty store there to look the model up in
-        require(not uri.startswith("sqlite:///") or Path(uri.removeprefix("sqlite:///")).is_file(),
-                f"{key_prefix}.model_uri", d.model_uri, f"tracking.uri = {uri!r} holds no MLflow store yet, so no model")
         return NumpyPolicy(load_policy_model(cfg.tracking.uri, d.model_uri, num_obs, f"{key_prefix}.model_uri").session)
     import onnxruntime
 

@@ -231,11 +231,6 @@ def _target(cfg: DictConfig, run_dir: Path) -> Target:
     """The policy: evaluate.model_uri's MLflow model, or run_dir's policy.pt (both loaded here, to check them)."""
     e = cfg.evaluate
     if e.get("model_uri"):
-        check_uri(cfg.tracking.uri)
-        uri = str(cfg.tracking.uri)
-        # MLflow would create an empty store there to look the model up in
-        require(not uri.startswith("sqlite:///") or Path(uri.removeprefix("sqlite:///")).is_file(),
-                "evaluate.model_uri", e.model_uri, f"tracking.uri = {uri!r} holds no MLflow store yet, so no model")
         model = load_policy_model(cfg.tracking.uri, e.model_uri, envs.observation_size(cfg.env))
         return Target(model, mask_uri(e.model_uri), model.run_id, True)
     require(

@@ -18,8 +18,8 @@ from typing import Any
 import numpy as np
 import torch
 
-from envs.config import ConfigError
-from pipeline.tracking import retry, mask_uri
+from envs.config import ConfigError, require
+from pipeline.tracking import check_uri, retry, mask_uri
 
 MODES = {"register": "log the model and register it as lyapnav-<algo>-<shaping>", "log": "log it only",
          "none": "neither"}
@@ -169,6 +169,10 @@ def load_policy_model(uri: str, model_uri: str, num_obs: int, key: str = "evalua
     hint = "name a model such as models:/lyapnav-ppo-lyapunov/latest or runs:/<run_id>/policy in tracking.uri"
     if not isinstance(model_uri, str) or not model_uri:
         raise ConfigError(f"{key} = {model_uri!r} is invalid: {hint}.")
+    check_uri(uri)
+    # MLflow would create an empty store there to look the model up in
+    require(not str(uri).startswith("sqlite:///") or Path(str(uri).removeprefix("sqlite:///")).is_file(), key,
+            model_uri, f"tracking.uri = {mask_uri(uri)!r} holds no MLflow store yet, so no model")
     with tempfile.TemporaryDirectory(prefix="lyapnav-model-") as tmp:
         try:
             with on_store(uri):
