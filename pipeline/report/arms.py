@@ -115,6 +115,13 @@ class Spec:
 
 
 
+def shaping_questions(variants: dict[str, tuple[str, str]]) -> list[Question]:
+    """A question per shaped variant (name -> (algo, shaping), in order) of an algorithm that has a `none` variant:
+    the shaped against it. The main report's rule, and recount's over a committed report's variants."""
+    return [Question(n, f"{a}-{BASELINE}", a, s, BASELINE, algo_label(a), SHAPING)
+            for n, (a, s) in variants.items() if s != BASELINE and f"{a}-{BASELINE}" in variants]
+
+
 def shaping_spec(cfg: DictConfig, sequential: Sequential | None = None) -> Spec:
     """The main (or pooled, or sequential) report: an arm per variant of report.matrix, a question per shaping of an
     algorithm that has a `none` run."""
@@ -122,8 +129,7 @@ def shaping_spec(cfg: DictConfig, sequential: Sequential | None = None) -> Spec:
     for c in cells(cfg):
         by_variant.setdefault(c.variant, []).append(c)
     algo = {c.variant: (c.algo, c.shaping) for cs in by_variant.values() for c in cs}
-    questions = [Question(n, f"{a}-{BASELINE}", a, s, BASELINE, algo_label(a), "shaping")
-                 for n, (a, s) in algo.items() if s != BASELINE and f"{a}-{BASELINE}" in by_variant]
+    questions = shaping_questions(algo)
     algos = list(dict.fromkeys(a for a, _ in algo.values()))
     shapings = list(dict.fromkeys(s for _, s in algo.values()))
     # which algorithm? every pair of algorithms (in matrix order) per shaping both were trained with

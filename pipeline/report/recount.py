@@ -39,8 +39,8 @@ from pipeline.cli import run_stage
 from pipeline.outcomes import OUTCOMES
 from pipeline.params import recompose
 from pipeline.report import hypotheses, stats, tables
-from pipeline.report.arms import CONTRAST, SHAPING, Contrast, Question, Spec
-from pipeline.report.measures import BASELINE, MEASURES, algo_label, measure
+from pipeline.report.arms import CONTRAST, SHAPING, Contrast, Question, Spec, shaping_questions
+from pipeline.report.measures import MEASURES, measure
 from pipeline.report.summary import PRIMARY, SECONDARY, Comparison, Scores, Summary, compare
 from pipeline.report.verdicts import decide
 
@@ -140,9 +140,7 @@ def spec_of(report: Committed) -> Spec:
                      for v in variants]
         return Spec(CONTRAST, arms, questions, contrast=contrast, variants=variants)
     arms = {v: [] for v, _ in keys}
-    questions = [Question(v, f"{algo}-{BASELINE}", algo, shaping, BASELINE, algo_label(algo), "shaping")
-                 for v in arms for algo, shaping in [v.split("-", 1)]
-                 if shaping != BASELINE and f"{algo}-{BASELINE}" in arms]
+    questions = shaping_questions({v: tuple(v.split("-", 1)) for v in arms})
     return Spec(SHAPING, arms, questions, variants=list(arms))
 
 
