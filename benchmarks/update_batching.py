@@ -43,7 +43,8 @@ def lone(seeds: int, updates: int) -> float:
         n = 10_000
         buf.add(obs=torch.randn(n, OBS), actions=torch.rand(n, ACT) * 2 - 1, rewards=torch.randn(n),
                 next_obs=torch.randn(n, OBS), terminated=(torch.rand(n) < 0.05).float(), dones=torch.zeros(n, 2))
-        algs.append(DDPG(Actor(OBS, ACT, HIDDEN), Critic(OBS, ACT, HIDDEN), buf, num_envs=16))
+        actor, critic = Actor(OBS, ACT, hidden_dims=HIDDEN), Critic(OBS, ACT, hidden_dims=HIDDEN)
+        algs.append(DDPG(actor, critic, buf, num_envs=16))
     for alg in algs:
         for _ in range(10):
             alg.update()
@@ -118,7 +119,7 @@ def stacked(seeds: int, updates: int) -> float:
 def parts(updates: int) -> dict[str, float]:
     """ms for one seed's share that stacking cannot remove: Adam + Polyak over its parameters, and its matmuls at
     this core's fp32 rate (a 512x256 matmul on 512 rows, measured here)."""
-    actor, critic = Actor(OBS, ACT, HIDDEN), Critic(OBS, ACT, HIDDEN)
+    actor, critic = Actor(OBS, ACT, hidden_dims=HIDDEN), Critic(OBS, ACT, hidden_dims=HIDDEN)
     params = [*actor.parameters(), *critic.parameters()]
     for p in params:
         p.grad = torch.randn_like(p)

@@ -36,21 +36,34 @@ from tensordict import TensorDict
 from pipeline.shaping import Shaping
 
 
-class Actor(nn.Module):
-    """Deterministic policy mu(s) = tanh(MLP(s)) * action_scale + action_bias."""
+class MLPNetwork(nn.Module):
+    """An MLP trunk ``self.mlp`` from ``num_in`` to ``num_out`` features: the base of every actor and critic
+    here, so their config keys ``hidden_dims`` and ``activation`` (and their defaults) are declared once."""
 
     def __init__(
         self,
-        num_obs: int,
-        num_actions: int,
+        num_in: int,
+        num_out: int,
         hidden_dims: tuple[int, ...] | list[int] = (512, 256),
         activation: str = "tanh",
-        action_low: float = -1.0,
-        action_high: float = 1.0,
     ) -> None:
-        """Build the MLP and the action scale/bias buffers for actions in [action_low, action_high]."""
+        """Build the MLP num_in -> hidden_dims -> num_out with ``activation`` between layers."""
         super().__init__()
-        self.mlp = MLP(num_obs, num_actions, hidden_dims, activation)
+        self.mlp = MLP(num_in, num_out, hidden_dims, activation)
+
+
+class Actor(MLPNetwork):
+    """Deterministic policy mu(s) = tanh(MLP(s)) * action_scale + action_bias."""
+
+    outputs_per_action = 1
+    """MLP outputs per action dimension (SAC's actor: 2, a mean and a log-std)."""
+
+    def __init__(
+        self, num_obs: int, num_actions: int, action_low: float = -1.0, action_high: float = 1.0, **network
+    ) -> None:
+        """Build the MLP (``network``: MLPNetwork's hidden_dims, activation) and the action scale/bias
+        buffers for actions in [action_low, action_high]."""
+        super().__init__(num_obs, self.outputs_per_action * num_actions, **network)
         self.register_buffer("action_scale", torch.full((num_actions,), (action_high - action_low) / 2.0))
         self.register_buffer("action_bias", torch.full((num_actions,), (action_high + action_low) / 2.0))
 
@@ -60,19 +73,13 @@ class Actor(nn.Module):
         return torch.tanh(self.mlp(obs)) * self.action_scale + self.action_bias
 
 
-class Critic(nn.Module):
+class Critic(MLPNetwork):
     """Action value Q(s, a) = MLP(cat(s, a))."""
 
-    def __init__(
-        self,
-        num_obs: int,
-        num_actions: int,
-        hidden_dims: tuple[int, ...] | list[int] = (512, 256),
-        activation: str = "tanh",
-    ) -> None:
-        """Build the MLP over the concatenated observation and action."""
-        super().__init__()
-        self.mlp = MLP(num_obs + num_actions, 1, hidden_dims, activation)
+    def __init__(self, num_obs: int, num_actions: int, **network) -> None:
+        """Build the MLP over the concatenated observation and action (``network``: MLPNetwork's hidden_dims,
+        activation)."""
+        super().__init__(num_obs + num_actions, 1, **network)
 
     def forward(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         """Q values [B] for observations [B, num_obs] and actions [B, num_actions]."""

@@ -28,10 +28,9 @@ import math
 
 import torch
 import torch.nn as nn
-from rsl_rl.modules import MLP
 from tensordict import TensorDict
 
-from pipeline.algorithms.ddpg import DDPG, ReplayBuffer
+from pipeline.algorithms.ddpg import DDPG, Actor, ReplayBuffer
 from pipeline.algorithms.td3 import (
     TwinCritic,
     clipped_double_q,
@@ -87,31 +86,28 @@ def temperature_loss(
     return -(log_alpha * (log_prob + target_entropy).detach()).mean()
 
 
-class SquashedGaussianActor(nn.Module):
+class SquashedGaussianActor(Actor):
     """Policy pi(a|s): a = tanh(u) * action_scale + action_bias, u ~ N(mean(s), std(s)^2).
 
     One MLP trunk outputs [mean, log_std] (2 * num_actions); ``forward`` is the deterministic action
     tanh(mean(s)) * action_scale + action_bias (what is exported), ``sample`` a reparameterised draw.
     """
 
+    outputs_per_action = 2  # [mean, log_std]
+
     def __init__(
         self,
         num_obs: int,
         num_actions: int,
-        hidden_dims: tuple[int, ...] | list[int] = (512, 256),
-        activation: str = "tanh",
-        action_low: float = -1.0,
-        action_high: float = 1.0,
         log_std_min: float = LOG_STD_MIN,
         log_std_max: float = LOG_STD_MAX,
+        **actor,
     ) -> None:
-        """Build the MLP and the action scale/bias buffers for actions in [action_low, action_high]."""
-        super().__init__()
+        """Build DDPG's Actor with 2 * num_actions outputs (``actor``: its action_low, action_high,
+        hidden_dims, activation) and the log-std clamp."""
+        super().__init__(num_obs, num_actions, **actor)
         self.num_actions = int(num_actions)
         self.log_std_min, self.log_std_max = float(log_std_min), float(log_std_max)
-        self.mlp = MLP(num_obs, 2 * num_actions, hidden_dims, activation)
-        self.register_buffer("action_scale", torch.full((num_actions,), (action_high - action_low) / 2.0))
-        self.register_buffer("action_bias", torch.full((num_actions,), (action_high + action_low) / 2.0))
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         """Deterministic actions tanh(mean(s)) * scale + bias: [B, num_obs] -> [B, num_actions]."""

@@ -31,17 +31,11 @@ from pipeline.shaping import Shaping
 class TwinCritic(nn.Module):
     """Two independent action values (Q1, Q2), each a DDPG ``Critic``, evaluated together."""
 
-    def __init__(
-        self,
-        num_obs: int,
-        num_actions: int,
-        hidden_dims: tuple[int, ...] | list[int] = (512, 256),
-        activation: str = "tanh",
-    ) -> None:
-        """Build Q1 and Q2 with the same architecture and independent initial weights."""
+    def __init__(self, num_obs: int, num_actions: int, **network) -> None:
+        """Build Q1 and Q2 with one architecture (``network``: Critic's) and independent initial weights."""
         super().__init__()
-        self.q1 = Critic(num_obs, num_actions, hidden_dims, activation)
-        self.q2 = Critic(num_obs, num_actions, hidden_dims, activation)
+        self.q1 = Critic(num_obs, num_actions, **network)
+        self.q2 = Critic(num_obs, num_actions, **network)
 
     def forward(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         """Both Q values stacked: [2, B] for observations [B, num_obs] and actions [B, num_actions]."""
