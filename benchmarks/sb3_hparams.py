@@ -1,7 +1,8 @@
-"""The ours -> SB3 hyper-parameter map of benchmarks/train_vs_sb3.py: one row of ALGOS per compared algorithm,
-each reading the numbers both sides train with from our composed config (conf/algo/<algo>.yaml,
-train.num_envs) and turning them into SB3's arguments and the rows of the settings table (what SB3 cannot
-match exactly, too)."""
+"""The ours -> SB3 hyper-parameter map of benchmarks/train_vs_sb3.py, as data: PARAMS, one table for the four
+algorithms, says for each number both sides train with where our composed config holds it (conf/algo/<algo>.yaml,
+train.num_envs), which SB3 argument takes it and how each side converts it; `shared_hparams` and
+`sb3_arguments` read it. ALGOS has one row per compared algorithm: its SB3 class and policy, and the rows of the
+settings table (what SB3 cannot match exactly, too)."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+from omegaconf import OmegaConf
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -60,41 +62,172 @@ def _mlp(hidden: list[int]) -> str:
     return "-".join(map(str, hidden))
 
 
-# --- PPO ---------------------------------------------------------------------------------------------------
+# --- the map ------------------------------------------------------------------------------------------------
 
 
-def ppo_hparams(cfg) -> dict[str, Any]:
-    """PPO's numbers, from conf/algo/ppo.yaml and train.num_envs."""
-    a, n = cfg.algo, int(cfg.train.num_envs)
-    alg = a.algorithm
+def _plain(convert: Callable[[Any], Any]) -> Callable[[Any, Any], Any]:
+    """A converter of the value alone (the config or VecEnv beside it is not needed)."""
+    return lambda value, _: convert(value)
+
+
+def _fixed(value: Any) -> Callable[[Any, Any], Any]:
+    """A constant of the comparison, the same on both sides, read from no key."""
+    return lambda _, __: value
+
+
+_INT, _FLOAT, _LIST, _SAME = _plain(int), _plain(float), _plain(list), _plain(lambda v: v)
+_FLOATS = _plain(lambda v: [float(x) for x in v])
+
+
+def _ppo_batch(_, cfg) -> int:
+    """SB3's batch_size = num_envs * n_steps / num_mini_batches, num_mini_batches by the runner's own rule
+    (algo.mini_batch_size sets it), read from the runner's train cfg."""
     from pipeline.runners.on_policy import OnPolicyRunner
 
-    steps = int(a.num_steps_per_env) - 1  # ours: the last env step of a rollout is look-ahead only
-    # the runner's own rule (algo.mini_batch_size sets num_mini_batches), read from the runner's train cfg
-    mini = int(OnPolicyRunner.train_cfg(a, cfg.shaping, n).cfg["algorithm"]["num_mini_batches"])
-    return {
-        "num_envs": n,
-        "n_steps": steps,
-        "batch_size": n * steps // mini,
-        "n_epochs": int(alg.num_learning_epochs),
-        "learning_rate": float(alg.learning_rate),
-        "betas": [float(b) for b in alg.betas],
-        "gamma": float(alg.gamma),
-        "gae_lambda": float(alg.lam),
-        "clip_range": float(alg.clip_param),
-        "clip_range_vf": float(alg.clip_param) if alg.use_clipped_value_loss else None,
-        "ent_coef": float(alg.entropy_coef),
-        "vf_coef": float(alg.value_loss_coef),
-        "max_grad_norm": float(alg.max_grad_norm),
-        "init_std": float(a.actor.distribution_cfg.init_std),
-        "pi": list(a.actor.hidden_dims),
-        "vf": list(a.critic.hidden_dims),
-        "activation": a.actor.activation,
-    }
+    n = int(cfg.train.num_envs)
+    mini = int(OnPolicyRunner.train_cfg(cfg.algo, cfg.shaping, n).cfg["algorithm"]["num_mini_batches"])
+    return n * (int(cfg.algo.num_steps_per_env) - 1) // mini
 
 
-def ppo_sb3(hp: dict[str, Any], venv) -> tuple[Any, dict[str, Any]]:
-    """SB3 PPO with our numbers: same networks, batch, lr, betas, gamma, clip, epochs, n_steps."""
+def _action_noise(noise: dict[str, Any], venv):
+    """Our exploration noise config as SB3's: one independent process per env."""
+    import numpy as np
+    from stable_baselines3.common.noise import (
+        NormalActionNoise,
+        OrnsteinUhlenbeckActionNoise,
+        VectorizedActionNoise,
+    )
+
+    noise_cfg = dict(noise)
+    kind, dim = noise_cfg.pop("type", "gaussian"), venv.action_space.shape[0]
+    if kind == "gaussian":
+        base = NormalActionNoise(np.zeros(dim), noise_cfg.get("std", 0.1) * np.ones(dim))
+    elif kind == "ou":
+        base = OrnsteinUhlenbeckActionNoise(
+            np.full(dim, noise_cfg.get("mu", 0.0)),
+            noise_cfg.get("sigma", 0.2) * np.ones(dim),
+            theta=noise_cfg.get("theta", 0.15),
+            dt=noise_cfg.get("dt", 1.0),
+        )
+    else:
+        raise ValueError(f"algorithm.noise.type is {kind!r}; allowed for the SB3 side: gaussian, ou.")
+    # a bare NormalActionNoise would give all envs the same noise
+    return VectorizedActionNoise(base, venv.num_envs)
+
+
+def _activation(name: str):
+    from torch import nn
+
+    table = {"tanh": nn.Tanh, "relu": nn.ReLU, "elu": nn.ELU}
+    if name not in table:
+        raise ValueError(f"actor.activation is {name!r}; allowed for the SB3 side: {', '.join(table)}.")
+    return table[name]
+
+
+ALL = ("ppo", "ddpg", "td3", "sac")
+OFF_POLICY = ("ddpg", "td3", "sac")
+
+
+@dataclass(frozen=True)
+class Param:
+    """One row of PARAMS: a number both sides train with."""
+
+    name: str
+    """Its key in the numbers `shared_hparams` returns (the settings rows read them by it)."""
+    ours: str | None
+    """Where our composed config holds it (a dotted key); None: a constant of the comparison."""
+    read: Callable[[Any, Any], Any]
+    """(the value at `ours`, the whole config) -> the number."""
+    sb3: str | None
+    """The SB3 keyword argument that takes it, dotted into nested dicts (policy_kwargs.net_arch.pi); None: none
+    (ours only, or said in the table)."""
+    algos: tuple[str, ...] = ALL
+    """The ALGOS rows it applies to."""
+    write: Callable[[Any, Any], Any] = _SAME
+    """(the number, SB3's VecEnv) -> SB3's value."""
+
+
+PARAMS: tuple[Param, ...] = (
+    Param("num_envs", "train.num_envs", _INT, None),
+    Param("learning_rate", "algo.algorithm.learning_rate", _FLOAT, "learning_rate"),
+    # actor and critic Adam (SB3's off-policy Adam keeps torch's eps=1e-8, as ours)
+    Param("betas", "algo.algorithm.betas", _FLOATS, "policy_kwargs.optimizer_kwargs.betas", write=_plain(tuple)),
+    Param("gamma", "algo.algorithm.gamma", _FLOAT, "gamma"),
+    Param("pi", "algo.actor.hidden_dims", _LIST, "policy_kwargs.net_arch.pi"),
+    Param("activation", "algo.actor.activation", _SAME, "policy_kwargs.activation_fn", write=_plain(_activation)),
+    # --- PPO
+    # ours: the last env step of a rollout is look-ahead only
+    Param("n_steps", "algo.num_steps_per_env", _plain(lambda v: int(v) - 1), "n_steps", ("ppo",)),
+    Param("batch_size", "algo.algorithm.num_mini_batches", _ppo_batch, "batch_size", ("ppo",)),
+    Param("n_epochs", "algo.algorithm.num_learning_epochs", _INT, "n_epochs", ("ppo",)),
+    Param("gae_lambda", "algo.algorithm.lam", _FLOAT, "gae_lambda", ("ppo",)),
+    Param("clip_range", "algo.algorithm.clip_param", _FLOAT, "clip_range", ("ppo",)),
+    Param("clip_range_vf", "algo.algorithm.clip_param",
+          lambda v, cfg: float(v) if cfg.algo.algorithm.use_clipped_value_loss else None, "clip_range_vf", ("ppo",)),
+    Param("ent_coef", "algo.algorithm.entropy_coef", _FLOAT, "ent_coef", ("ppo",)),
+    Param("vf_coef", "algo.algorithm.value_loss_coef", _FLOAT, "vf_coef", ("ppo",)),
+    Param("max_grad_norm", "algo.algorithm.max_grad_norm", _FLOAT, "max_grad_norm", ("ppo",)),
+    Param("init_std", "algo.actor.distribution_cfg.init_std", _FLOAT, "policy_kwargs.log_std_init", ("ppo",),
+          write=_plain(math.log)),
+    Param("vf", "algo.critic.hidden_dims", _LIST, "policy_kwargs.net_arch.vf", ("ppo",)),
+    # SB3 defaults PPO's Adam to eps=1e-5 (ours: torch's 1e-8); same Adam on both sides
+    Param("adam_eps", None, _fixed(1e-8), "policy_kwargs.optimizer_kwargs.eps", ("ppo",)),
+    # --- DDPG, TD3, SAC: replay, warm-up, updates per vector step, networks
+    Param("batch_size", "algo.algorithm.batch_size", _INT, "batch_size", OFF_POLICY),
+    Param("tau", "algo.algorithm.tau", _FLOAT, "tau", OFF_POLICY),
+    Param("buffer_size", "algo.algorithm.buffer_size", _INT, "buffer_size", OFF_POLICY),
+    Param("learning_starts", "algo.num_warmup_steps", _INT, "learning_starts", OFF_POLICY),
+    Param("gradient_steps", "algo.updates_per_step", _INT, "gradient_steps", OFF_POLICY),
+    # train_freq=1 is one vector step of all envs, as our updates_per_step
+    Param("train_freq", None, _fixed(1), "train_freq", OFF_POLICY),
+    Param("qf", "algo.critic.hidden_dims", _LIST, "policy_kwargs.net_arch.qf", OFF_POLICY),
+    Param("noise", "algo.algorithm.noise", _plain(dict), "action_noise", ("ddpg", "td3"), write=_action_noise),
+    # SB3 gives DDPG one critic; TD3 and SAC twin critics, as ours
+    Param("n_critics", None, _fixed(2), "policy_kwargs.n_critics", ("td3", "sac")),
+    # --- TD3: ours in units of the action scale; SB3 in its [-1, 1] action space; our actions are in [-1, 1]
+    Param("policy_delay", "algo.algorithm.policy_delay", _INT, "policy_delay", ("td3",)),
+    Param("target_policy_noise", "algo.algorithm.target_noise", _FLOAT, "target_policy_noise", ("td3",)),
+    Param("target_noise_clip", "algo.algorithm.noise_clip", _FLOAT, "target_noise_clip", ("td3",)),
+    # --- SAC: learned temperature, log_alpha starting at log(init_alpha)
+    Param("init_alpha", "algo.algorithm.init_alpha", _FLOAT, "ent_coef", ("sac",), write=_plain(lambda v: f"auto_{v}")),
+    # ours: target_entropy null means -(number of actions), as SB3's "auto"; said explicitly to SB3
+    Param("target_entropy", "algo.algorithm.target_entropy", _plain(lambda v: None if v is None else float(v)),
+          "target_entropy", ("sac",), write=lambda v, venv: -float(venv.action_space.shape[0]) if v is None else v),
+)
+"""The ours -> SB3 map: every number both sides train with, for the four algorithms (a new one: its rows here
+and its row of ALGOS). What SB3 cannot match exactly is in each algorithm's settings rows."""
+
+_ABSENT = object()
+
+
+def shared_hparams(algo: str, cfg) -> dict[str, Any]:
+    """The numbers both sides train with: PARAMS' rows for `algo`, each read at its key of our composed config."""
+    values = {}
+    for p in PARAMS:
+        if algo in p.algos:
+            value = None if p.ours is None else OmegaConf.select(cfg, p.ours, default=_ABSENT)
+            if value is _ABSENT:
+                raise SystemExit(f"error: our config for {algo} has no {p.ours}, which the ours -> SB3 map "
+                                 f"(benchmarks/sb3_hparams.PARAMS, {p.name}) reads.")
+            values[p.name] = p.read(value, cfg)
+    return values
+
+
+def sb3_arguments(algo: str, hp: dict[str, Any], venv) -> dict[str, Any]:
+    """SB3's keyword arguments but seed, device and verbose: PARAMS' rows for `algo` that name one, from `hp`."""
+    kwargs: dict[str, Any] = {}
+    for p in PARAMS:
+        if algo in p.algos and p.sb3 is not None:
+            *outer, key = p.sb3.split(".")
+            node = kwargs
+            for k in outer:
+                node = node.setdefault(k, {})
+            node[key] = p.write(hp[p.name], venv)
+    return kwargs
+
+
+def tanh_mean_policy():
+    """SB3's MlpPolicy for PPO with a tanh on the Gaussian mean, as our actor's last_activation: tanh."""
     from stable_baselines3.common.policies import ActorCriticPolicy
     from torch import nn
 
@@ -106,27 +239,10 @@ def ppo_sb3(hp: dict[str, Any], venv) -> tuple[Any, dict[str, Any]]:
             # the optimizer holds the Linear's parameters already; wrapping it adds none
             self.action_net = nn.Sequential(self.action_net, nn.Tanh())
 
-    policy_kwargs = {
-        "net_arch": {"pi": hp["pi"], "vf": hp["vf"]},
-        "activation_fn": _activation(hp["activation"]),
-        "log_std_init": math.log(hp["init_std"]),
-        # SB3 defaults PPO's Adam to eps=1e-5 (ours: torch's 1e-8); same Adam on both sides
-        "optimizer_kwargs": {"eps": 1e-8, "betas": tuple(hp["betas"])},
-    }
-    return TanhMeanPolicy, {
-        "learning_rate": hp["learning_rate"],
-        "n_steps": hp["n_steps"],
-        "batch_size": hp["batch_size"],
-        "n_epochs": hp["n_epochs"],
-        "gamma": hp["gamma"],
-        "gae_lambda": hp["gae_lambda"],
-        "clip_range": hp["clip_range"],
-        "clip_range_vf": hp["clip_range_vf"],
-        "ent_coef": hp["ent_coef"],
-        "vf_coef": hp["vf_coef"],
-        "max_grad_norm": hp["max_grad_norm"],
-        "policy_kwargs": policy_kwargs,
-    }
+    return TanhMeanPolicy
+
+
+# --- the settings table -------------------------------------------------------------------------------------
 
 
 def ppo_settings(hp: dict[str, Any]) -> list[list[str]]:
@@ -173,147 +289,6 @@ def ppo_settings(hp: dict[str, Any]) -> list[list[str]]:
     ]
 
 
-# --- off-policy: DDPG, TD3, SAC -----------------------------------------------------------------------------
-
-
-def off_policy_hparams(cfg) -> dict[str, Any]:
-    """What DDPG, TD3 and SAC share (conf/algo/<algo>.yaml and train.num_envs); each adds its own."""
-    a, n = cfg.algo, int(cfg.train.num_envs)
-    alg = a.algorithm
-    return {
-        "num_envs": n,
-        "batch_size": int(alg.batch_size),
-        "learning_rate": float(alg.learning_rate),
-        "betas": [float(b) for b in alg.betas],
-        "gamma": float(alg.gamma),
-        "tau": float(alg.tau),
-        "buffer_size": int(alg.buffer_size),
-        "learning_starts": int(a.num_warmup_steps),
-        "gradient_steps": int(a.updates_per_step),
-        "train_freq": 1,
-        "pi": list(a.actor.hidden_dims),
-        "qf": list(a.critic.hidden_dims),
-        "activation": a.actor.activation,
-    }
-
-
-def ddpg_hparams(cfg) -> dict[str, Any]:
-    return {**off_policy_hparams(cfg), "noise": dict(cfg.algo.algorithm.noise)}
-
-
-def td3_hparams(cfg) -> dict[str, Any]:
-    alg = cfg.algo.algorithm
-    return {
-        **ddpg_hparams(cfg),
-        "policy_delay": int(alg.policy_delay),
-        # ours: in units of the action scale; SB3: in its [-1, 1] action space; our actions are in [-1, 1]
-        "target_policy_noise": float(alg.target_noise),
-        "target_noise_clip": float(alg.noise_clip),
-    }
-
-
-def sac_hparams(cfg) -> dict[str, Any]:
-    alg = cfg.algo.algorithm
-    target = alg.get("target_entropy")
-    return {
-        **off_policy_hparams(cfg),
-        "init_alpha": float(alg.init_alpha),
-        "target_entropy": None if target is None else float(target),  # None: -(number of actions), both sides
-    }
-
-
-def off_policy_sb3(hp: dict[str, Any], n_critics: int | None = None) -> dict[str, Any]:
-    """SB3 arguments DDPG, TD3 and SAC share: replay, warm-up, updates per vector step, networks, Adam."""
-    policy_kwargs: dict[str, Any] = {
-        "net_arch": {"pi": hp["pi"], "qf": hp["qf"]},
-        "activation_fn": _activation(hp["activation"]),
-        # actor and critic Adam (SB3's off-policy Adam keeps torch's eps=1e-8, as ours)
-        "optimizer_kwargs": {"betas": tuple(hp["betas"])},
-    }
-    if n_critics is not None:
-        policy_kwargs["n_critics"] = n_critics
-    return {
-        "learning_rate": hp["learning_rate"],
-        "buffer_size": hp["buffer_size"],
-        "learning_starts": hp["learning_starts"],
-        "batch_size": hp["batch_size"],
-        "tau": hp["tau"],
-        "gamma": hp["gamma"],
-        # train_freq=1 is one vector step of all envs, as our updates_per_step
-        "train_freq": hp["train_freq"],
-        "gradient_steps": hp["gradient_steps"],
-        "policy_kwargs": policy_kwargs,
-    }
-
-
-def _action_noise(hp: dict[str, Any], venv):
-    """Our exploration noise config as SB3's: one independent process per env."""
-    import numpy as np
-    from stable_baselines3.common.noise import (
-        NormalActionNoise,
-        OrnsteinUhlenbeckActionNoise,
-        VectorizedActionNoise,
-    )
-
-    noise_cfg = dict(hp["noise"])
-    kind, n, dim = noise_cfg.pop("type", "gaussian"), hp["num_envs"], venv.action_space.shape[0]
-    if kind == "gaussian":
-        base = NormalActionNoise(np.zeros(dim), noise_cfg.get("std", 0.1) * np.ones(dim))
-    elif kind == "ou":
-        base = OrnsteinUhlenbeckActionNoise(
-            np.full(dim, noise_cfg.get("mu", 0.0)),
-            noise_cfg.get("sigma", 0.2) * np.ones(dim),
-            theta=noise_cfg.get("theta", 0.15),
-            dt=noise_cfg.get("dt", 1.0),
-        )
-    else:
-        raise ValueError(f"algorithm.noise.type is {kind!r}; allowed for the SB3 side: gaussian, ou.")
-    # a bare NormalActionNoise would give all envs the same noise
-    return VectorizedActionNoise(base, n)
-
-
-def ddpg_sb3(hp: dict[str, Any], venv) -> tuple[Any, dict[str, Any]]:
-    """SB3 DDPG with our numbers (SB3 gives it one critic, no delay, no target smoothing)."""
-    return "MlpPolicy", {**off_policy_sb3(hp), "action_noise": _action_noise(hp, venv)}
-
-
-def td3_sb3(hp: dict[str, Any], venv) -> tuple[Any, dict[str, Any]]:
-    """SB3 TD3 with our numbers: twin critics, policy delay, target smoothing, Gaussian exploration.
-
-    Not matched exactly: SB3 counts an update before testing the delay, so its actor (and the targets)
-    step on critic updates d, 2d, 3d, ...; ours on 1, 1 + d, 1 + 2d, ... (pipeline/algorithms/td3.py): the
-    same rate, one critic update out of phase. SB3 has no setting for it.
-    """
-    return "MlpPolicy", {
-        **off_policy_sb3(hp, n_critics=2),
-        "action_noise": _action_noise(hp, venv),
-        "policy_delay": hp["policy_delay"],
-        "target_policy_noise": hp["target_policy_noise"],
-        "target_noise_clip": hp["target_noise_clip"],
-    }
-
-
-def sac_sb3(hp: dict[str, Any], venv) -> tuple[Any, dict[str, Any]]:
-    """SB3 SAC with our numbers: twin soft critics, learned temperature from init_alpha, same target entropy.
-
-    Not matched exactly (SB3 has no setting for any of them):
-    - critic loss: SB3 0.5 * sum of the critics' MSE, ours the sum (Adam's steps barely depend on the scale);
-    - update order: SB3 steps temperature, critic, actor; ours critic, actor, temperature. Both use the
-      temperature from before the step in every loss and one actor sample for the actor and temperature
-      losses (SB3 draws it before the critic step, ours after: the actor has not moved), so the updates
-      agree in distribution but not draw for draw;
-    - the temperature's Adam: SB3 builds it with torch's default betas (0.9, 0.999), ours with
-      algorithm.betas; the same numbers while conf/algo/sac.yaml keeps (0.9, 0.999).
-    """
-    target = hp["target_entropy"]
-    return "MlpPolicy", {
-        **off_policy_sb3(hp, n_critics=2),
-        "ent_coef": f"auto_{hp['init_alpha']}",  # learned, log_alpha starting at log(init_alpha)
-        # ours: target_entropy null means -(number of actions), as SB3's "auto"; said explicitly here
-        "target_entropy": -float(venv.action_space.shape[0]) if target is None else target,
-    }
-
-
 def _off_policy_settings(hp: dict[str, Any]) -> list[list[str]]:
     """Hyper-parameter table rows DDPG, TD3 and SAC share."""
     return [
@@ -358,6 +333,9 @@ def ddpg_settings(hp: dict[str, Any]) -> list[list[str]]:
 
 
 def td3_settings(hp: dict[str, Any]) -> list[list[str]]:
+    """TD3's rows. Not matched exactly: SB3 counts an update before testing the delay, so its actor (and the
+    targets) step on critic updates d, 2d, 3d, ...; ours on 1, 1 + d, 1 + 2d, ... (pipeline/algorithms/td3.py):
+    the same rate, one critic update out of phase. SB3 has no setting for it."""
     d = hp["policy_delay"]
     return [
         *_off_policy_settings(hp),
@@ -390,6 +368,15 @@ def td3_settings(hp: dict[str, Any]) -> list[list[str]]:
 
 
 def sac_settings(hp: dict[str, Any]) -> list[list[str]]:
+    """SAC's rows. Not matched exactly (SB3 has no setting for any of them):
+    - critic loss: SB3 0.5 * sum of the critics' MSE, ours the sum (Adam's steps barely depend on the scale);
+    - update order: SB3 steps temperature, critic, actor; ours critic, actor, temperature. Both use the
+      temperature from before the step in every loss and one actor sample for the actor and temperature
+      losses (SB3 draws it before the critic step, ours after: the actor has not moved), so the updates
+      agree in distribution but not draw for draw;
+    - the temperature's Adam: SB3 builds it with torch's default betas (0.9, 0.999), ours with
+      algorithm.betas; the same numbers while conf/algo/sac.yaml keeps (0.9, 0.999).
+    """
     target = hp["target_entropy"]
     ours_target = "null = −(number of actions) = −2" if target is None else f"{target}"
     betas = tuple(hp["betas"])
@@ -444,14 +431,13 @@ class Algo:
     """conf/algo/<name>.yaml; --algos choice."""
     sb3: str
     """The stable_baselines3 class it is compared with."""
-    hparams: Callable[[Any], dict[str, Any]]
-    """Our composed config -> the numbers both sides train with."""
-    sb3_args: Callable[[dict[str, Any], Any], tuple[Any, dict[str, Any]]]
-    """(those numbers, the VecEnv) -> (SB3 policy, SB3's keyword arguments but seed, device, verbose)."""
     settings: Callable[[dict[str, Any]], list[list[str]]]
-    """Those numbers -> rows (setting, ours, SB3) of the hyper-parameter table, what is not matched too."""
+    """The numbers both sides train with (`shared_hparams`) -> rows (setting, ours, SB3) of the
+    hyper-parameter table, what is not matched too."""
     target: float
     """Throughput target: env-steps/s ratio ours / SB3."""
+    policy: str | Callable[[], Any] = "MlpPolicy"
+    """SB3's policy: a name, or a function that builds the class (SB3 is imported only then)."""
     steps: int = 16384
     """Throughput budget in env steps (--steps)."""
     cap: float = 480.0
@@ -473,34 +459,21 @@ ALGOS: dict[str, Algo] = {
     for spec in (
         # the issue's targets: PPO 3x, DDPG 2x; TD3 and SAC share DDPG's loop and take its 2x
         Algo(
-            "ppo", "PPO", ppo_hparams, ppo_sb3, ppo_settings, 3.0,
+            "ppo", "PPO", ppo_settings, 3.0, policy=tanh_mean_policy,
             cap=300.0, quick_cap=90.0, solve_repeats=3, default=True,
         ),
-        Algo("ddpg", "DDPG", ddpg_hparams, ddpg_sb3, ddpg_settings, 2.0, default=True),
-        Algo("td3", "TD3", td3_hparams, td3_sb3, td3_settings, 2.0),
-        Algo("sac", "SAC", sac_hparams, sac_sb3, sac_settings, 2.0),
+        Algo("ddpg", "DDPG", ddpg_settings, 2.0, default=True),
+        Algo("td3", "TD3", td3_settings, 2.0),
+        Algo("sac", "SAC", sac_settings, 2.0),
     )
 }
 
 
-def shared_hparams(algo: str, cfg) -> dict[str, Any]:
-    """The numbers both sides train with, read from our config (conf/algo/<algo>.yaml and train.num_envs)."""
-    return ALGOS[algo].hparams(cfg)
-
-
-def _activation(name: str):
-    from torch import nn
-
-    table = {"tanh": nn.Tanh, "relu": nn.ReLU, "elu": nn.ELU}
-    if name not in table:
-        raise ValueError(f"actor.activation is {name!r}; allowed for the SB3 side: {', '.join(table)}.")
-    return table[name]
-
-
 def build_sb3(algo: str, hp: dict[str, Any], venv, seed: int):
-    """SB3's class for `algo` with our numbers (see the algo's `sb3_args`)."""
+    """SB3's class for `algo` with our numbers (`sb3_arguments`) and its policy."""
     import stable_baselines3
 
     spec = ALGOS[algo]
-    policy, kwargs = spec.sb3_args(hp, venv)
+    policy = spec.policy() if callable(spec.policy) else spec.policy
+    kwargs = sb3_arguments(algo, hp, venv)
     return getattr(stable_baselines3, spec.sb3)(policy, venv, **kwargs, seed=seed, device="cpu", verbose=0)

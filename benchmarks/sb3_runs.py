@@ -10,7 +10,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from benchmarks.common import run_worker
-from benchmarks.sb3_hparams import ALGOS, compose_cfg, on_policy, sb3_on_policy
+from benchmarks.sb3_hparams import ALGOS, compose_cfg, on_policy, sb3_on_policy, shared_hparams
 
 SCRIPT = Path(__file__).with_name("train_vs_sb3.py")
 """The script a worker runs (its --worker mode)."""
@@ -111,6 +111,6 @@ def check_algos(a: argparse.Namespace) -> dict[str, bool]:
                 f"error: our {algo} is {kind(ours)} (conf/algo/{algo}.yaml's runner) but stable_baselines3."
                 f"{spec.sb3} is {kind(theirs)}; allowed: an SB3 class of the same kind in ALGOS."
             )
-        spec.hparams(cfg)  # a config the mapping cannot read fails here, before any run
+        shared_hparams(algo, cfg)  # a config the mapping cannot read fails here, before any run
         kinds[algo] = ours
     return kinds

@@ -259,6 +259,15 @@ def test_time_to_solve_tiny(tmp_path):
     assert all(" s (" in c for r in every for c in r[3:5]), every
 
 
+def sb3_venv(cfg, num_envs: int = 2):
+    """Our SB3 VecEnv adapter over cfg's world, as train_vs_sb3's SB3 worker builds it."""
+    import envs
+    from envs.sb3 import Sb3NavVecEnv
+
+    return Sb3NavVecEnv(envs.make(cfg.env, num_envs, backend="batched", seed=0))
+
+
+@needs_sb3
 def test_td3_tuned_candidate_is_the_preset_on_both_sides():
     # time_to_solve's "tuned" TD3 candidate is experiment=td3_tuned's change, and SB3 gets it as its own arguments
     from omegaconf import OmegaConf
@@ -269,11 +278,36 @@ def test_td3_tuned_candidate_is_the_preset_on_both_sides():
     ours = train_vs_sb3.compose_cfg("td3", list(tuned.overrides))
     preset = train_vs_sb3.compose_cfg("td3", ["experiment=td3_tuned"])
     assert OmegaConf.to_container(ours.algo) == OmegaConf.to_container(preset.algo)
-    plain = sb3_hparams.td3_hparams(train_vs_sb3.compose_cfg("td3", []))
-    hp = sb3_hparams.td3_hparams(ours)
+    plain = sb3_hparams.shared_hparams("td3", train_vs_sb3.compose_cfg("td3", []))
+    hp = sb3_hparams.shared_hparams("td3", ours)
     assert (plain["gradient_steps"], plain["noise"]["std"]) == (1, 0.1)
     assert (hp["gradient_steps"], hp["noise"]["std"]) == (2, 0.2)
-    assert sb3_hparams.off_policy_sb3(hp)["gradient_steps"] == 2
+    venv = sb3_venv(ours)
+    kwargs = sb3_hparams.sb3_arguments("td3", hp, venv)
+    venv.close()
+    assert kwargs["gradient_steps"] == 2 and kwargs["action_noise"].noises[0]._sigma.tolist() == [0.2, 0.2]
+
+
+@needs_sb3
+def test_the_sb3_map_reads_only_keys_our_config_has_and_passes_only_arguments_sb3_takes():
+    # PARAMS is data: each row's key is in the composed config of every algo it names, and its SB3 argument is
+    # one the algo's SB3 class (or its policy, for policy_kwargs) accepts
+    import inspect
+
+    import stable_baselines3
+    from omegaconf import OmegaConf
+
+    for algo, spec in sb3_hparams.ALGOS.items():
+        cfg = train_vs_sb3.compose_cfg(algo, [])
+        rows = [p for p in sb3_hparams.PARAMS if algo in p.algos]
+        assert len({p.name for p in rows}) == len(rows), algo  # one number a name
+        missing = [p.ours for p in rows if p.ours and OmegaConf.select(cfg, p.ours, default=KeyError) is KeyError]
+        assert missing == [], (algo, missing)
+        cls = getattr(stable_baselines3, spec.sb3)
+        policy = spec.policy() if callable(spec.policy) else cls.policy_aliases[spec.policy]
+        takes = {*inspect.signature(cls).parameters, *(f"policy_kwargs.{k}" for k in inspect.signature(policy).parameters)}
+        unknown = [p.sb3 for p in rows if p.sb3 and not any(p.sb3 == t or p.sb3.startswith(t + ".") for t in takes)]
+        assert unknown == [], (algo, unknown)
 
 
 def _verdict_power(tmp_path, *args: str) -> subprocess.CompletedProcess:
