@@ -1,8 +1,8 @@
 """The ours -> SB3 hyper-parameter map of benchmarks/train_vs_sb3.py, as data: PARAMS, one table for the four
-algorithms, says for each number both sides train with where our composed config holds it (conf/algo/<algo>.yaml,
-train.num_envs), which SB3 argument takes it and how each side converts it; `shared_hparams` and
-`sb3_arguments` read it. ALGOS has one row per compared algorithm: its SB3 class and policy, and the rows of the
-settings table (what SB3 cannot match exactly, too)."""
+algorithms, says for each number both sides train with where our composed config holds it
+(conf/algo/<algo>.yaml, train.num_envs), which SB3 argument takes it and how each side converts it;
+`shared_hparams` and `sb3_arguments` read it. ALGOS has one row per compared algorithm: its SB3 class and
+policy, and the rows of the settings table (what SB3 cannot match exactly, too)."""
 
 from __future__ import annotations
 
@@ -124,8 +124,20 @@ def _activation(name: str):
     return table[name]
 
 
-ALL = ("ppo", "ddpg", "td3", "sac")
-OFF_POLICY = ("ddpg", "td3", "sac")
+def _value_clip(clip_param, cfg) -> float | None:
+    """PPO's value clip: clip_param where algorithm.use_clipped_value_loss, else none."""
+    return float(clip_param) if cfg.algo.algorithm.use_clipped_value_loss else None
+
+
+def _entropy_target(target: float | None, venv) -> float:
+    """SAC's entropy target; ours null: -(number of actions)."""
+    return -float(venv.action_space.shape[0]) if target is None else target
+
+
+_OPTIONAL_FLOAT = _plain(lambda v: None if v is None else float(v))
+_POLICY = "policy_kwargs"
+ALL, OFF_POLICY = ("ppo", "ddpg", "td3", "sac"), ("ddpg", "td3", "sac")
+PPO, TD3, SAC = ("ppo",), ("td3",), ("sac",)
 
 
 @dataclass(frozen=True)
@@ -139,8 +151,8 @@ class Param:
     read: Callable[[Any, Any], Any]
     """(the value at `ours`, the whole config) -> the number."""
     sb3: str | None
-    """The SB3 keyword argument that takes it, dotted into nested dicts (policy_kwargs.net_arch.pi); None: none
-    (ours only, or said in the table)."""
+    """The SB3 keyword argument that takes it, dotted into nested dicts (policy_kwargs.net_arch.pi); None:
+    none (ours only, or said in the table)."""
     algos: tuple[str, ...] = ALL
     """The ALGOS rows it applies to."""
     write: Callable[[Any, Any], Any] = _SAME
@@ -151,27 +163,27 @@ PARAMS: tuple[Param, ...] = (
     Param("num_envs", "train.num_envs", _INT, None),
     Param("learning_rate", "algo.algorithm.learning_rate", _FLOAT, "learning_rate"),
     # actor and critic Adam (SB3's off-policy Adam keeps torch's eps=1e-8, as ours)
-    Param("betas", "algo.algorithm.betas", _FLOATS, "policy_kwargs.optimizer_kwargs.betas", write=_plain(tuple)),
+    Param("betas", "algo.algorithm.betas", _FLOATS, f"{_POLICY}.optimizer_kwargs.betas", write=_plain(tuple)),
     Param("gamma", "algo.algorithm.gamma", _FLOAT, "gamma"),
-    Param("pi", "algo.actor.hidden_dims", _LIST, "policy_kwargs.net_arch.pi"),
-    Param("activation", "algo.actor.activation", _SAME, "policy_kwargs.activation_fn", write=_plain(_activation)),
+    Param("pi", "algo.actor.hidden_dims", _LIST, f"{_POLICY}.net_arch.pi"),
+    Param("activation", "algo.actor.activation", _SAME, f"{_POLICY}.activation_fn",
+          write=_plain(_activation)),
     # --- PPO
     # ours: the last env step of a rollout is look-ahead only
-    Param("n_steps", "algo.num_steps_per_env", _plain(lambda v: int(v) - 1), "n_steps", ("ppo",)),
-    Param("batch_size", "algo.algorithm.num_mini_batches", _ppo_batch, "batch_size", ("ppo",)),
-    Param("n_epochs", "algo.algorithm.num_learning_epochs", _INT, "n_epochs", ("ppo",)),
-    Param("gae_lambda", "algo.algorithm.lam", _FLOAT, "gae_lambda", ("ppo",)),
-    Param("clip_range", "algo.algorithm.clip_param", _FLOAT, "clip_range", ("ppo",)),
-    Param("clip_range_vf", "algo.algorithm.clip_param",
-          lambda v, cfg: float(v) if cfg.algo.algorithm.use_clipped_value_loss else None, "clip_range_vf", ("ppo",)),
-    Param("ent_coef", "algo.algorithm.entropy_coef", _FLOAT, "ent_coef", ("ppo",)),
-    Param("vf_coef", "algo.algorithm.value_loss_coef", _FLOAT, "vf_coef", ("ppo",)),
-    Param("max_grad_norm", "algo.algorithm.max_grad_norm", _FLOAT, "max_grad_norm", ("ppo",)),
-    Param("init_std", "algo.actor.distribution_cfg.init_std", _FLOAT, "policy_kwargs.log_std_init", ("ppo",),
+    Param("n_steps", "algo.num_steps_per_env", _plain(lambda v: int(v) - 1), "n_steps", PPO),
+    Param("batch_size", "algo.algorithm.num_mini_batches", _ppo_batch, "batch_size", PPO),
+    Param("n_epochs", "algo.algorithm.num_learning_epochs", _INT, "n_epochs", PPO),
+    Param("gae_lambda", "algo.algorithm.lam", _FLOAT, "gae_lambda", PPO),
+    Param("clip_range", "algo.algorithm.clip_param", _FLOAT, "clip_range", PPO),
+    Param("clip_range_vf", "algo.algorithm.clip_param", _value_clip, "clip_range_vf", PPO),
+    Param("ent_coef", "algo.algorithm.entropy_coef", _FLOAT, "ent_coef", PPO),
+    Param("vf_coef", "algo.algorithm.value_loss_coef", _FLOAT, "vf_coef", PPO),
+    Param("max_grad_norm", "algo.algorithm.max_grad_norm", _FLOAT, "max_grad_norm", PPO),
+    Param("init_std", "algo.actor.distribution_cfg.init_std", _FLOAT, f"{_POLICY}.log_std_init", PPO,
           write=_plain(math.log)),
-    Param("vf", "algo.critic.hidden_dims", _LIST, "policy_kwargs.net_arch.vf", ("ppo",)),
+    Param("vf", "algo.critic.hidden_dims", _LIST, f"{_POLICY}.net_arch.vf", PPO),
     # SB3 defaults PPO's Adam to eps=1e-5 (ours: torch's 1e-8); same Adam on both sides
-    Param("adam_eps", None, _fixed(1e-8), "policy_kwargs.optimizer_kwargs.eps", ("ppo",)),
+    Param("adam_eps", None, _fixed(1e-8), f"{_POLICY}.optimizer_kwargs.eps", PPO),
     # --- DDPG, TD3, SAC: replay, warm-up, updates per vector step, networks
     Param("batch_size", "algo.algorithm.batch_size", _INT, "batch_size", OFF_POLICY),
     Param("tau", "algo.algorithm.tau", _FLOAT, "tau", OFF_POLICY),
@@ -180,19 +192,20 @@ PARAMS: tuple[Param, ...] = (
     Param("gradient_steps", "algo.updates_per_step", _INT, "gradient_steps", OFF_POLICY),
     # train_freq=1 is one vector step of all envs, as our updates_per_step
     Param("train_freq", None, _fixed(1), "train_freq", OFF_POLICY),
-    Param("qf", "algo.critic.hidden_dims", _LIST, "policy_kwargs.net_arch.qf", OFF_POLICY),
-    Param("noise", "algo.algorithm.noise", _plain(dict), "action_noise", ("ddpg", "td3"), write=_action_noise),
+    Param("qf", "algo.critic.hidden_dims", _LIST, f"{_POLICY}.net_arch.qf", OFF_POLICY),
+    Param("noise", "algo.algorithm.noise", _plain(dict), "action_noise", ("ddpg", "td3"),
+          write=_action_noise),
     # SB3 gives DDPG one critic; TD3 and SAC twin critics, as ours
-    Param("n_critics", None, _fixed(2), "policy_kwargs.n_critics", ("td3", "sac")),
+    Param("n_critics", None, _fixed(2), f"{_POLICY}.n_critics", ("td3", "sac")),
     # --- TD3: ours in units of the action scale; SB3 in its [-1, 1] action space; our actions are in [-1, 1]
-    Param("policy_delay", "algo.algorithm.policy_delay", _INT, "policy_delay", ("td3",)),
-    Param("target_policy_noise", "algo.algorithm.target_noise", _FLOAT, "target_policy_noise", ("td3",)),
-    Param("target_noise_clip", "algo.algorithm.noise_clip", _FLOAT, "target_noise_clip", ("td3",)),
+    Param("policy_delay", "algo.algorithm.policy_delay", _INT, "policy_delay", TD3),
+    Param("target_policy_noise", "algo.algorithm.target_noise", _FLOAT, "target_policy_noise", TD3),
+    Param("target_noise_clip", "algo.algorithm.noise_clip", _FLOAT, "target_noise_clip", TD3),
     # --- SAC: learned temperature, log_alpha starting at log(init_alpha)
-    Param("init_alpha", "algo.algorithm.init_alpha", _FLOAT, "ent_coef", ("sac",), write=_plain(lambda v: f"auto_{v}")),
+    Param("init_alpha", "algo.algorithm.init_alpha", _FLOAT, "ent_coef", SAC, write=_plain("auto_{}".format)),
     # ours: target_entropy null means -(number of actions), as SB3's "auto"; said explicitly to SB3
-    Param("target_entropy", "algo.algorithm.target_entropy", _plain(lambda v: None if v is None else float(v)),
-          "target_entropy", ("sac",), write=lambda v, venv: -float(venv.action_space.shape[0]) if v is None else v),
+    Param("target_entropy", "algo.algorithm.target_entropy", _OPTIONAL_FLOAT, "target_entropy", SAC,
+          write=_entropy_target),
 )
 """The ours -> SB3 map: every number both sides train with, for the four algorithms (a new one: its rows here
 and its row of ALGOS). What SB3 cannot match exactly is in each algorithm's settings rows."""
@@ -201,7 +214,7 @@ _ABSENT = object()
 
 
 def shared_hparams(algo: str, cfg) -> dict[str, Any]:
-    """The numbers both sides train with: PARAMS' rows for `algo`, each read at its key of our composed config."""
+    """The numbers both sides train with: PARAMS' rows for `algo`, each read at its key of our config."""
     values = {}
     for p in PARAMS:
         if algo in p.algos:
@@ -214,7 +227,7 @@ def shared_hparams(algo: str, cfg) -> dict[str, Any]:
 
 
 def sb3_arguments(algo: str, hp: dict[str, Any], venv) -> dict[str, Any]:
-    """SB3's keyword arguments but seed, device and verbose: PARAMS' rows for `algo` that name one, from `hp`."""
+    """SB3's keyword arguments but seed, device and verbose: PARAMS' rows for `algo` that name one."""
     kwargs: dict[str, Any] = {}
     for p in PARAMS:
         if algo in p.algos and p.sb3 is not None:
@@ -333,9 +346,9 @@ def ddpg_settings(hp: dict[str, Any]) -> list[list[str]]:
 
 
 def td3_settings(hp: dict[str, Any]) -> list[list[str]]:
-    """TD3's rows. Not matched exactly: SB3 counts an update before testing the delay, so its actor (and the
-    targets) step on critic updates d, 2d, 3d, ...; ours on 1, 1 + d, 1 + 2d, ... (pipeline/algorithms/td3.py):
-    the same rate, one critic update out of phase. SB3 has no setting for it."""
+    """TD3's rows. Not matched exactly: SB3 counts an update before testing the delay, so its actor (and
+    the targets) step on critic updates d, 2d, 3d, ...; ours on 1, 1 + d, 1 + 2d, ...
+    (pipeline/algorithms/td3.py): the same rate, one critic update out of phase. SB3 has no setting for it."""
     d = hp["policy_delay"]
     return [
         *_off_policy_settings(hp),

@@ -72,8 +72,8 @@ def lyapunov(rewards: torch.Tensor, dones: torch.Tensor, gamma: float, eta: floa
 def lyapunov_value(values: torch.Tensor, dones: torch.Tensor, gamma: float, eta: float) -> torch.Tensor:
     """Lyapunov shaping of the critic's estimates (Eq. 3 with R replaced by V, read into Eqs. 4-5).
 
-    ``lyapunov`` with the rewards r_t replaced by the values V_t (``values``, shape [T, N]; ``dones``, ``gamma``
-    and ``eta`` as there): returns L_t for t = 0..T-2, shape [T - 1, N].
+    ``lyapunov`` with the rewards r_t replaced by the values V_t (``values``, shape [T, N]; ``dones``,
+    ``gamma`` and ``eta`` as there): returns L_t for t = 0..T-2, shape [T - 1, N].
     """
     # L_t = V_t + eta * (gamma * V_{t+1} * (1 - d_t) - V_t)
     return lyapunov(values, dones, gamma, eta)

@@ -301,12 +301,15 @@ def test_the_sb3_map_reads_only_keys_our_config_has_and_passes_only_arguments_sb
         cfg = train_vs_sb3.compose_cfg(algo, [])
         rows = [p for p in sb3_hparams.PARAMS if algo in p.algos]
         assert len({p.name for p in rows}) == len(rows), algo  # one number a name
-        missing = [p.ours for p in rows if p.ours and OmegaConf.select(cfg, p.ours, default=KeyError) is KeyError]
-        assert missing == [], (algo, missing)
+        absent = [p.ours for p in rows
+                  if p.ours and OmegaConf.select(cfg, p.ours, default=KeyError) is KeyError]
+        assert absent == [], (algo, absent)
         cls = getattr(stable_baselines3, spec.sb3)
         policy = spec.policy() if callable(spec.policy) else cls.policy_aliases[spec.policy]
-        takes = {*inspect.signature(cls).parameters, *(f"policy_kwargs.{k}" for k in inspect.signature(policy).parameters)}
-        unknown = [p.sb3 for p in rows if p.sb3 and not any(p.sb3 == t or p.sb3.startswith(t + ".") for t in takes)]
+        takes = [*inspect.signature(cls).parameters]
+        takes += [f"policy_kwargs.{k}" for k in inspect.signature(policy).parameters]
+        unknown = [p.sb3 for p in rows
+                   if p.sb3 and not any(p.sb3 == t or p.sb3.startswith(f"{t}.") for t in takes)]
         assert unknown == [], (algo, unknown)
 
 
