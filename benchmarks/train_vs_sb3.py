@@ -218,6 +218,16 @@ def per_algo(ap: argparse.ArgumentParser, flag: str, values: list[str], defaults
     return out
 
 
+def per_algo_option(ap: argparse.ArgumentParser, flag: str, metavar: str, help_text: str) -> None:
+    """A `--flag [ALGO=]VALUE ...` option (`per_algo` reads it over the defaults)."""
+    ap.add_argument(flag, nargs="+", default=[], metavar=f"[ALGO=]{metavar}", help=help_text)
+
+
+def algo_defaults(field: str) -> str:
+    """Each algo's default from its row of ALGOS (`ppo=3, ddpg=1, ...`), for a --help text."""
+    return ", ".join(f"{n}={getattr(s, field):g}" for n, s in ALGOS.items())
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument(
@@ -228,44 +238,21 @@ def main(argv: list[str] | None = None) -> None:
         help="algorithms to compare (all: every row of ALGOS)",
     )
     ap.add_argument("--repeats", type=int, help="throughput pairs per algo (default 3; --quick: 1)")
-    ap.add_argument(
-        "--solve-repeats",
-        nargs="+",
-        default=[],
-        metavar="[ALGO=]N",
-        help=(
-            "time-to-solve pairs (default "
-            + ", ".join(f"{n}={s.solve_repeats}" for n, s in ALGOS.items())
-            + "; --quick: 1; 0: skip); SB3's off-policy runs may take their whole cap"
-        ),
+    per_algo_option(
+        ap, "--solve-repeats", "N", f"time-to-solve pairs (default {algo_defaults('solve_repeats')}; "
+        "--quick: 1; 0: skip); SB3's off-policy runs may take their whole cap",
     )
     ap.add_argument("--num-envs", type=int, default=16)
-    ap.add_argument(
-        "--steps",
-        nargs="+",
-        default=[],
-        metavar="[ALGO=]N",
-        help=(
-            "throughput budget in env steps (default "
-            + ", ".join(f"{n}={s.steps}" for n, s in ALGOS.items())
-            + "; PPO: 4 iterations of 16 envs)"
-        ),
+    per_algo_option(
+        ap, "--steps", "N", f"throughput budget in env steps (default {algo_defaults('steps')}; "
+        "PPO: 4 iterations of 16 envs)",
     )
     ap.add_argument(
         "--throughput-cap", type=float, default=120.0, help="wall-clock cap of a throughput run, s"
     )
-    ap.add_argument(
-        "--cap",
-        nargs="+",
-        default=[],
-        metavar="[ALGO=]SECONDS",
-        help=(
-            "time-to-solve cap per run, s (default "
-            + ", ".join(f"{n}={s.cap:g}" for n, s in ALGOS.items())
-            + "; --quick: "
-            + ", ".join(f"{n}={s.quick_cap:g}" for n, s in ALGOS.items())
-            + ")"
-        ),
+    per_algo_option(
+        ap, "--cap", "SECONDS", f"time-to-solve cap per run, s (default {algo_defaults('cap')}; --quick: "
+        f"{algo_defaults('quick_cap')})",
     )
     ap.add_argument("--target", type=float, default=0.8, help="evaluated success rate to reach")
     ap.add_argument("--eval-every", type=int, default=8192, help="training env steps between evaluations")
