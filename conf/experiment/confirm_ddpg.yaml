@@ -11,6 +11,12 @@ defaults:
 experiment_name: confirm_ddpg
 report:
   out_dir: ${reports_dir}/confirm_ddpg
+  # the commit that fixed this design (config, seeds, alpha, sizing) before any of its runs; the report checks that
+  # every run was trained from code containing it and started after it
+  design:
+    kind: confirmatory
+    commit: 4a82455
+    note: reports/confirm_ddpg/DESIGN.md
   # DDPG only, without and with shaping, on 50 fresh seeds a side (20-69; every committed report used seeds 0-19),
   # sized by assurance in reports/confirm_ddpg/DESIGN.md
   matrix:

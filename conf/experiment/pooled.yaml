@@ -8,6 +8,14 @@ defaults:
 experiment_name: pooled
 report:
   out_dir: ${reports_dir}/pooled
+  design:
+    kind: exploratory
+    why: >-
+      it was added after both 10-seed reports (paper, seeds 0-9; replication, seeds 10-19) came back inconclusive
+      for DDPG, and re-tests seeds 0-9 without spending error for that second look: DDPG's raw p of 0.0176 passes
+      an O'Brien-Fleming two-look boundary and fails a Pocock one. Its verdicts are hypotheses; experiment=confirm_ddpg
+      (reports/confirm_ddpg/, seeds 20-69, its design committed before its runs) is the confirmatory test of DDPG's
+      primary question.
   sources:
     - {experiment: paper, seed: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]}
     - {experiment: replication, seed: [10, 11, 12, 13, 14, 15, 16, 17, 18, 19]}

@@ -18,6 +18,14 @@ contrast: null
 # per variant (<algo>-<shaping>), seeds instead of matrix.seed: experiment=adaptive stops adding seeds to a decided
 # comparison, so its variants end with different counts
 variant_seeds: {}
+# what kind of study the report is, stated at its top (pipeline/report/design.py): null | exploratory (why: the
+# reason its verdicts are not confirmatory) | confirmatory (commit: the git commit that fixed the design before any
+# run, note: the design file in it; the report checks both against the git history and every run's MLflow record)
+design:
+  kind: null
+  why: null
+  commit: null
+  note: null
 out_dir: ${reports_dir}      # report.md, metrics.json and results/ (figures, tables, plot series)
 window: 20                   # episodes in the trailing moving average of the reward curves and Table 2
 confidence: 0.95             # level of the curve bands (t over seeds) and of rliable's bootstrap CIs

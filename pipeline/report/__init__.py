@@ -23,7 +23,7 @@ from typing import Any
 from omegaconf import DictConfig, OmegaConf
 
 from pipeline.cells import cells
-from pipeline.report import arms, failing, render, verdicts
+from pipeline.report import arms, design, failing, render, verdicts
 from pipeline.report.arms import Sequential, Spec
 from pipeline.report.inputs import load, validate
 from pipeline.report.mlflow_log import log_report
@@ -52,7 +52,12 @@ def run(cfg: DictConfig, sequential: Sequential | None = None) -> dict[str, Any]
     `sequential`: AdaStop's design and decisions (pipeline.adaptive), which decide the primaries."""
     check_uri(cfg.tracking.uri)  # first: a damaged store is named as such, whatever else is missing
     failing.validate(cfg)
+    commit = design.validate(cfg)
     s = spec(cfg, sequential)
+    if commit is not None:
+        from mlflow.tracking import MlflowClient
+
+        design.check_runs(commit, s.cells, MlflowClient(str(cfg.tracking.uri)))
     runs = load(cfg, s.cells)
     summary = verdicts.decide(cfg, summarise(cfg, s, runs))
     out = Path(cfg.report.out_dir)

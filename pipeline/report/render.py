@@ -11,7 +11,7 @@ from typing import Any
 from omegaconf import DictConfig
 
 from pipeline.cells import sources
-from pipeline.report import failing, figures, markdown, tables
+from pipeline.report import design, failing, figures, markdown, tables
 from pipeline.report.arms import CONTRAST, SHAPING
 from pipeline.report.inputs import SeedRun
 from pipeline.report.measures import MEASURES, PAPER_FIGURES, group_label, label, margin_text, measure
@@ -121,6 +121,7 @@ def shaping_report(cfg: DictConfig, summary: Summary, runs: list[SeedRun], out: 
               for g, ms in summary.groups.items() if ms[0].group == "eval"]
     (out / "report.md").write_text(markdown.render("report.md.j2", {
         "experiment": cfg.experiment_name,
+        "design": design.context(cfg, len(runs)),
         "variants": ", ".join(f"`{n}`" for n in summary.variants),
         "seeds": sorted({s for v in summary.variants.values() for s in v.seeds}),
         "episodes": summary.episodes,
@@ -192,6 +193,7 @@ def contrast_report(cfg: DictConfig, summary: Summary, runs: list[SeedRun], out:
     base, treated = (f"`{c.key}={val}` (experiment `{e}`)" for val, e in zip(c.values, c.experiments, strict=True))
     (out / "report.md").write_text(markdown.render("contrast.md.j2", {
         "experiment": cfg.experiment_name,
+        "design": design.context(cfg, len(runs)),
         "key": c.key,
         "baseline": base,
         "treatment": treated,

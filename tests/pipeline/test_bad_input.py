@@ -324,6 +324,9 @@ def eval_counts_not_summing(tmp: Path) -> list[str]:
     return evaluated_runs(tmp, lambda entry: entry.update(timeouts=entry["timeouts"] + 1))
 
 
+CONFIRMATORY = ["report.design.kind=confirmatory", "report.design.commit=4a82455",
+                "report.design.note=reports/confirm_ddpg/DESIGN.md"]
+
 def _report_run(cfg):
     from pipeline import report
 
@@ -449,6 +452,16 @@ OTHERS = [
     ("report-failing-content-1", _report_run, None, ["report.failing.content=1"], "report.failing.content = 1"),
     ("report-failing-confidence-0", _report_run, None, ["report.failing.confidence=0"],
      "report.failing.confidence = 0"),
+    # issue 33: what kind of study a report is (pipeline/report/design.py)
+    ("report-design-kind-sure", _report_run, None, ["report.design.kind=sure"], "report.design.kind = 'sure'"),
+    ("report-design-exploratory-without-why", _report_run, None, ["report.design.kind=exploratory"],
+     "report.design.why = None"),
+    ("report-design-commit-not-in-history", _report_run, None, [*CONFIRMATORY, "report.design.commit=deadbee"],
+     "report.design.commit = 'deadbee'"),
+    ("report-design-commit-uppercase", _report_run, None, [*CONFIRMATORY, "report.design.commit=4A82455"],
+     "report.design.commit = '4A82455'"),
+    ("report-design-note-not-in-commit", _report_run, None, [*CONFIRMATORY, "report.design.note=reports/NOPE.md"],
+     "report.design.note = 'reports/NOPE.md'"),
     ("build-world-radius-negative", build_world.run, None, ["env.obstacles.radius=-0.15"], "env.obstacles.radius"),
     ("build-world-v-max-nan", build_world.run, None, ["env.robot.v_max=nan"], "env.robot.v_max = nan"),
     ("evaluate-damaged-store", _evaluate_run, trained_then_damaged_store, [], "tracking.uri"),
