@@ -75,19 +75,40 @@ def log_policy_model(uri: str, run_id: str, onnx_path: Path, example: np.ndarray
         existing = registered_version(uri, name, run_id)
         if existing is not None:
             return existing
+    from mlflow.entities import LoggedModelStatus
+    from mlflow.tracking import MlflowClient
+
     example = np.asarray(example, dtype=np.float32)
-    # onnxruntime's CUDA provider is absent from its CPU wheel: name the CPU one so loading does not warn
+    client = MlflowClient(tracking_uri=uri, registry_uri=uri)
+    model = logged_policy(client, run_id)
     with on_store(uri):
-        info = mlflow.onnx.log_model(
-            onnx.load(str(onnx_path)), name=ARTIFACT, run_id=run_id, signature=signature(example.shape[1], num_actions),
-            input_example=example, save_as_external_data=False, onnx_execution_providers=["CPUExecutionProvider"],
-            pip_requirements=[f"{package}=={metadata.version(package)}" for package in REQUIREMENTS],
-        )
+        if model is None or model.status != LoggedModelStatus.READY:
+            # MLflow 3 files a model logged with run_id= and no active run under the process's active experiment
+            # (Default), where neither the run's Models column nor runs:/<run_id>/policy looks: create it in the
+            # run's own experiment, linked to the run, and log into it
+            experiment = client.get_run(run_id).info.experiment_id
+            model = client.create_logged_model(experiment_id=experiment, name=ARTIFACT, source_run_id=run_id)
+            # onnxruntime's CUDA provider is absent from its CPU wheel: name the CPU one so loading does not warn
+            mlflow.onnx.log_model(
+                onnx.load(str(onnx_path)), name=ARTIFACT, run_id=run_id, model_id=model.model_id,
+                signature=signature(example.shape[1], num_actions), input_example=example,
+                save_as_external_data=False, onnx_execution_providers=["CPUExecutionProvider"],
+                pip_requirements=[f"{package}=={metadata.version(package)}" for package in REQUIREMENTS],
+            )
         if name is None:
             return None
         # seeds of one variant register in parallel on one SQLite file: retry a "database is locked"
-        version = retry(lambda: mlflow.register_model(info.model_uri, name, tags=tags))
+        version = retry(lambda: mlflow.register_model(f"models:/{model.model_id}", name, tags=tags))
     return str(version.version)
+
+
+def logged_policy(client, run_id: str):
+    """The run's logged model `policy` (a LoggedModel, the newest where a killed run left more), or None. A run
+    resumed after its model was logged registers that one rather than logging a second."""
+    experiment = client.get_run(run_id).info.experiment_id
+    found = [m for m in client.search_logged_models(experiment_ids=[experiment], filter_string=f"name = '{ARTIFACT}'")
+             if m.source_run_id == run_id]
+    return max(found, key=lambda m: m.creation_timestamp, default=None)
 
 
 def registered_version(uri: str, name: str, run_id: str) -> str | None:
@@ -107,8 +128,11 @@ class OnnxPolicy:
     """A registered lyapnav policy as the evaluator's policy: obs tensor [N, num_obs] -> actions tensor [N, 2], run
     by onnxruntime from the model's .onnx graph (nothing in it executes Python)."""
 
-    def __init__(self, session: Any, run_id: str | None):
+    def __init__(self, session: Any, run_id: str | None, graph: Path | None = None):
         self.session, self.run_id = session, run_id
+        self.graph = graph
+        """The .onnx file it was loaded from where that stays (a local model folder, read in place); None where the
+        model was fetched from a store into a temporary folder."""
         self.input = session.get_inputs()[0].name
 
     def __call__(self, obs: torch.Tensor) -> torch.Tensor:
@@ -150,9 +174,10 @@ def _input_shape(mlmodel: dict[str, Any]) -> tuple | None:
 
 
 def load_policy_model(uri: str, model_uri: str, num_obs: int, key: str = "evaluate.model_uri") -> OnnxPolicy:
-    """The model at `model_uri` (models:/<name>/<version|latest>, runs:/<run_id>/policy, ...) from store `uri`.
+    """The model at `model_uri` (models:/<name>/<version|latest>, models:/m-<id>, runs:/<run_id>/policy, ...) from
+    store `uri`, or a local model folder (a path or file://), read in place.
 
-    Its files are downloaded and its MLmodel read as data first: only lyapnav's ONNX policy flavour is accepted, and
+    A store's model is downloaded into a temporary folder; either way its MLmodel is read as data first: only lyapnav's ONNX policy flavour is accepted, and
     its .onnx graph is run by onnxruntime; mlflow.pyfunc.load_model is never called, so no pickle is ever loaded.
 
     Raises:
@@ -169,14 +194,23 @@ def load_policy_model(uri: str, model_uri: str, num_obs: int, key: str = "evalua
     hint = "name a model such as models:/lyapnav-ppo-lyapunov/latest or runs:/<run_id>/policy in tracking.uri"
     if not isinstance(model_uri, str) or not model_uri:
         raise ConfigError(f"{key} = {model_uri!r} is invalid: {hint}.")
-    check_uri(uri)
-    # MLflow would create an empty store there to look the model up in
-    require(not str(uri).startswith("sqlite:///") or Path(str(uri).removeprefix("sqlite:///")).is_file(), key,
-            model_uri, f"tracking.uri = {mask_uri(uri)!r} holds no MLflow store yet, so no model")
+    in_place = local_model(model_uri)
+    if in_place is not None:  # a folder here: read where it is (MLflow would copy all of it first), MLmodel first
+        require(in_place.is_dir() and (in_place / "MLmodel").is_file(), key, model_uri,
+                "it is a local path, and not a folder holding an MLmodel file (a model folder, e.g. a logged "
+                "model's artifacts)")
+    else:
+        check_uri(uri)
+        # MLflow would create an empty store there to look the model up in
+        require(not str(uri).startswith("sqlite:///") or Path(str(uri).removeprefix("sqlite:///")).is_file(), key,
+                model_uri, f"tracking.uri = {mask_uri(uri)!r} holds no MLflow store yet, so no model")
     with tempfile.TemporaryDirectory(prefix="lyapnav-model-") as tmp:
         try:
-            with on_store(uri):
-                local = Path(mlflow.artifacts.download_artifacts(artifact_uri=model_uri, dst_path=tmp))
+            if in_place is not None:
+                local = in_place
+            else:
+                with on_store(uri):
+                    local = Path(mlflow.artifacts.download_artifacts(artifact_uri=model_uri, dst_path=tmp))
             mlmodel = yaml.safe_load((local / "MLmodel").read_text())
         except Exception as err:  # MlflowException (unknown name, version, run), OSError, no MLmodel
             first = mask_uri(" ".join(str(err).split()))[:240].rstrip(".")
@@ -197,4 +231,14 @@ def load_policy_model(uri: str, model_uri: str, num_obs: int, key: str = "evalua
         except Exception as err:  # a corrupt graph
             first = " ".join(str(err).split())[:240].rstrip(".")
             raise ConfigError(f"{key} = {shown!r} is invalid: its ONNX graph does not load ({first}).") from None
-    return OnnxPolicy(session, mlmodel.get("run_id"))
+    return OnnxPolicy(session, mlmodel.get("run_id"), graph if in_place is not None else None)
+
+
+def local_model(model_uri: str) -> Path | None:
+    """The folder a local model_uri names (a path, or file://), or None for a store's URI (models:/, runs:/, ...)."""
+    from urllib.parse import unquote, urlparse
+
+    parsed = urlparse(model_uri)
+    if parsed.scheme == "file":
+        return Path(unquote(parsed.path))
+    return Path(model_uri) if parsed.scheme == "" else None

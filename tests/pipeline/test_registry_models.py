@@ -71,3 +71,31 @@ def test_a_pickled_model_under_our_name_is_refused_before_it_loads(store, tmp_pa
     with pytest.raises(ConfigError, match="its flavours are"):
         evaluate.run(cfg)
     assert not marker.exists() and not (tmp_path / "eval").exists()
+
+
+def test_the_policy_is_a_logged_model_of_its_run_and_every_uri_form_loads_the_same_onnx(store, tmp_path):
+    """MLflow 3 keeps a model as a logged model: it must sit in its run's experiment, linked as the run's output (the
+    UI's Models column), so that models:/<name>/<version>, models:/m-<id> and runs:/<id>/policy are one ONNX; a local
+    model folder is read in place and one without an MLmodel is refused before anything is read."""
+    from mlflow.tracking import MlflowClient
+
+    uri = f"sqlite:///{store / 'mlflow.db'}"
+    run_id = json.loads((store / "artifacts/runs/smoke/ppo-none/s0/run.json").read_text())["run_id"]
+    client = MlflowClient(uri)
+    run = client.get_run(run_id)
+    (output,) = run.outputs.model_outputs
+    model = client.get_logged_model(output.model_id)
+    assert model.experiment_id == run.info.experiment_id and model.source_run_id == run_id and model.name == "policy"
+    obs = torch.rand(16, 26, generator=torch.Generator().manual_seed(1))
+    forms = ["models:/lyapnav-ppo-none/1", f"models:/{model.model_id}", f"runs:/{run_id}/policy"]
+    actions = [load_policy_model(uri, form, 26)(obs) for form in forms]
+    folder = Path(model.artifact_location)
+    local = load_policy_model(uri, str(folder), 26)
+    assert local.graph is not None and local.graph.parent == folder  # the graph where it is: nothing copied
+    for a in [*actions[1:], local(obs)]:
+        assert torch.equal(a, actions[0])
+    empty = tmp_path / "not-a-model"
+    empty.mkdir()
+    (empty / "model.onnx").write_bytes(b"\0" * 64)
+    with pytest.raises(ConfigError, match="not a folder holding an MLmodel file"):
+        load_policy_model(uri, f"file://{empty}", 26)
