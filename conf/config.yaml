@@ -79,8 +79,10 @@ hydra:
   run:
     dir: .
   output_subdir: null   # stages write only their declared outputs (nothing half-written on bad input)
-  callbacks:
-    mask_sweep_config:  # a sweep's multirun.yaml holds the command line: credentials masked there too
-      _target_: pipeline.cli.MaskSweepConfig
   job:
     chdir: false
+    config:
+      override_dirname:
+        # the keys that hold a URI name no folder: Hydra gets their redaction (pipeline.cli.hide_uris), which
+        # has no place in a path either
+        exclude_keys: [tracking.uri, tune.storage, evaluate.model_uri, drive.model_uri, variant.ray_address]

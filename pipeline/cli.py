@@ -17,27 +17,38 @@ import sys
 from collections.abc import Callable
 from typing import Any
 
-from hydra.experimental.callback import Callback
 from omegaconf import DictConfig
 
+from envs.config import to_dict
 from pipeline.errors import EXIT_CODES, ConfigError
-from pipeline.tracking import mask_uri, masked
+from pipeline.uri import is_uri, redacted, redacted_config, remember, reveal, scrub, stand_in, uri_leaves
 
 
 def fail(err: BaseException, code: int) -> None:
-    """Print `err` as one line `error: ...` on stderr (credentials masked) and exit with `code`."""
-    print(f"error: {mask_uri(' '.join(str(err).split()))}", file=sys.stderr)
+    """Print `err` as one line `error: ...` on stderr (known URIs redacted) and exit with `code`."""
+    print(f"error: {scrub(' '.join(str(err).split()))}", file=sys.stderr)
     sys.exit(code)
 
 
 def run_stage(run: Callable[[DictConfig], dict[str, Any]], cfg: DictConfig) -> dict[str, Any]:
-    """Call `run(cfg)`; print its result as JSON, or a typed error as one line on stderr and exit."""
+    """Call `run(cfg)`; print its result as JSON (URIs redacted), or a typed error as one line on stderr and exit."""
+    remember_uris(cfg)
     try:
         result = run(cfg)
     except tuple(EXIT_CODES) as err:
         fail(err, next(code for kind, code in EXIT_CODES.items() if isinstance(err, kind)))
-    print(json.dumps(masked(result)))
+    print(json.dumps(redacted_config(result)))
     return result
+
+
+def remember_uris(cfg: DictConfig) -> None:
+    """Note the config's URIs (pipeline.uri.remember): a library's message that quotes one back is scrubbed."""
+    from omegaconf.errors import OmegaConfBaseException
+
+    try:
+        remember(*uri_leaves(to_dict(cfg)))
+    except OmegaConfBaseException:  # an interpolation that does not resolve: the stage itself says so
+        pass
 
 
 def composition_error(err: BaseException) -> ConfigError:
@@ -66,15 +77,15 @@ def composition_error(err: BaseException) -> ConfigError:
     return ConfigError(f"the command line is invalid: conf/ cannot be composed with it ({first[:300]}).")
 
 
-class MaskedStream(io.TextIOBase):
-    """A text stream that writes through `mask_uri`: what Hydra prints (a sweep's overrides, `--cfg job`, "Error
-    executing job with overrides: [...]") shows no credential, whatever the command line held."""
+class ScrubbedStream(io.TextIOBase):
+    """A text stream that writes through `scrub`: a library's line quoting a URI this process knows shows its
+    redaction (Hydra's own lines hold the redaction already: see `hide_uris`)."""
 
     def __init__(self, stream: Any) -> None:
         self.stream = stream
 
     def write(self, text: str) -> int:
-        self.stream.write(mask_uri(text))
+        self.stream.write(scrub(text))
         return len(text)
 
     def flush(self) -> None:
@@ -87,25 +98,52 @@ class MaskedStream(io.TextIOBase):
         return self.stream.fileno()
 
 
-class MaskSweepConfig(Callback):
-    """Hydra callback (conf/config.yaml, hydra.callbacks): a sweep's multirun.yaml, which Hydra writes with the
-    command line's overrides before its first job, is rewritten through `mask_uri` as that job starts."""
+def hide_uris(args: list[str]) -> list[str]:
+    """The command line's overrides with each URI value that holds a secret replaced by its stand-in (its
+    redaction, pipeline.uri.stand_in): Hydra never holds the real URI, so what it prints and writes (a job's
+    overrides and override_dirname, .hydra/, a sweep's multirun.yaml, its launcher's lines) cannot show it.
+    Each job's config gets the real URIs back from `reveal` before its stage runs.
 
-    def on_job_start(self, config: DictConfig, **kwargs: Any) -> None:
-        from hydra.core.hydra_config import HydraConfig
+    Overrides are parsed by Hydra's own grammar; one it cannot parse is left for Hydra to refuse (its value, if a
+    URI, is remembered, so that the error shows its redaction).
+    """
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+    from hydra.core.override_parser.types import ChoiceSweep, Override, Quote, QuotedString
+    from hydra.errors import HydraException
 
-        hydra_cfg = HydraConfig.get()
-        if str(hydra_cfg.mode) != "RunMode.MULTIRUN":
-            return
-        path = os.path.join(str(hydra_cfg.sweep.dir), "multirun.yaml")
+    def swap(value: Any) -> Any:
+        text = value.text if isinstance(value, QuotedString) else value
+        if isinstance(text, str) and is_uri(text) and redacted(text) != text:
+            return QuotedString(text=stand_in(text), quote=Quote.single)
+        if isinstance(value, list):
+            return [swap(v) for v in value]
+        if isinstance(value, dict):
+            return {k: swap(v) for k, v in value.items()}
+        return value
+
+    parser, out = OverridesParser.create(), []
+    for arg in args:
+        if arg.startswith("-") or "=" not in arg:
+            out.append(arg)
+            continue
         try:
-            text = open(path).read()
-        except OSError:
-            return
-        masked_text = mask_uri(text)
-        if masked_text != text:
-            with open(path, "w") as fh:
-                fh.write(masked_text)
+            override = parser.parse_override(arg)
+        except HydraException:
+            remember(arg.partition("=")[2].strip("'\""))
+            out.append(arg)
+            continue
+        value, text = override._value, Override._get_value_element_as_str
+        if isinstance(value, ChoiceSweep):
+            items = [swap(v) for v in value.list]
+            new = ",".join(text(v) for v in items) if value.simple_form else f"choice({','.join(map(text, items))})"
+            changed = items != value.list
+        elif override.is_sweep_override():
+            new, changed = "", False  # a range, an interval or a glob: numbers and group names
+        else:
+            new = text(swap(value))
+            changed = new != text(value)
+        out.append(f"{override.get_key_element()}={new}" if changed else arg)
+    return out
 
 
 def stage_main(run: Callable[[DictConfig], dict[str, Any]]) -> None:
@@ -116,6 +154,7 @@ def stage_main(run: Callable[[DictConfig], dict[str, Any]]) -> None:
     from envs.config import CONF_DIR
 
     def main(cfg: DictConfig) -> None:
+        reveal(cfg)  # the real URIs in place of the stand-ins Hydra held
         run_stage(run, cfg)
 
     # Hydra names the job after the task function's module: the stage's, as a @hydra.main written there would
@@ -126,18 +165,22 @@ def stage_main(run: Callable[[DictConfig], dict[str, Any]]) -> None:
 def hydra_main(main: Callable[[], None]) -> None:
     """Run a stage's @hydra.main function; a config that cannot be composed is one sentence and exit 2.
 
-    stdout and stderr pass through `mask_uri` meanwhile: Hydra's own output included, no credential is printed.
+    Hydra gets the command line with its URIs' stand-ins (`hide_uris`); stdout and stderr pass through `scrub`.
     """
     from hydra.errors import HydraException
     from omegaconf.errors import OmegaConfBaseException
     from yaml import YAMLError
 
     os.environ["HYDRA_FULL_ERROR"] = "1"  # Hydra re-raises instead of printing its many-line report
-    streams = sys.stdout, sys.stderr
-    sys.stdout, sys.stderr = MaskedStream(streams[0]), MaskedStream(streams[1])
+    streams, argv = (sys.stdout, sys.stderr), sys.argv
+    sys.stdout, sys.stderr = ScrubbedStream(streams[0]), ScrubbedStream(streams[1])
     try:
+        sys.argv = [argv[0], *hide_uris(argv[1:])]
         main()
+    except ConfigError as err:
+        fail(err, EXIT_CODES[ConfigError])
     except (HydraException, OmegaConfBaseException, YAMLError) as err:
         fail(composition_error(err), EXIT_CODES[ConfigError])
     finally:
         sys.stdout, sys.stderr = streams
+        sys.argv = argv

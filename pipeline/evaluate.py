@@ -54,7 +54,8 @@ from pipeline.paths import check_writable, confine, eval_dir, model_slug  # noqa
 from pipeline.models import load_policy_model  # noqa: E402
 from pipeline.outcomes import EPISODES, OUTCOMES, rates  # noqa: E402
 from pipeline.policy_io import load_policy  # noqa: E402
-from pipeline.tracking import Tracker, check_uri, mask_uri  # noqa: E402
+from pipeline.tracking import Tracker, check_uri  # noqa: E402
+from pipeline.uri import redacted  # noqa: E402
 
 
 def draw_episodes(env_cfg: DictConfig, episodes: int, seed: int, backend: str = "pybullet",
@@ -168,7 +169,7 @@ class Target:
     policy: Callable[[torch.Tensor], torch.Tensor]
     """obs [N, num_obs] -> actions [N, 2], deterministic."""
     source: str
-    """The train run dir, or the model URI (masked)."""
+    """The train run dir, or the model URI (redacted)."""
     run_id: str | None
     """The train run that gets eval/<mode>/* (run_dir), or the run that logged the model (model_uri)."""
     is_model: bool
@@ -232,7 +233,7 @@ def _target(cfg: DictConfig, run_dir: Path) -> Target:
     e = cfg.evaluate
     if e.get("model_uri"):
         model = load_policy_model(cfg.tracking.uri, e.model_uri, envs.observation_size(cfg.env))
-        return Target(model, mask_uri(e.model_uri), model.run_id, True)
+        return Target(model, redacted(e.model_uri), model.run_id, True)
     require(
         (run_dir / "policy.pt").is_file(),
         "evaluate.run_dir",

@@ -19,7 +19,8 @@ import numpy as np
 import torch
 
 from envs.config import ConfigError, require
-from pipeline.tracking import check_uri, retry, mask_uri
+from pipeline.tracking import check_uri, retry
+from pipeline.uri import redacted, scrub
 
 MODES = {"register": "log the model and register it as lyapnav-<algo>-<shaping>", "log": "log it only",
          "none": "neither"}
@@ -165,21 +166,21 @@ def load_policy_model(uri: str, model_uri: str, num_obs: int, key: str = "evalua
     import onnxruntime
     import yaml
 
-    shown = mask_uri(model_uri)
+    shown = redacted(model_uri)
     hint = "name a model such as models:/lyapnav-ppo-lyapunov/latest or runs:/<run_id>/policy in tracking.uri"
     if not isinstance(model_uri, str) or not model_uri:
         raise ConfigError(f"{key} = {model_uri!r} is invalid: {hint}.")
     check_uri(uri)
     # MLflow would create an empty store there to look the model up in
     require(not str(uri).startswith("sqlite:///") or Path(str(uri).removeprefix("sqlite:///")).is_file(), key,
-            model_uri, f"tracking.uri = {mask_uri(uri)!r} holds no MLflow store yet, so no model")
+            model_uri, f"tracking.uri = {redacted(uri)!r} holds no MLflow store yet, so no model")
     with tempfile.TemporaryDirectory(prefix="lyapnav-model-") as tmp:
         try:
             with on_store(uri):
                 local = Path(mlflow.artifacts.download_artifacts(artifact_uri=model_uri, dst_path=tmp))
             mlmodel = yaml.safe_load((local / "MLmodel").read_text())
         except Exception as err:  # MlflowException (unknown name, version, run), OSError, no MLmodel
-            first = mask_uri(" ".join(str(err).split()))[:240].rstrip(".")
+            first = scrub(" ".join(str(err).split()), uri, model_uri)[:240].rstrip(".")
             raise ConfigError(f"{key} = {shown!r} is invalid: it cannot be loaded ({first}); {hint}.") from None
         graph = _onnx_graph(local, mlmodel)
         if graph is None:

@@ -21,6 +21,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from envs.config import CONF_DIR, ConfigError, choose, is_int, require
 from pipeline.cli import run_stage
+from pipeline.uri import reveal
 
 ROOT = CONF_DIR.parent
 PARAMS = ROOT / "params.yaml"
@@ -88,9 +89,12 @@ def recompose(extra: list[str]) -> DictConfig:
     replaced = {key(e) for e in extra}
     overrides = [o for o in base if key(o) not in replaced] + list(extra)
     if GlobalHydra.instance().is_initialized():
-        return hydra_compose(config_name=CONFIG_NAME, overrides=overrides)
-    with initialize_config_dir(str(CONF_DIR), version_base=None):
-        return hydra_compose(config_name=CONFIG_NAME, overrides=overrides)
+        cfg = hydra_compose(config_name=CONFIG_NAME, overrides=overrides)
+    else:
+        with initialize_config_dir(str(CONF_DIR), version_base=None):
+            cfg = hydra_compose(config_name=CONFIG_NAME, overrides=overrides)
+    reveal(cfg)  # the command line's URIs reached Hydra as their stand-ins (pipeline.cli.hide_uris)
+    return cfg
 
 
 def choices(params: dict[str, Any]) -> list[str]:

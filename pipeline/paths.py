@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from envs.config import ConfigError, require
-from pipeline.tracking import mask_uri
+from pipeline.uri import redacted
 
 
 def run_dir(cfg: Any) -> Path:
@@ -37,7 +37,7 @@ def default_out_dir(cfg: Any, run_dir: Path) -> Path:
 
 def model_slug(model_uri: str) -> str:
     """A model URI as a folder and run name: models:/lyapnav-ppo-none/latest -> lyapnav-ppo-none-latest."""
-    body = re.sub(r"^[a-z]+:/+", "", mask_uri(model_uri))
+    body = re.sub(r"^[a-z]+:/+", "", redacted(model_uri))
     return re.sub(r"[^A-Za-z0-9._-]+", "-", body).strip("-.") or "model"
 
 

@@ -11,7 +11,6 @@ import fcntl
 import getpass
 import os
 import random
-import re
 import subprocess
 import time
 import urllib.request
@@ -27,6 +26,7 @@ from rsl_rl.utils.log_writer import LogWriter
 
 from envs.config import ConfigError, require
 from pipeline.atomic import staged
+from pipeline.uri import redacted, redacted_config, scrub
 
 T = TypeVar("T")
 BATCH = 1000  # MLflow's limit of metrics per log_batch call
@@ -40,42 +40,8 @@ def metric_name(tag: str) -> str:
     return tag.lstrip("/")
 
 
-# scheme://user:password@host -> scheme://user:***@host. The password may hold quotes, spaces and "@": it ends
-# at the last "@" before the next URI ("://") or the end of the line that a host follows (a name, an IPv4 or
-# [IPv6] address, an optional port) and then the end of the URI (/, ?, #, a quote, a comma, a bracket,
-# whitespace or the end of the text). A text that only looks like one (http://host:5000/x ... bob@example.com)
-# is masked too: more hidden, never less.
-_CREDENTIALS = re.compile(
-    r"(?P<head>[A-Za-z][A-Za-z0-9+.\-]*://[^\s:/@'\"]*):(?P<password>(?:(?!://)[^\n])*)"
-    r"@(?=(?:[A-Za-z0-9.\-]+|\[[0-9A-Fa-f:.]+\])(?::\d*)?(?:[/?#'\",\])}\s]|$))"
-)
-# ?password=... (and pass, pwd, passwd, secret, token, sslpassword, api_key, access_token): the value, spaces and
-# quotes included, up to the next & or #, the end of the line, or a quote that closes the quoted URI (one that a
-# space, comma, bracket or the end follows)
-_QUERY_SECRETS = re.compile(
-    r"(?P<key>[?&;](?:password|pass|pwd|passwd|secret|token|sslpassword|api_key|access_token)=)"
-    r"(?P<value>(?:(?!['\"](?:[\s,\])}]|$))[^&#\n])*)",
-    re.IGNORECASE,
-)
 SQLITE_MAGIC = b"SQLite format 3\x00"
 POSTGRES_HINT = "install the driver with pip install -e '.[postgres]' (psycopg 3)"
-
-
-def mask_uri(text: Any) -> str:
-    """`text` (a URI, a message, a YAML dump) with the password of every URI in it replaced by ***.
-
-    The one masking function: whatever is printed, logged, saved or raised passes through it.
-    """
-    return _QUERY_SECRETS.sub(r"\g<key>***", _CREDENTIALS.sub(r"\g<head>:***@", str(text)))
-
-
-def masked(obj: Any) -> Any:
-    """A copy of a nested dict/list with every string passed through `mask_uri` (numbers stay numbers)."""
-    if isinstance(obj, dict):
-        return {k: masked(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return type(obj)(masked(v) for v in obj)
-    return mask_uri(obj) if isinstance(obj, str) else obj
 
 
 UI_QUERY = "workflowType=machine_learning"
@@ -91,13 +57,14 @@ def experiment_url(base: str, experiment_id: str) -> str:
 def ui_hint(uri: str, experiment_id: str) -> str:
     """Where to see an experiment's runs: its URL on an MLflow server, or the command to serve a store and the URL."""
     if uri.startswith(("http://", "https://")):
-        return mask_uri(experiment_url(uri, experiment_id))
-    return (f"mlflow ui --backend-store-uri {mask_uri(uri)}, then open "
+        return experiment_url(redacted(uri), experiment_id)
+    return (f"mlflow ui --backend-store-uri {redacted(uri)}, then open "
             f"{experiment_url('http://127.0.0.1:5000', experiment_id)}")
 
 
 def _sqlite_path(uri: str) -> Path:
-    return Path(uri.removeprefix("sqlite:///"))
+    """The file of an SQLite URL: its path up to the query, as SQLAlchemy reads it (a query never names a file)."""
+    return Path(uri.removeprefix("sqlite:///").partition("?")[0])
 
 
 def check_sqlite_file(db: Path, key: str, value: str) -> None:
@@ -138,23 +105,23 @@ def check_sqlite_schema(db: Path, key: str, value: str) -> None:
 
 
 def check_database(url: str, key: str) -> None:
-    """Raise ConfigError unless the SQLAlchemy URL `url` opens (one sentence, password masked)."""
+    """Raise ConfigError unless the SQLAlchemy URL `url` opens (one sentence, the URL redacted)."""
     import sqlalchemy
 
     try:
         sqlalchemy.create_engine(url).connect().close()
     except Exception as err:  # any driver error means the store cannot be opened
         missing_driver = isinstance(err, ImportError | sqlalchemy.exc.NoSuchModuleError)
-        first = " ".join(str(err).split())[:300].rstrip(".")
+        first = scrub(" ".join(str(err).split()), url)[:300].rstrip(".")
         why = f"its database driver is missing ({first}); {POSTGRES_HINT}" if missing_driver and \
             url.startswith("postgres") else f"the database cannot be opened ({first})"
-        raise ConfigError(mask_uri(f"{key} = {url!r} is invalid: {why}.")) from None
+        raise ConfigError(f"{key} = {redacted(url)!r} is invalid: {why}.") from None
 
 
 def check_uri(uri: str, key: str = "tracking.uri") -> None:
     """Raise ConfigError unless `uri` is an MLflow store this process can reach (checked before any run)."""
-    require(isinstance(uri, str) and uri != "", key, uri, "must be a store URI such as sqlite:///mlflow.db")
-    shown = mask_uri(uri)
+    shown = redacted(uri)
+    require(isinstance(uri, str) and uri != "", key, shown, "must be a store URI such as sqlite:///mlflow.db")
     if uri.startswith("sqlite:///"):
         check_sqlite_file(_sqlite_path(uri), key, shown)
     elif uri.startswith(("http://", "https://")):
@@ -162,10 +129,10 @@ def check_uri(uri: str, key: str = "tracking.uri") -> None:
             with urllib.request.urlopen(uri.rstrip("/") + "/health", timeout=5) as resp:
                 ok = resp.status == 200
         except (OSError, ValueError) as err:
-            ok, why = False, " ".join(str(err).split())
+            ok, why = False, scrub(" ".join(str(err).split()), uri)
         else:
             why = "it did not answer /health with 200"
-        require(ok, key, shown, mask_uri(f"no MLflow server answers there ({why})"))
+        require(ok, key, shown, f"no MLflow server answers there ({why})")
     elif "://" in uri and not uri.startswith("file:"):
         check_database(uri, key)
     else:
@@ -278,12 +245,12 @@ class Tracker:
     def start(self, run_name: str, tags: dict[str, str], params: dict[str, Any], entry_point: str) -> str:
         """Create the run with its tags, MLflow's source tags for `entry_point` and params.
 
-        MLflow caps a param value at 6000 characters.
+        MLflow caps a param value at 6000 characters. Every URI among them is redacted (pipeline.uri).
         """
-        tags = {k: mask_uri(v) for k, v in {**source_tags(entry_point), **tags}.items()}
+        tags = redacted_config({**source_tags(entry_point), **tags})
         run = retry(lambda: self.client.create_run(self.experiment_id, run_name=run_name, tags=tags))
         self.run_id = run.info.run_id
-        items = [Param(k, mask_uri(v)[:6000]) for k, v in sorted(params.items())]
+        items = [Param(k, str(v)[:6000]) for k, v in sorted(redacted_config(params).items())]
         for i in range(0, len(items), 100):
             retry(lambda i=i: self.client.log_batch(self.run_id, params=items[i : i + 100]))
         return self.run_id

@@ -45,7 +45,8 @@ from pipeline.models import MODES, log_policy_model, registered_name
 from pipeline.recorder import COLUMNS, EpisodeLog, EpisodeRecorder, final_figures, moving_average
 from pipeline.runners import StageRunner, TrainSpec
 from pipeline.shaping import tracked_params
-from pipeline.tracking import Tracker, check_uri, flatten, git_commit, mask_uri, masked
+from pipeline.tracking import Tracker, check_uri, flatten, git_commit
+from pipeline.uri import redacted, redacted_config
 
 CHECKPOINT_KEYS = ("trainer", "rows", "env_steps", "wall_time", "torch_rng", "env_rng", "run_id")
 EPISODE_METRICS = {"train/episode_return": "return", "train/episode_length": "length", "train/goals": "goals",
@@ -205,7 +206,7 @@ def read_marker(out: Path) -> dict[str, Any] | None:
 
 def _write_marker(out: Path, run_id: str | None, uri: str) -> None:
     with staged(out) as tmp:
-        (tmp / "run.json").write_text(json.dumps({"run_id": run_id, "tracking_uri": mask_uri(uri)}) + "\n")
+        (tmp / "run.json").write_text(json.dumps({"run_id": run_id, "tracking_uri": redacted(uri)}) + "\n")
 
 
 def load_checkpoint(path: Path) -> dict[str, Any]:
@@ -257,7 +258,7 @@ def run_params(cfg: DictConfig) -> dict[str, Any]:
 
     Every shaping strength is present (shaping.eta = 0 for none): a diff or an axis over it covers every run.
     """
-    plain = masked(to_dict(cfg))
+    plain = redacted_config(to_dict(cfg))
     plain["shaping"] = tracked_params(plain["shaping"])
     flat = flatten({k: plain[k] for k in RUN_PARAMS})
     return {k: v for k, v in flat.items() if k not in NOT_PARAMS}
@@ -477,7 +478,7 @@ def run(
 
 
 def _write_outputs(cfg: DictConfig, out: Path, log: EpisodeLog, trainer, num_obs: int) -> None:
-    (out / "config.yaml").write_text(mask_uri(OmegaConf.to_yaml(cfg, resolve=True)))
+    (out / "config.yaml").write_text(OmegaConf.to_yaml(redacted_config(to_dict(cfg))))
     with open(out / "episodes.csv", "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(COLUMNS)

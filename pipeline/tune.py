@@ -52,9 +52,9 @@ from pipeline.tracking import (  # noqa: E402
     check_sqlite_file,
     flatten,
     git_commit,
-    mask_uri,
     store_lock,
 )
+from pipeline.uri import redacted  # noqa: E402
 
 DONE = (TrialState.COMPLETE, TrialState.PRUNED)
 CLAIMED = (*DONE, TrialState.RUNNING)
@@ -121,18 +121,18 @@ def _spec(cfg: DictConfig, name: str) -> tuple[str, str, dict[str, Any]]:
 
 def check_storage(url: str) -> None:
     """Raise ConfigError unless `url` is an RDB storage this process can open, creating nothing on failure."""
-    key = "tune.storage"
+    key, shown = "tune.storage", redacted(url)
     try:
         parsed = sqlalchemy.engine.make_url(url)
-    except sqlalchemy.exc.ArgumentError:
-        raise ConfigError(mask_uri(f"{key} = {url!r} is invalid: use an RDB URL such as sqlite:///optuna.db or "
-                                   "postgresql://user@host/db.")) from None
+    except (sqlalchemy.exc.ArgumentError, ValueError):  # ValueError: a port that is not a number
+        raise ConfigError(f"{key} = {shown!r} is invalid: use an RDB URL such as sqlite:///optuna.db or "
+                          "postgresql://user@host/db.") from None
     if parsed.get_backend_name() == "sqlite":
         # connecting would create the file: check its folder, and that an existing file is a database
         db = parsed.database or ""
-        require(db not in ("", ":memory:"), key, url, "an in-memory SQLite study cannot be shared or "
+        require(db not in ("", ":memory:"), key, shown, "an in-memory SQLite study cannot be shared or "
                 "resumed; name a file such as sqlite:///optuna.db")
-        check_sqlite_file(Path(db), key, url)
+        check_sqlite_file(Path(db), key, shown)
         return
     check_database(url, key)
 
@@ -391,9 +391,9 @@ def parent_run(cfg: DictConfig, study: optuna.Study, created: bool) -> Tracker:
             return tracker
         except MlflowException:  # the study was last tracked in another MLflow store
             pass
-    tags = {"optuna.study": t.study_name, "optuna.storage": mask_uri(t.storage), "algo": cfg.algo.name,
+    tags = {"optuna.study": t.study_name, "optuna.storage": redacted(t.storage), "algo": cfg.algo.name,
             "shaping": cfg.shaping.name, "experiment": cfg.experiment_name, "git_commit": git_commit()}
-    params = flatten({"tune": {**to_dict(t), "storage": mask_uri(t.storage)}, "algo": cfg.algo.name,
+    params = flatten({"tune": {**to_dict(t), "storage": redacted(t.storage)}, "algo": cfg.algo.name,
                           "shaping": cfg.shaping.name, "seed": cfg.seed})
     tracker.start(t.study_name, tags, params, entry_point="python -m pipeline.tune")
     study.set_user_attr(PARENT_ATTR, tracker.run_id)
@@ -441,7 +441,7 @@ def write_reports(cfg: DictConfig, study: optuna.Study) -> tuple[dict[str, Any],
     first = min((tr.datetime_start for tr in ended), default=None)
     span = (max(tr.datetime_complete for tr in ended) - first).total_seconds() if ended else 0.0
     doc = {
-        "study": t.study_name, "storage": mask_uri(t.storage), "algo": cfg.algo.name,
+        "study": t.study_name, "storage": redacted(t.storage), "algo": cfg.algo.name,
         "shaping": cfg.shaping.name, "experiment": cfg.experiment_name, "n_trials": int(t.n_trials),
         "trials": {s.name.lower(): sum(tr.state == s for tr in trials) for s in TrialState},
         "best": None if best is None else {

@@ -50,7 +50,7 @@ from omegaconf import DictConfig, OmegaConf
 from envs.config import ConfigError, choose, is_int, require
 from pipeline.cells import Cell, cells, with_values
 from pipeline.cli import stage_main
-from pipeline.tracking import mask_uri
+from pipeline.uri import redacted
 
 # stage -> (module with run, the file whose presence marks a finished cell, in the cell's output dir, the module's
 # check of one cell: its config and its output dir, reading only)
@@ -86,7 +86,7 @@ def validate(cfg: DictConfig) -> tuple[str, int | None, list[int]]:
                 'it needs Ray, which is not installed: pip install -e ".[cluster]"')
         address = ray_address(cfg)
         # ray.init raises a bare ValueError for a malformed address: refused here, in one sentence
-        require(address == "auto" or _host_port(address) is not None, "variant.ray_address", mask_uri(address),
+        require(address == "auto" or _host_port(address) is not None, "variant.ray_address", redacted(address),
                 "must be auto, <host>:<port> or ray://<host>:<port> (null: $RAY_ADDRESS, else auto)")
     jobs = v.jobs if v.jobs is not None or launcher == "ray" else os.cpu_count() or 1
     require(jobs is None or (is_int(jobs) and jobs > 0), "variant.jobs", v.jobs,
@@ -156,7 +156,7 @@ class RayPool(Executor):
         import ray
 
         def refuse(why: str) -> ConfigError:
-            return ConfigError(f"variant.ray_address = {mask_uri(address)!r} is invalid: {why}; start a cluster "
+            return ConfigError(f"variant.ray_address = {redacted(address)!r} is invalid: {why}; start a cluster "
                                "with `ray start --head`, or set RAY_ADDRESS to its address.")
 
         where = _host_port(address)
