@@ -3,8 +3,8 @@
 A URI is parsed by its structure, never searched for known secret shapes: it keeps its scheme, host, port and
 path; all of its userinfo becomes ``***`` (the user too: ``http://<token>@host`` carries a token there), every
 query value whose key (percent-decoded, case-folded) is not on `ALLOWED_QUERY_KEYS` becomes ``***``, and so does
-a fragment. Where URI parsers disagree on where the userinfo ends (a password holding "/", "?", "#", "@" or
-"://"), the longest userinfo any of them reads is hidden: more hidden, never less.
+a fragment. Everything before the URI's last "@" is its userinfo: where URI parsers disagree (a password
+holding "/", "?", "#", "@" or "://"), the longest any of them reads is hidden: more hidden, never less.
 
 The real URI lives only in memory. Whatever is printed, logged, saved or raised holds its redaction:
 `redacted_config` applies it to every URI-valued leaf of a config object before it is dumped (config.yaml,
@@ -32,11 +32,6 @@ MIN_SCRUBBED = 4
 from ordinary words in a message (the whole URI is replaced whatever its length)."""
 
 _SCHEME = re.compile(r"[A-Za-z][A-Za-z0-9+.\-]*://")
-# SQLAlchemy's rule (sqlalchemy.engine.url._parse_url) for a database URL's userinfo: a user without ":" or "/",
-# then an optional password without "@", then "@" -- the password may hold "/", "?" and "#". http(s) goes to
-# urllib3 instead, whose userinfo ends before the first "/", "?" or "#"
-_SQLALCHEMY_USERINFO = re.compile(r"[^:/]*(?::[^@]*)?@")
-_HTTP = ("http", "https")
 _known: dict[str, None] = {}  # the real URIs this process was given, in order (a dict: no duplicates)
 
 
@@ -49,11 +44,10 @@ def _split(uri: str) -> tuple[str, str | None, str, str, str, str | None]:
     """(scheme, userinfo or None, host and port, path, query (after "?"), fragment or None) of `uri`."""
     uri = uri.strip()
     scheme, rest = uri.split("://", 1)
-    # the userinfo ends at the last "@" before the query (urllib's rule; a "/" there is a password's, not a
-    # path's); a database URL whose start reads as userinfo by SQLAlchemy's rule may hold "?" and "#" in its
-    # password: its last "@" anywhere
-    database = scheme.lower() not in _HTTP and _SQLALCHEMY_USERINFO.match(rest) is not None
-    end = rest.rfind("@", 0, len(rest) if database else _first(rest, "?#", 0))
+    # parsers disagree on where a userinfo ends (SQLAlchemy: the first "@" after the user; urllib: the last "@"
+    # before the first "/", "?" or "#"; libpq: the first "@" before a "/"): it ends at the URI's last "@", the
+    # longest any of them reads, so that a secret holding "/", "?", "#", ":" or "@" is hidden whole
+    end = rest.rfind("@")
     userinfo = rest[:end] if end >= 0 else None
     rest = rest[end + 1:]
     cut = _first(rest, "/?#", 0)

@@ -21,7 +21,8 @@ from mlflow.tracking import MlflowClient
 from envs.config import ConfigError
 from pipeline import train, tune
 from pipeline.cli import run_stage
-from pipeline.tracking import Tracker, mask_uri
+from pipeline.tracking import Tracker
+from pipeline.uri import redacted
 from tests.pipeline.test_bad_input import composed
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -235,45 +236,34 @@ def planted(tmp_path_factory):
     return tmp, out, buf_out.getvalue() + buf_err.getvalue()
 
 
-def test_mask_uri_masks_every_uri_in_a_text():
-    text = f"error: {PG} and http://bob:hunter2@h:5000/x, sqlite:///a.db"
-    assert mask_uri(text) == "error: postgresql://alice:***@127.0.0.1:1/db and http://bob:***@h:5000/x, sqlite:///a.db"
-
-
 @pytest.mark.parametrize("uri, shown", [
     # issue 22, item 2: a password as a query parameter, in any quoting, and passwords with quotes, spaces and "@"
-    (f"postgresql://127.0.0.1:55432/optuna?user=alice&password={SECRET}", "?user=alice&password=***"),
-    (f"postgresql://127.0.0.1/db?sslmode=require&PWD={SECRET}&x=1", "&PWD=***&x=1"),
-    (f"postgresql://h/db?token={SECRET}#frag", "?token=***#frag"),
-    (f"mysql://u:it's {SECRET}@h:3306/db", "mysql://u:***@h:3306/db"),
-    (f'redis://u:"{SECRET} @x"@[::1]:6379/0', "redis://u:***@[::1]:6379/0"),
+    (f"postgresql://127.0.0.1:55432/optuna?user=alice&password={SECRET}",
+     "postgresql://127.0.0.1:55432/optuna?user=***&password=***"),
+    (f"postgresql://127.0.0.1/db?sslmode=require&PWD={SECRET}&x=1", "postgresql://127.0.0.1/db?sslmode=require&PWD=***&x=***"),
+    (f"postgresql://h/db?token={SECRET}#frag", "postgresql://h/db?token=***#***"),
+    (f"mysql://u:it's {SECRET}@h:3306/db", "mysql://***@h:3306/db"),
+    (f'redis://u:"{SECRET} @x"@[::1]:6379/0', "redis://***@[::1]:6379/0"),
 ])
-def test_mask_uri_masks_query_secrets_and_odd_passwords(uri, shown):
-    for text in (uri, f"error: tracking.uri = '{uri}' is invalid: no server.", f"['tune.storage={uri}', 'seed=1']",
-                 f'storage: "{uri}"'):
-        out = mask_uri(text)
-        assert SECRET not in out and shown in out, out
-    assert mask_uri(f"a = '{uri}' is invalid: x.").endswith("' is invalid: x."), mask_uri(f"a = '{uri}' is invalid.")
+def test_query_secrets_and_odd_passwords_are_redacted(uri, shown):
+    assert redacted(uri) == shown
 
 
-def test_hydra_prints_and_writes_no_password_for_a_sweep_or_cfg_job(tmp_path):
-    """A -m sweep over bad input (no server) and --cfg job: Hydra's own lines and multirun.yaml, masked."""
+def test_hydra_prints_no_password_for_cfg_job(tmp_path):
+    """--cfg job prints the config Hydra holds: the URI's rendering (pipeline.cli.hide_uris); a -m sweep is
+    tests/pipeline/test_uri.py's."""
     uri = f"tracking.uri='postgresql://127.0.0.1:1/db?user=alice&password={SECRET}'"
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    for flags, extra in ((["-m"], ["seed=0,1"]), (["--cfg", "job"], [])):
-        proc = subprocess.run([sys.executable, "-m", "pipeline.train", *flags, "experiment=smoke", uri, *extra],
-                              cwd=tmp_path,
-                              env=env, capture_output=True, text=True, timeout=120)
-        assert SECRET not in proc.stdout + proc.stderr and "password=***" in proc.stdout + proc.stderr, proc.stderr
-    assert proc.returncode == 0  # --cfg job printed the config
-    written = [p for p in tmp_path.rglob("*") if p.is_file()]
-    assert any(p.name == "multirun.yaml" for p in written)
-    assert not [p for p in written if SECRET.encode() in p.read_bytes()]
+    proc = subprocess.run([sys.executable, "-m", "pipeline.train", "--cfg", "job", "experiment=smoke", uri],
+                          cwd=tmp_path, env={**os.environ, "PYTHONPATH": str(ROOT)}, capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 0, proc.stderr  # --cfg job printed the config
+    assert SECRET not in proc.stdout + proc.stderr and "password=***" in proc.stdout, proc.stderr
+    assert not [p for p in tmp_path.rglob("*") if p.is_file() and SECRET.encode() in p.read_bytes()]
 
 
 def test_no_password_in_any_output_file_stdout_stderr_or_mlflow(planted):
     tmp, _, printed = planted
-    assert "postgresql://alice:***@" in printed  # the failing stores were named, masked
+    assert "postgresql://***@127.0.0.1:1/db" in printed  # the failing stores were named by their rendering
     assert SECRET not in printed
     for path in tmp.rglob("*"):
         if path.is_file():
@@ -291,7 +281,7 @@ def test_no_password_in_any_output_file_stdout_stderr_or_mlflow(planted):
     ppo = next(r for r in all_runs(tmp) if r.data.tags["algo"] == "ppo")
     assert "tune.storage" not in ppo.data.params
     config = Path(client.download_artifacts(ppo.info.run_id, "config.yaml", str(tmp / "dl-config")))
-    assert "postgresql://alice:***@127.0.0.1:1/db" in config.read_text()
+    assert "postgresql://***@127.0.0.1:1/db" in config.read_text()
 
 
 @pytest.mark.parametrize("algo", ["ppo", "ddpg"])

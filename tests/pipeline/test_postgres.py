@@ -25,6 +25,7 @@ from envs.config import ConfigError
 from pipeline import train, tune
 from pipeline.cli import run_stage
 from pipeline.tracking import check_uri
+from pipeline.uri import redacted
 from tests.pipeline.test_bad_input import composed
 
 USER, SECRET = "alice", "s3cretPW"
@@ -87,7 +88,7 @@ def test_a_tune_study_on_postgresql(postgres, tmp_path, capsys):
     study = optuna.load_study(study_name=result["study"], storage=url)
     assert len([t for t in study.trials if t.state.is_finished()]) == 2
     best = json.loads((Path(result["out_dir"]) / "best.json").read_text())
-    assert best["storage"] == url.replace(SECRET, "***")
+    assert best["storage"] == redacted(url)
     printed = capsys.readouterr()
     assert SECRET not in printed.out + printed.err
     assert not [p for p in tmp_path.rglob("*") if p.is_file() and SECRET.encode() in p.read_bytes()]
@@ -132,3 +133,31 @@ def test_a_missing_driver_names_the_extra(postgres, monkeypatch):
     assert "pip install -e '.[postgres]'" in str(err.value) and SECRET not in str(err.value)
     with pytest.raises(ConfigError, match=r"\.\[postgres\]"):
         tune.check_storage(f"{postgres}/optuna")
+
+
+def test_libpqs_forms_of_a_password_connect_and_are_written_nowhere(postgres, tmp_path, monkeypatch, capsys):
+    """Issue 35, High 1: libpq's socket form (no host; host and port as query keys) as tracking.uri trains a run,
+    and a percent-encoded key that libpq decodes (passwor%64) opens a store; neither password is in any stream,
+    file (the run dir, MLflow's artifacts: ./mlruns here) or MLflow param or tag."""
+    import psycopg
+
+    with psycopg.connect(f"{postgres}/postgres", autocommit=True) as con:  # a store of its own: the server's
+        con.execute("CREATE DATABASE libpq")                                # experiments log to the server only
+    port = postgres.rpartition(":")[2]
+    socket_form = f"postgresql://{USER}:{SECRET}@/libpq?host=127.0.0.1&port={port}"
+    encoded_key = f"postgresql:///optuna?host=127.0.0.1&port={port}&user={USER}&passwor%64={SECRET}"
+    check_uri(encoded_key)  # it connects: the password is live
+    monkeypatch.chdir(tmp_path)
+    result = run_stage(train.run, composed(tmp_path, "algo=ppo", "shaping=none", "train.episodes=4",
+                                           f"tracking.uri='{socket_form}'", f"tune.storage='{encoded_key}'"))
+    printed = capsys.readouterr()
+    assert SECRET not in printed.out + printed.err
+    assert not [p for p in tmp_path.rglob("*") if p.is_file() and SECRET.encode() in p.read_bytes()]
+    config = (Path(result["run_dir"]) / "config.yaml").read_text()
+    assert "uri: postgresql://***@/libpq?host=***&port=***" in config
+    assert "storage: postgresql:///optuna?host=***&port=***&user=***&passwor%64=***" in config
+    from mlflow.tracking import MlflowClient
+
+    run = MlflowClient(tracking_uri=socket_form).get_run(result["run_id"])
+    assert run.info.status == "FINISHED"
+    assert not [v for v in [*run.data.params.values(), *run.data.tags.values()] if SECRET in v]
