@@ -62,18 +62,6 @@ def _first(text: str, chars: str, start: int) -> int:
     return min((i for c in chars if (i := text.find(c, start)) >= 0), default=len(text))
 
 
-def _host_port(authority: str) -> str:
-    """host[:port] as given; a port that is not a number is hidden (it may be a password with no host)."""
-    if authority.startswith("["):  # [IPv6] or [IPv6%25zone], then :port
-        host, _, port = authority.partition("]")
-        host, port = host + "]", port.removeprefix(":") if port.startswith(":") else port
-        return host + (f":{port if port.isdigit() else MASK}" if port else "")
-    if authority.count(":") != 1:  # a bare name, or an unbracketed IPv6 address
-        return authority
-    host, port = authority.split(":")
-    return f"{host}:{port if port.isdigit() or port == '' else MASK}"
-
-
 def _query_pieces(query: str) -> list[tuple[str, str | None]]:
     """(key, value or None) of each "&"- or ";"-separated piece (a consumer may split on either)."""
     return [(k, v if eq else None) for k, eq, v in (p.partition("=") for p in re.split(r"[&;]", query))]
@@ -98,7 +86,7 @@ def redacted(uri: str) -> str:
     if not is_uri(uri):
         return uri
     scheme, userinfo, authority, path, query, fragment = _split(uri)
-    out = f"{scheme}://{'' if userinfo is None else MASK + '@'}{_host_port(authority)}{path}"
+    out = f"{scheme}://{'' if userinfo is None else MASK + '@'}{authority}{path}"
     if query is not None:
         out += "?" + "&".join(_query_piece(k, v) for k, v in _query_pieces(query))
     return out + ("" if fragment is None else f"#{MASK}")
@@ -108,12 +96,10 @@ def secret_parts(uri: str) -> list[str]:
     """What `redacted` hides in `uri`, as given and percent-decoded, longest first."""
     if not is_uri(uri):
         return []
-    _, userinfo, authority, _, query, fragment = _split(uri)
+    _, userinfo, _, _, query, fragment = _split(uri)
     parts = [userinfo or "", *userinfo.split(":", 1)[1:]] if userinfo else []
     if userinfo and ":" not in userinfo:
         parts.append(userinfo)
-    if _host_port(authority) != authority:
-        parts.append(authority.rpartition(":")[2])
     for k, v in _query_pieces(query or ""):
         parts.extend([k] if v is None else [] if _allowed(k) else [v])
     parts.append(fragment or "")
