@@ -19,7 +19,7 @@ import numpy as np
 import torch
 
 from envs.config import ConfigError, require
-from pipeline.tracking import check_uri, retry
+from pipeline.tracking import check_uri, retry, sqlite_path
 from pipeline.uri import redacted, scrub
 
 MODES = {"register": "log the model and register it as lyapnav-<algo>-<shaping>", "log": "log it only",
@@ -172,8 +172,8 @@ def load_policy_model(uri: str, model_uri: str, num_obs: int, key: str = "evalua
         raise ConfigError(f"{key} = {model_uri!r} is invalid: {hint}.")
     check_uri(uri)
     # MLflow would create an empty store there to look the model up in
-    require(not str(uri).startswith("sqlite:///") or Path(str(uri).removeprefix("sqlite:///")).is_file(), key,
-            model_uri, f"tracking.uri = {redacted(uri)!r} holds no MLflow store yet, so no model")
+    require(not str(uri).startswith("sqlite:///") or sqlite_path(str(uri)).is_file(), key,
+            shown, f"tracking.uri = {redacted(uri)!r} holds no MLflow store yet, so no model")
     with tempfile.TemporaryDirectory(prefix="lyapnav-model-") as tmp:
         try:
             with on_store(uri):

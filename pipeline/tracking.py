@@ -62,7 +62,7 @@ def ui_hint(uri: str, experiment_id: str) -> str:
             f"{experiment_url('http://127.0.0.1:5000', experiment_id)}")
 
 
-def _sqlite_path(uri: str) -> Path:
+def sqlite_path(uri: str) -> Path:
     """The file of an SQLite URL: its path up to the query, as SQLAlchemy reads it (a query never names a file)."""
     return Path(uri.removeprefix("sqlite:///").partition("?")[0])
 
@@ -123,7 +123,7 @@ def check_uri(uri: str, key: str = "tracking.uri") -> None:
     shown = redacted(uri)
     require(isinstance(uri, str) and uri != "", key, shown, "must be a store URI such as sqlite:///mlflow.db")
     if uri.startswith("sqlite:///"):
-        check_sqlite_file(_sqlite_path(uri), key, shown)
+        check_sqlite_file(sqlite_path(uri), key, shown)
     elif uri.startswith(("http://", "https://")):
         try:
             with urllib.request.urlopen(uri.rstrip("/") + "/health", timeout=5) as resp:
@@ -148,7 +148,7 @@ def store_lock(uri: str):
     if not uri.startswith("sqlite:///"):
         yield
         return
-    lock = _sqlite_path(uri).with_suffix(".lock")
+    lock = sqlite_path(uri).with_suffix(".lock")
     with open(lock, "w") as fh:
         fcntl.flock(fh, fcntl.LOCK_EX)
         try:
@@ -163,9 +163,9 @@ def _create_sqlite_store(uri: str) -> None:
     MLflow creates its tables one migration at a time; a kill in between would leave a store that no later
     process can open. Called under `store_lock`.
     """
-    if not uri.startswith("sqlite:///") or _sqlite_path(uri).exists():
+    if not uri.startswith("sqlite:///") or sqlite_path(uri).exists():
         return
-    db = _sqlite_path(uri)
+    db = sqlite_path(uri)
     with staged(db.parent, only=(db.name,)) as tmp:
         MlflowClient(tracking_uri=f"sqlite:///{tmp / db.name}").search_experiments(max_results=1)
 

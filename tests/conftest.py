@@ -60,9 +60,9 @@ def _fresh_stores_copy_one_migrated_store(request, monkeypatch):
     template = request.getfixturevalue("_migrated_store")
 
     def create(uri: str) -> None:
-        if not uri.startswith("sqlite:///") or tracking._sqlite_path(uri).exists():
+        if not uri.startswith("sqlite:///") or tracking.sqlite_path(uri).exists():
             return
-        db = tracking._sqlite_path(uri)
+        db = tracking.sqlite_path(uri)
         staged = db.with_name(db.name + ".creating")
         shutil.copyfile(template, staged)
         os.replace(staged, db)
