@@ -21,7 +21,17 @@ from omegaconf import DictConfig
 
 from envs.config import to_dict
 from pipeline.errors import EXIT_CODES, ConfigError
-from pipeline.uri import is_uri, redacted, redacted_config, remember, reveal, scrub, stand_in, uri_leaves
+from pipeline.uri import (
+    STAND_INS_ENV,
+    is_uri,
+    redacted,
+    redacted_config,
+    remember,
+    reveal,
+    scrub,
+    stand_in,
+    uri_leaves,
+)
 
 
 def fail(err: BaseException, code: int) -> None:
@@ -173,6 +183,7 @@ def hydra_main(main: Callable[[], None]) -> None:
 
     os.environ["HYDRA_FULL_ERROR"] = "1"  # Hydra re-raises instead of printing its many-line report
     streams, argv = (sys.stdout, sys.stderr), sys.argv
+    inherited = os.environ.get(STAND_INS_ENV)  # one command line's stand-ins: none left for the next in-process
     sys.stdout, sys.stderr = ScrubbedStream(streams[0]), ScrubbedStream(streams[1])
     try:
         sys.argv = [argv[0], *hide_uris(argv[1:])]
@@ -184,3 +195,7 @@ def hydra_main(main: Callable[[], None]) -> None:
     finally:
         sys.stdout, sys.stderr = streams
         sys.argv = argv
+        if inherited is None:
+            os.environ.pop(STAND_INS_ENV, None)
+        else:
+            os.environ[STAND_INS_ENV] = inherited
