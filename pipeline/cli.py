@@ -27,6 +27,7 @@ from pipeline.uri import (
     redacted,
     redacted_config,
     remember,
+    remembering,
     reveal,
     scrub,
     stand_in,
@@ -42,23 +43,23 @@ def fail(err: BaseException, code: int) -> None:
 
 def run_stage(run: Callable[[DictConfig], dict[str, Any]], cfg: DictConfig) -> dict[str, Any]:
     """Call `run(cfg)`; print its result as JSON (URIs redacted), or a typed error as one line on stderr and exit."""
-    remember_uris(cfg)
-    try:
-        result = run(cfg)
-    except tuple(EXIT_CODES) as err:
-        fail(err, next(code for kind, code in EXIT_CODES.items() if isinstance(err, kind)))
+    with remembering(*config_uris(cfg)):  # a library's message that quotes one back is scrubbed
+        try:
+            result = run(cfg)
+        except tuple(EXIT_CODES) as err:
+            fail(err, next(code for kind, code in EXIT_CODES.items() if isinstance(err, kind)))
     print(json.dumps(redacted_config(result)))
     return result
 
 
-def remember_uris(cfg: DictConfig) -> None:
-    """Note the config's URIs (pipeline.uri.remember): a library's message that quotes one back is scrubbed."""
+def config_uris(cfg: DictConfig) -> list[str]:
+    """The config's URI-valued leaves (none where an interpolation does not resolve: the stage itself says so)."""
     from omegaconf.errors import OmegaConfBaseException
 
     try:
-        remember(*uri_leaves(to_dict(cfg)))
-    except OmegaConfBaseException:  # an interpolation that does not resolve: the stage itself says so
-        pass
+        return uri_leaves(to_dict(cfg))
+    except OmegaConfBaseException:
+        return []
 
 
 def composition_error(err: BaseException) -> ConfigError:
@@ -185,17 +186,18 @@ def hydra_main(main: Callable[[], None]) -> None:
     streams, argv = (sys.stdout, sys.stderr), sys.argv
     inherited = os.environ.get(STAND_INS_ENV)  # one command line's stand-ins: none left for the next in-process
     sys.stdout, sys.stderr = ScrubbedStream(streams[0]), ScrubbedStream(streams[1])
-    try:
-        sys.argv = [argv[0], *hide_uris(argv[1:])]
-        main()
-    except ConfigError as err:
-        fail(err, EXIT_CODES[ConfigError])
-    except (HydraException, OmegaConfBaseException, YAMLError) as err:
-        fail(composition_error(err), EXIT_CODES[ConfigError])
-    finally:
-        sys.stdout, sys.stderr = streams
-        sys.argv = argv
-        if inherited is None:
-            os.environ.pop(STAND_INS_ENV, None)
-        else:
-            os.environ[STAND_INS_ENV] = inherited
+    with remembering():  # the command line's URIs, for the errors below too
+        try:
+            sys.argv = [argv[0], *hide_uris(argv[1:])]
+            main()
+        except ConfigError as err:
+            fail(err, EXIT_CODES[ConfigError])
+        except (HydraException, OmegaConfBaseException, YAMLError) as err:
+            fail(composition_error(err), EXIT_CODES[ConfigError])
+        finally:
+            sys.stdout, sys.stderr = streams
+            sys.argv = argv
+            if inherited is None:
+                os.environ.pop(STAND_INS_ENV, None)
+            else:
+                os.environ[STAND_INS_ENV] = inherited

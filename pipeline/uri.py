@@ -19,6 +19,8 @@ from __future__ import annotations
 import json
 import os
 import re
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Any
 from urllib.parse import unquote, unquote_plus
 
@@ -128,6 +130,19 @@ def uri_leaves(obj: Any) -> list[str]:
 def remember(*uris: str) -> None:
     """Note real URIs this process was given, so that `scrub` hides them in text from elsewhere."""
     _known.update(dict.fromkeys(u for u in uris if is_uri(u) and redacted(u) != u))
+
+
+@contextmanager
+def remembering(*uris: str) -> Iterator[None]:
+    """`remember` `uris`, and whatever is remembered inside, for the block only (one stage's run, one command
+    line): a later stage in the same process scrubs only its own."""
+    before = dict(_known)
+    remember(*uris)
+    try:
+        yield
+    finally:
+        _known.clear()
+        _known.update(before)
 
 
 def scrub(text: Any, *uris: str) -> str:
