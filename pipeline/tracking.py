@@ -67,8 +67,14 @@ def sqlite_path(uri: str) -> Path:
     return Path(uri.removeprefix("sqlite:///").partition("?")[0])
 
 
-def check_sqlite_file(db: Path, key: str, value: str) -> None:
-    """Raise ConfigError unless `db` can become or already is an SQLite database this process can write."""
+STORE_TABLES = {"MLflow": frozenset({"experiments", "runs"}), "Optuna": frozenset({"studies", "trials"})}
+"""The tables that mark an SQLite file as each kind of store (tracking.uri holds MLflow's, tune.storage Optuna's)."""
+LOCK_WAIT_S = 5.0
+"""How long the check waits for a store that another process holds locked, before it says so."""
+
+
+def check_sqlite_file(db: Path, key: str, value: str, store: str = "MLflow") -> None:
+    """Raise ConfigError unless `db` can become or already is an SQLite database of `store` this process can write."""
     folder = db.resolve().parent
     require(folder.is_dir() and os.access(folder, os.W_OK | os.X_OK), key, value,
             f"the folder {folder} does not exist or is not writable")
@@ -79,12 +85,14 @@ def check_sqlite_file(db: Path, key: str, value: str) -> None:
             head = fh.read(len(SQLITE_MAGIC))
         require(head in (b"", SQLITE_MAGIC), key, value, f"{db} is not an SQLite database")
         if head:
-            check_sqlite_schema(db, key, value)
+            check_sqlite_schema(db, key, value, store)
 
 
-def check_sqlite_schema(db: Path, key: str, value: str) -> None:
-    """Open `db` and read its tables and MLflow's schema version (alembic_version): a file with a valid header and a
-    damaged body is refused here, before any stage writes, not by MLflow after it.
+def check_sqlite_schema(db: Path, key: str, value: str, store: str = "MLflow") -> None:
+    """Open `db` and read its tables and its schema version (alembic_version): a file with a valid header and a
+    damaged body is refused here, before any stage writes, not by MLflow after it; so is a database that holds
+    tables but not `store`'s (another program's file, which the store would write its own tables into), and a
+    store another process holds locked is told apart from a damaged one.
 
     Opened for writing (mode=rw: never created) though only read: a writer killed mid-transaction leaves a hot
     journal, which SQLite rolls back on opening and a read-only connection cannot ("attempt to write a readonly
@@ -92,7 +100,7 @@ def check_sqlite_schema(db: Path, key: str, value: str) -> None:
     import sqlite3
 
     try:
-        con = sqlite3.connect(f"file:{db}?mode=rw", uri=True)
+        con = sqlite3.connect(f"file:{db}?mode=rw", uri=True, timeout=LOCK_WAIT_S)
         try:
             tables = {row[0] for row in con.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
             if "alembic_version" in tables:
@@ -100,8 +108,17 @@ def check_sqlite_schema(db: Path, key: str, value: str) -> None:
         finally:
             con.close()
     except sqlite3.DatabaseError as err:
+        if getattr(err, "sqlite_errorname", "") in ("SQLITE_BUSY", "SQLITE_LOCKED"):
+            raise ConfigError(f"{key} = {value!r} is invalid: {db} is locked by another process (still after "
+                              f"{LOCK_WAIT_S:g} s); wait for it to finish, or retry.") from None
         raise ConfigError(f"{key} = {value!r} is invalid: {db} is a damaged SQLite database ({err}); restore it "
                           "from a backup, or name another store.") from None
+    if tables and not STORE_TABLES[store] <= tables:
+        other = next((name for name, marks in STORE_TABLES.items() if marks <= tables), None)
+        listed = ", ".join(sorted(tables)[:4]) + (", ..." if len(tables) > 4 else "")
+        what = f"{other}'s store" if other else f"another program's SQLite database (tables {listed})"
+        raise ConfigError(f"{key} = {value!r} is invalid: {db} is {what}, not an {store} store, which would write "
+                          "its tables into it; name a new file or an existing " + store + " store.")
 
 
 def check_database(url: str, key: str) -> None:

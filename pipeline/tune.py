@@ -132,7 +132,7 @@ def check_storage(url: str) -> None:
         db = parsed.database or ""
         require(db not in ("", ":memory:"), key, shown, "an in-memory SQLite study cannot be shared or "
                 "resumed; name a file such as sqlite:///optuna.db")
-        check_sqlite_file(Path(db), key, shown)
+        check_sqlite_file(Path(db), key, shown, store="Optuna")
         return
     check_database(url, key)
 

@@ -16,6 +16,7 @@ import torch
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
+from envs.config import ConfigError
 from pipeline import build_world, cli, params, train, tune
 from pipeline.cli import run_stage
 from pipeline.paths import confine
@@ -116,6 +117,34 @@ def damaged_store_train(finished, tmp):
     return damaged_store(tmp)
 
 
+def foreign_sqlite(tmp: Path, name: str = "mlflow.db") -> list[str]:
+    """Another program's SQLite database where a store is named (issue 35, Stores)."""
+    import sqlite3
+
+    with sqlite3.connect(tmp / name) as con:
+        con.execute("CREATE TABLE notes (body TEXT)")
+    return []
+
+
+def foreign_sqlite_train(finished, tmp):
+    return foreign_sqlite(tmp)
+
+
+_HELD: list = []  # connections that hold a store locked until the test process ends
+
+
+def locked_store(finished, tmp):
+    """A whole MLflow store that another connection holds exclusively locked (issue 35, Stores): it is not
+    damaged, and the sentence says so."""
+    import sqlite3
+
+    shutil.copy2(finished / "mlflow.db", tmp / "mlflow.db")
+    con = sqlite3.connect(tmp / "mlflow.db", isolation_level=None)
+    con.execute("BEGIN EXCLUSIVE")
+    _HELD.append(con)
+    return []
+
+
 def file_as_artifacts_dir(finished, tmp):
     (tmp / "afile").write_text("a file where a folder should be\n")
     return [f"artifacts_dir={tmp / 'afile' / 'artifacts'}"]
@@ -204,6 +233,9 @@ TRAIN = [
     ("seed-true", none, ["seed=true"], "seed = True"),
     ("num-envs-true", none, ["train.num_envs=true"], "train.num_envs = True"),
     ("tracking-damaged-store", damaged_store_train, [], "tracking.uri"),
+    # issue 35, Stores
+    ("tracking-foreign-sqlite", foreign_sqlite_train, [], "tracking.uri"),
+    ("tracking-locked-store", locked_store, [], "tracking.uri"),
     ("lyapunov-value-without-critic-hook", none, ["algo.algorithm.class_name=rsl_rl.algorithms:PPO",
                                                   "shaping=lyapunov_value"], "shaping.name = 'lyapunov_value'"),
 ]
@@ -453,6 +485,7 @@ OTHERS = [
     ("build-world-v-max-nan", build_world.run, None, ["env.robot.v_max=nan"], "env.robot.v_max = nan"),
     ("evaluate-damaged-store", _evaluate_run, trained_then_damaged_store, [], "tracking.uri"),
     ("report-damaged-store", _report_run, damaged_store, [], "tracking.uri"),
+    ("tune-storage-foreign-sqlite", tune.run, lambda tmp: foreign_sqlite(tmp, "optuna.db"), [], "tune.storage"),
     # issue 33: eval.json's outcome counts (pipeline/outcomes.py)
     ("report-eval-without-counts", _report_run, eval_without_counts, [], "evaluate.out_dir"),
     ("report-eval-counts-not-summing", _report_run, eval_counts_not_summing, [], "evaluate.out_dir"),
@@ -493,3 +526,33 @@ def test_hydra_errors_are_one_sentence_from_the_command_line(tmp_path):
     assert lines == ["error: algo = 'nope' is invalid: must be one of ddpg, ppo, sac, td3."]
     assert sorted(tmp_path.iterdir()) == []
 
+
+
+def test_a_store_is_told_locked_damaged_or_foreign(tmp_path, monkeypatch):
+    """Issue 35, Stores: "locked" (wait or retry) is not "damaged" (restore it), and a database with tables but not
+    the store's is refused before the store writes its own into it; an MLflow store is not an Optuna one."""
+    import sqlite3
+
+    from pipeline import tracking
+
+    monkeypatch.setattr(tracking, "LOCK_WAIT_S", 0.1)
+    db = tmp_path / "m.db"
+    with sqlite3.connect(db) as con:
+        for table in ("experiments (x TEXT)", "runs (x TEXT)", "alembic_version (version_num TEXT)"):
+            con.execute(f"CREATE TABLE {table}")
+    tracking.check_sqlite_schema(db, "tracking.uri", "sqlite:///m.db")  # an MLflow store: accepted
+    with pytest.raises(ConfigError, match=r"is MLflow's store, not an Optuna store, which would write its tables"):
+        tracking.check_sqlite_schema(db, "tune.storage", "sqlite:///m.db", "Optuna")
+    held = sqlite3.connect(db, isolation_level=None)
+    held.execute("BEGIN EXCLUSIVE")
+    with pytest.raises(ConfigError) as err:
+        tracking.check_sqlite_schema(db, "tracking.uri", "sqlite:///m.db")
+    held.close()
+    assert "is locked by another process (still after 0.1 s); wait for it to finish, or retry." in str(err.value)
+    assert "damaged" not in str(err.value)
+    foreign_sqlite(tmp_path, "notes.db")
+    with pytest.raises(ConfigError, match=r"is another program's SQLite database \(tables notes\), not an MLflow"):
+        tracking.check_sqlite_schema(tmp_path / "notes.db", "tracking.uri", "sqlite:///notes.db")
+    damaged_store(tmp_path)  # mlflow.db, a garbage body
+    with pytest.raises(ConfigError, match="is a damaged SQLite database"):
+        tracking.check_sqlite_schema(tmp_path / "mlflow.db", "tracking.uri", "sqlite:///mlflow.db")
