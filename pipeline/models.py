@@ -19,7 +19,8 @@ import numpy as np
 import torch
 
 from envs.config import ConfigError, require
-from pipeline.tracking import check_uri, retry, mask_uri
+from pipeline.tracking import check_uri, retry, sqlite_path
+from pipeline.uri import redacted, scrub
 
 MODES = {"register": "log the model and register it as lyapnav-<algo>-<shaping>", "log": "log it only",
          "none": "neither"}
@@ -190,20 +191,20 @@ def load_policy_model(uri: str, model_uri: str, num_obs: int, key: str = "evalua
     import onnxruntime
     import yaml
 
-    shown = mask_uri(model_uri)
+    shown = redacted(model_uri)
     hint = "name a model such as models:/lyapnav-ppo-lyapunov/latest or runs:/<run_id>/policy in tracking.uri"
     if not isinstance(model_uri, str) or not model_uri:
         raise ConfigError(f"{key} = {model_uri!r} is invalid: {hint}.")
     in_place = local_model(model_uri)
     if in_place is not None:  # a folder here: read where it is (MLflow would copy all of it first), MLmodel first
-        require(in_place.is_dir() and (in_place / "MLmodel").is_file(), key, model_uri,
+        require(in_place.is_dir() and (in_place / "MLmodel").is_file(), key, shown,
                 "it is a local path, and not a folder holding an MLmodel file (a model folder, e.g. a logged "
                 "model's artifacts)")
     else:
         check_uri(uri)
         # MLflow would create an empty store there to look the model up in
-        require(not str(uri).startswith("sqlite:///") or Path(str(uri).removeprefix("sqlite:///")).is_file(), key,
-                model_uri, f"tracking.uri = {mask_uri(uri)!r} holds no MLflow store yet, so no model")
+        require(not str(uri).startswith("sqlite:///") or sqlite_path(str(uri)).is_file(), key,
+                shown, f"tracking.uri = {redacted(uri)!r} holds no MLflow store yet, so no model")
     with tempfile.TemporaryDirectory(prefix="lyapnav-model-") as tmp:
         try:
             if in_place is not None:
@@ -213,7 +214,7 @@ def load_policy_model(uri: str, model_uri: str, num_obs: int, key: str = "evalua
                     local = Path(mlflow.artifacts.download_artifacts(artifact_uri=model_uri, dst_path=tmp))
             mlmodel = yaml.safe_load((local / "MLmodel").read_text())
         except Exception as err:  # MlflowException (unknown name, version, run), OSError, no MLmodel
-            first = mask_uri(" ".join(str(err).split()))[:240].rstrip(".")
+            first = scrub(" ".join(str(err).split()), uri, model_uri)[:240].rstrip(".")
             raise ConfigError(f"{key} = {shown!r} is invalid: it cannot be loaded ({first}); {hint}.") from None
         graph = _onnx_graph(local, mlmodel)
         if graph is None:

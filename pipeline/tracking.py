@@ -11,7 +11,6 @@ import fcntl
 import getpass
 import os
 import random
-import re
 import subprocess
 import time
 import urllib.request
@@ -27,6 +26,7 @@ from rsl_rl.utils.log_writer import LogWriter
 
 from envs.config import ConfigError, require
 from pipeline.atomic import staged
+from pipeline.uri import redacted, redacted_config, scrub
 
 T = TypeVar("T")
 BATCH = 1000  # MLflow's limit of metrics per log_batch call
@@ -40,42 +40,8 @@ def metric_name(tag: str) -> str:
     return tag.lstrip("/")
 
 
-# scheme://user:password@host -> scheme://user:***@host. The password may hold quotes, spaces and "@": it ends
-# at the last "@" before the next URI ("://") or the end of the line that a host follows (a name, an IPv4 or
-# [IPv6] address, an optional port) and then the end of the URI (/, ?, #, a quote, a comma, a bracket,
-# whitespace or the end of the text). A text that only looks like one (http://host:5000/x ... bob@example.com)
-# is masked too: more hidden, never less.
-_CREDENTIALS = re.compile(
-    r"(?P<head>[A-Za-z][A-Za-z0-9+.\-]*://[^\s:/@'\"]*):(?P<password>(?:(?!://)[^\n])*)"
-    r"@(?=(?:[A-Za-z0-9.\-]+|\[[0-9A-Fa-f:.]+\])(?::\d*)?(?:[/?#'\",\])}\s]|$))"
-)
-# ?password=... (and pass, pwd, passwd, secret, token, sslpassword, api_key, access_token): the value, spaces and
-# quotes included, up to the next & or #, the end of the line, or a quote that closes the quoted URI (one that a
-# space, comma, bracket or the end follows)
-_QUERY_SECRETS = re.compile(
-    r"(?P<key>[?&;](?:password|pass|pwd|passwd|secret|token|sslpassword|api_key|access_token)=)"
-    r"(?P<value>(?:(?!['\"](?:[\s,\])}]|$))[^&#\n])*)",
-    re.IGNORECASE,
-)
 SQLITE_MAGIC = b"SQLite format 3\x00"
 POSTGRES_HINT = "install the driver with pip install -e '.[postgres]' (psycopg 3)"
-
-
-def mask_uri(text: Any) -> str:
-    """`text` (a URI, a message, a YAML dump) with the password of every URI in it replaced by ***.
-
-    The one masking function: whatever is printed, logged, saved or raised passes through it.
-    """
-    return _QUERY_SECRETS.sub(r"\g<key>***", _CREDENTIALS.sub(r"\g<head>:***@", str(text)))
-
-
-def masked(obj: Any) -> Any:
-    """A copy of a nested dict/list with every string passed through `mask_uri` (numbers stay numbers)."""
-    if isinstance(obj, dict):
-        return {k: masked(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return type(obj)(masked(v) for v in obj)
-    return mask_uri(obj) if isinstance(obj, str) else obj
 
 
 UI_QUERY = "workflowType=machine_learning"
@@ -91,17 +57,24 @@ def experiment_url(base: str, experiment_id: str) -> str:
 def ui_hint(uri: str, experiment_id: str) -> str:
     """Where to see an experiment's runs: its URL on an MLflow server, or the command to serve a store and the URL."""
     if uri.startswith(("http://", "https://")):
-        return mask_uri(experiment_url(uri, experiment_id))
-    return (f"mlflow ui --backend-store-uri {mask_uri(uri)}, then open "
+        return experiment_url(redacted(uri), experiment_id)
+    return (f"mlflow ui --backend-store-uri {redacted(uri)}, then open "
             f"{experiment_url('http://127.0.0.1:5000', experiment_id)}")
 
 
-def _sqlite_path(uri: str) -> Path:
-    return Path(uri.removeprefix("sqlite:///"))
+def sqlite_path(uri: str) -> Path:
+    """The file of an SQLite URL: its path up to the query, as SQLAlchemy reads it (a query never names a file)."""
+    return Path(uri.removeprefix("sqlite:///").partition("?")[0])
 
 
-def check_sqlite_file(db: Path, key: str, value: str) -> None:
-    """Raise ConfigError unless `db` can become or already is an SQLite database this process can write."""
+STORE_TABLES = {"MLflow": frozenset({"experiments", "runs"}), "Optuna": frozenset({"studies", "trials"})}
+"""The tables that mark an SQLite file as each kind of store (tracking.uri holds MLflow's, tune.storage Optuna's)."""
+LOCK_WAIT_S = 5.0
+"""How long the check waits for a store that another process holds locked, before it says so."""
+
+
+def check_sqlite_file(db: Path, key: str, value: str, store: str = "MLflow") -> None:
+    """Raise ConfigError unless `db` can become or already is an SQLite database of `store` this process can write."""
     folder = db.resolve().parent
     require(folder.is_dir() and os.access(folder, os.W_OK | os.X_OK), key, value,
             f"the folder {folder} does not exist or is not writable")
@@ -112,12 +85,14 @@ def check_sqlite_file(db: Path, key: str, value: str) -> None:
             head = fh.read(len(SQLITE_MAGIC))
         require(head in (b"", SQLITE_MAGIC), key, value, f"{db} is not an SQLite database")
         if head:
-            check_sqlite_schema(db, key, value)
+            check_sqlite_schema(db, key, value, store)
 
 
-def check_sqlite_schema(db: Path, key: str, value: str) -> None:
-    """Open `db` and read its tables and MLflow's schema version (alembic_version): a file with a valid header and a
-    damaged body is refused here, before any stage writes, not by MLflow after it.
+def check_sqlite_schema(db: Path, key: str, value: str, store: str = "MLflow") -> None:
+    """Open `db` and read its tables and its schema version (alembic_version): a file with a valid header and a
+    damaged body is refused here, before any stage writes, not by MLflow after it; so is a database that holds
+    tables but not `store`'s (another program's file, which the store would write its own tables into), and a
+    store another process holds locked is told apart from a damaged one.
 
     Opened for writing (mode=rw: never created) though only read: a writer killed mid-transaction leaves a hot
     journal, which SQLite rolls back on opening and a read-only connection cannot ("attempt to write a readonly
@@ -125,7 +100,7 @@ def check_sqlite_schema(db: Path, key: str, value: str) -> None:
     import sqlite3
 
     try:
-        con = sqlite3.connect(f"file:{db}?mode=rw", uri=True)
+        con = sqlite3.connect(f"file:{db}?mode=rw", uri=True, timeout=LOCK_WAIT_S)
         try:
             tables = {row[0] for row in con.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
             if "alembic_version" in tables:
@@ -133,39 +108,48 @@ def check_sqlite_schema(db: Path, key: str, value: str) -> None:
         finally:
             con.close()
     except sqlite3.DatabaseError as err:
+        if getattr(err, "sqlite_errorname", "") in ("SQLITE_BUSY", "SQLITE_LOCKED"):
+            raise ConfigError(f"{key} = {value!r} is invalid: {db} is locked by another process (still after "
+                              f"{LOCK_WAIT_S:g} s); wait for it to finish, or retry.") from None
         raise ConfigError(f"{key} = {value!r} is invalid: {db} is a damaged SQLite database ({err}); restore it "
                           "from a backup, or name another store.") from None
+    if tables and not STORE_TABLES[store] <= tables:
+        other = next((name for name, marks in STORE_TABLES.items() if marks <= tables), None)
+        listed = ", ".join(sorted(tables)[:4]) + (", ..." if len(tables) > 4 else "")
+        what = f"{other}'s store" if other else f"another program's SQLite database (tables {listed})"
+        raise ConfigError(f"{key} = {value!r} is invalid: {db} is {what}, not an {store} store, which would write "
+                          "its tables into it; name a new file or an existing " + store + " store.")
 
 
 def check_database(url: str, key: str) -> None:
-    """Raise ConfigError unless the SQLAlchemy URL `url` opens (one sentence, password masked)."""
+    """Raise ConfigError unless the SQLAlchemy URL `url` opens (one sentence, the URL redacted)."""
     import sqlalchemy
 
     try:
         sqlalchemy.create_engine(url).connect().close()
     except Exception as err:  # any driver error means the store cannot be opened
         missing_driver = isinstance(err, ImportError | sqlalchemy.exc.NoSuchModuleError)
-        first = " ".join(str(err).split())[:300].rstrip(".")
+        first = scrub(" ".join(str(err).split()), url)[:300].rstrip(".")
         why = f"its database driver is missing ({first}); {POSTGRES_HINT}" if missing_driver and \
             url.startswith("postgres") else f"the database cannot be opened ({first})"
-        raise ConfigError(mask_uri(f"{key} = {url!r} is invalid: {why}.")) from None
+        raise ConfigError(f"{key} = {redacted(url)!r} is invalid: {why}.") from None
 
 
 def check_uri(uri: str, key: str = "tracking.uri") -> None:
     """Raise ConfigError unless `uri` is an MLflow store this process can reach (checked before any run)."""
-    require(isinstance(uri, str) and uri != "", key, uri, "must be a store URI such as sqlite:///mlflow.db")
-    shown = mask_uri(uri)
+    shown = redacted(uri)
+    require(isinstance(uri, str) and uri != "", key, shown, "must be a store URI such as sqlite:///mlflow.db")
     if uri.startswith("sqlite:///"):
-        check_sqlite_file(_sqlite_path(uri), key, shown)
+        check_sqlite_file(sqlite_path(uri), key, shown)
     elif uri.startswith(("http://", "https://")):
         try:
             with urllib.request.urlopen(uri.rstrip("/") + "/health", timeout=5) as resp:
                 ok = resp.status == 200
         except (OSError, ValueError) as err:
-            ok, why = False, " ".join(str(err).split())
+            ok, why = False, scrub(" ".join(str(err).split()), uri)
         else:
             why = "it did not answer /health with 200"
-        require(ok, key, shown, mask_uri(f"no MLflow server answers there ({why})"))
+        require(ok, key, shown, f"no MLflow server answers there ({why})")
     elif "://" in uri and not uri.startswith("file:"):
         check_database(uri, key)
     else:
@@ -181,7 +165,7 @@ def store_lock(uri: str):
     if not uri.startswith("sqlite:///"):
         yield
         return
-    lock = _sqlite_path(uri).with_suffix(".lock")
+    lock = sqlite_path(uri).with_suffix(".lock")
     with open(lock, "w") as fh:
         fcntl.flock(fh, fcntl.LOCK_EX)
         try:
@@ -196,9 +180,9 @@ def _create_sqlite_store(uri: str) -> None:
     MLflow creates its tables one migration at a time; a kill in between would leave a store that no later
     process can open. Called under `store_lock`.
     """
-    if not uri.startswith("sqlite:///") or _sqlite_path(uri).exists():
+    if not uri.startswith("sqlite:///") or sqlite_path(uri).exists():
         return
-    db = _sqlite_path(uri)
+    db = sqlite_path(uri)
     with staged(db.parent, only=(db.name,)) as tmp:
         MlflowClient(tracking_uri=f"sqlite:///{tmp / db.name}").search_experiments(max_results=1)
 
@@ -278,12 +262,12 @@ class Tracker:
     def start(self, run_name: str, tags: dict[str, str], params: dict[str, Any], entry_point: str) -> str:
         """Create the run with its tags, MLflow's source tags for `entry_point` and params.
 
-        MLflow caps a param value at 6000 characters.
+        MLflow caps a param value at 6000 characters. Every URI among them is redacted (pipeline.uri).
         """
-        tags = {k: mask_uri(v) for k, v in {**source_tags(entry_point), **tags}.items()}
+        tags = redacted_config({**source_tags(entry_point), **tags})
         run = retry(lambda: self.client.create_run(self.experiment_id, run_name=run_name, tags=tags))
         self.run_id = run.info.run_id
-        items = [Param(k, mask_uri(v)[:6000]) for k, v in sorted(params.items())]
+        items = [Param(k, str(v)[:6000]) for k, v in sorted(redacted_config(params).items())]
         for i in range(0, len(items), 100):
             retry(lambda i=i: self.client.log_batch(self.run_id, params=items[i : i + 100]))
         return self.run_id
