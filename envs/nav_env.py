@@ -164,11 +164,7 @@ class NavVecEnv(VecEnv):
         if torch.isnan(actions).any():
             raise NaNActionError("actions contain NaN: every action must be a number in [-1, 1].")
         v, w = velocity(actions, self.v_min, self.v_max, self.w_max)  # clipped to [-1, 1] (envs/observation.py)
-        self._integrate(v, w)
-        self.sim_steps += 1
-        self.world_steps += 1
-        self._place(None)
-        self.ranges = self._read_lidar(None)
+        self.move(v, w)
 
         d, heading = self._goal_geometry(self.pose, self.goal)
         collision = self.ranges.amin(1) < self.collision_range
@@ -211,6 +207,16 @@ class NavVecEnv(VecEnv):
             extras["episode"] = episode  # only on steps where episodes end: nothing zero-filled to average in
         obs = TensorDict({"policy": self.obs}, batch_size=[self.num_envs], device=self.device)
         return obs, rewards, dones, extras
+
+    def move(self, v: torch.Tensor, w: torch.Tensor) -> None:
+        """The motion half of `step`: every robot driven at v (m/s) and omega (rad/s) [N] for one control step, the
+        clocks advanced, its LiDAR read at the new pose; no reward, end or observation. pipeline.ros_world moves its
+        robot with it at the commanded velocities themselves, which an action recovered from them would round."""
+        self._integrate(v, w)
+        self.sim_steps += 1
+        self.world_steps += 1
+        self._place(None)
+        self.ranges = self._read_lidar(None)
 
     def close(self) -> None:
         """Free the engine's resources (pybullet: its client); the batched engine holds none."""

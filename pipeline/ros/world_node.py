@@ -17,13 +17,9 @@ from sensor_msgs.msg import LaserScan
 from std_srvs.srv import Empty
 
 import envs
-from envs.observation import action_of, velocity
-from envs.scan import ScanShape
 from pipeline.ros.graph import Stop, serve_node
 from pipeline.ros.messages import TWIST_TYPES, clock_msg, odom_msg, read_twist, scan_msg
-from pipeline.ros_world import FAR_GOAL, LDS01_SAMPLES
-
-LDS01 = ScanShape(0.0, 2 * math.pi / LDS01_SAMPLES, LDS01_SAMPLES)
+from pipeline.ros_world import FAR_GOAL, LDS01, lds01_ranges
 
 
 class WorldNode(Node):
@@ -36,7 +32,6 @@ class WorldNode(Node):
         self.lockstep, self.republish_s = bool(w.lockstep), float(w.republish_s)
         self.frames = {k: str(v) for k, v in w.frames.items()}
         self.dt = env.dt
-        self.limits = (env.v_min, env.v_max, env.w_max)
         self.declare_parameter("spawn", [float(v) for v in spawn])
         self.t, self.steps = 0.0, 0
         self.paused, self.awaiting, self.published_at = False, False, 0.0
@@ -63,19 +58,21 @@ class WorldNode(Node):
         self.applied = (0.0, 0.0)
 
     def advance(self, v: float, w: float) -> None:
-        """One control step with the command (v, omega), clipped to the env's robot as the env clips its actions."""
-        a = action_of(torch.tensor([v], dtype=torch.float32), torch.tensor([w], dtype=torch.float32), *self.limits)
+        """One control step at the command (v, omega), clipped to the env's robot ([v_min, v_max], |omega| <= w_max,
+        the range of the env's action map). The velocities themselves drive the env, in its float32: a lyapnav
+        policy's command (float32 on the wire as float64) moves the robot exactly as the env's own step would."""
+        e = self.env
+        vv = torch.tensor([v], dtype=torch.float32).clamp(e.v_min, e.v_max)
+        ww = torch.tensor([w], dtype=torch.float32).clamp(-e.w_max, e.w_max)
         with torch.inference_mode():
-            self.env.step(a)
-        vv, ww = velocity(a, *self.limits)
+            e.move(vv, ww)
         self.applied = (float(vv[0]), float(ww[0]))
         self.t += self.dt
         self.steps += 1
         self.publish_state()
 
     def publish_state(self) -> None:
-        ranges = self.env.ranges[0].numpy().copy()
-        ranges[ranges >= self.env.range_max] = 0.0  # the LDS-01's no return
+        ranges = lds01_ranges(self.env)
         pose = tuple(float(x) for x in self.env.pose[0])
         f = self.frames
         self.odom_pub.publish(odom_msg(pose, *self.applied, self.t, f["odom"], f["base"]))

@@ -173,3 +173,48 @@ def test_task_clip_matches_the_env(run_tmp):
     assert (cfg.drive.limits.v_max, cfg.drive.limits.w_max) == (cfg.env.robot.v_max, cfg.env.robot.w_max)
     v, w = Task.from_cfg(cfg.env).velocity(torch.tensor([[1.0, -1.0]]))
     assert (float(v), float(w)) == pytest.approx((0.22, -2.84))
+
+
+class Recording:
+    """A policy that answers `action` and keeps each observation it was given."""
+
+    def __init__(self, action):
+        self.action, self.seen = np.asarray([action], dtype=np.float32), []
+
+    def __call__(self, obs):
+        self.seen.append(obs.clone())
+        return self.action
+
+
+def test_ros_world_gives_the_envs_own_observation_and_motion_bit_for_bit(run_tmp):
+    """No graph: ros_world's scan (the LDS-01's 360 samples) and odometry, through the messages and the node's
+    conversion, give the evaluate stage's env its own observation at its random starts exactly, and one step at the
+    commanded velocities puts the robot where the env's step at the action does (tests/ros/test_graph.py closes the
+    loop on a graph)."""
+    from pipeline.evaluate import draw_episodes
+    from pipeline.ros.messages import odom_msg, read_odom, read_scan, read_twist, scan_msg, twist_msg
+    from pipeline.ros_world import FAR_GOAL, LDS01 as WORLD_SCAN, lds01_ranges, world_env
+
+    cfg = compose(run_tmp)
+    n = 6
+    env, starts, goals = draw_episodes(cfg.env, n, 3, "batched", True)
+    want = env.reset_to(starts, goals)["policy"]
+    actions = torch.linspace(-0.9, 0.95, 2 * n).reshape(n, 2)
+    env.step(actions)
+    world = world_env(cfg, "batched")
+    task = Task.from_cfg(cfg.env)
+    for i in range(n):
+        world.reset_to(starts[i:i + 1], torch.tensor([FAR_GOAL]))
+        ctl = drive.Controller(task, Recording(actions[i].tolist()), (0.22, 2.84), "range_max")
+        ctl.goal = tuple(goals[i].tolist())
+        ranges, shape, _ = read_scan(scan_msg(lds01_ranges(world), WORLD_SCAN, 0.0, "s", 0.12, 3.5, 0.2))
+        pose, _ = read_odom(odom_msg(tuple(world.pose[0].tolist()), 0.0, 0.0, 0.0, "o", "b"))
+        cmd = ctl.act(ranges, shape, pose)
+        assert torch.equal(ctl.policy.seen[0][0], want[i]), (i, ctl.policy.seen[0][0] - want[i])
+        v, w = read_twist(twist_msg(cmd.v, cmd.w, False))
+        world.move(torch.tensor([v], dtype=torch.float32), torch.tensor([w], dtype=torch.float32))
+        assert torch.equal(world.pose[0], env.pose[i]), (i, world.pose[0] - env.pose[i])
+    # the samples the policy's 24 uniform beams read are cast along the beams' own angles; the rest at k * 1 degree
+    samples = envs.observation.beam_angles(360, "uniform")
+    assert torch.equal(world.beam_angles[::15], task.beam_angles) and not torch.equal(samples[::15], task.beam_angles)
+    assert torch.equal(world.beam_angles[1:15], samples[1:15])

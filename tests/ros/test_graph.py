@@ -22,8 +22,18 @@ from pipeline.cli import run_stage
 from pipeline.models import OnnxPolicy
 from tests.ros.conftest import compose, start, stop
 
-EPISODES = 10  # per start mode (origin, random): 20 episodes
+# per start mode (origin, random): 20 episodes. The evaluate stage steps each mode's as one batch; below 16 (AVX2; 32
+# with AVX-512) torch's atan2 takes each element alone, as the node's one robot does, while its vectorised kernel
+# rounds 1 in 6 headings an ulp otherwise (measured here), which the loop would then amplify
+EPISODES = 10
 STALE_S, PERIOD = 0.5, 0.2
+# The robot sees the env's observation bit for bit (ros_world casts the samples the policy's beams read along those
+# beams' angles, and drives its env at the commanded velocities themselves), so the policy acts as in the env and
+# nothing compounds; what is left is the engine reading each action back from the odometry's twist in float32,
+# action_of(velocity(a)): for a0, (a0 + 1) rounded (<= 2**-24 * 2), times and divided by 0.11 (2 * 2**-24 relative,
+# of a number < 2), minus 1 (<= 2**-25): at most 4.2e-7; for a1 two relative roundings, 1.2e-7. Measured 1.8e-7;
+# before ros_world cast along the beams' own angles and moved at the velocities themselves, one ulp grew to 8e-3.
+ACTION_ATOL = 1e-6
 
 
 def test_ros_traffic_stays_on_this_machine():
@@ -34,8 +44,8 @@ def test_ros_traffic_stays_on_this_machine():
 
 def test_closed_loop_equals_the_evaluate_stage(world, run_tmp, monkeypatch):
     """evaluate.engine=ros2 against ros_world (lockstep, another process) runs the evaluate stage's 20 episodes: each
-    with the same outcome and step count as evaluate.engine=env on the same engine, the same actions up to the float
-    rounding the closed loop amplifies, and an eval.json of the same form that records its engine."""
+    with the same outcome and step count as evaluate.engine=env on the same engine, the same action at every step to
+    ACTION_ATOL, and an eval.json of the same form that records its engine."""
     from pipeline.ros import engine
 
     got = {}
@@ -54,7 +64,7 @@ def test_closed_loop_equals_the_evaluate_stage(world, run_tmp, monkeypatch):
 
     policy = OnnxPolicy(onnxruntime.InferenceSession(str(run_tmp / "artifacts" / "run" / "policy.onnx"),
                                                      providers=["CPUExecutionProvider"]), None)
-    first, worst, outcomes = [], [], []
+    worst, outcomes = [], []
     for name, start_mode in evaluate.start_modes(cfg).items():
         actions = []
 
@@ -72,14 +82,10 @@ def test_closed_loop_equals_the_evaluate_stage(world, run_tmp, monkeypatch):
             assert evaluate.outcome(r, i) == outcomes[-1], (name, i)
             steps = int(want["steps"][i])
             assert int(r["steps"][i]) == steps, (name, i)
-            err = (r["actions"][i] - a[:steps, i]).abs().amax(1)
-            first.append(float(err[0]))
-            worst.append(float(err.max()))
+            worst.append(float((r["actions"][i] - a[:steps, i]).abs().max()))
         assert doc["starts"][name]["success_rate"] == pytest.approx(float(want["success"].mean()))
-    # the first action sees the same observation (float32 rounding of the scan's angles and the odometry); later
-    # ones drift with the rounding the policy and the loop amplify over 40 steps, far below the actions' scale
-    assert max(first) < 1e-5, first
-    assert sorted(worst)[len(worst) // 2] < 1e-3 and max(worst) < 5e-2, worst
+
+    assert max(worst) < ACTION_ATOL, worst  # every step of every episode
     assert len(set(outcomes)) >= 2, outcomes  # the policy reaches goals and fails others
 
 
