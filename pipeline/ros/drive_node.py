@@ -40,6 +40,7 @@ class DriveNode(Node):
         self.last_reason = ""
         self.seen: dict[str, float] = {}  # topic -> wall time (monotonic) of its last message
         self.stale = False
+        self.holding = False  # the watchdog's zero held back until the next paired state (`hold`)
         self.cmd = self.create_publisher(TWIST_TYPES[self.stamped], str(d.topics.cmd_vel), 10)
         self.echo = self.create_publisher(PoseStamped, GOAL_ECHO,
                                           QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
@@ -75,6 +76,7 @@ class DriveNode(Node):
     def _step(self, pair) -> None:
         if pair is None or self.stop.stopped:
             return
+        self.holding = False
         (ranges, shape), pose, _ = pair
         try:
             cmd = self.ctl.act(ranges, shape, pose)
@@ -84,6 +86,8 @@ class DriveNode(Node):
         self.publish(cmd)
 
     def watchdog(self) -> None:
+        if self.holding:
+            return
         now = time.monotonic()
         old = [t for t in ("scan", "odom") if now - self.seen.get(t, -1e18) > self.stale_s]
         if old and not self.stop.stopped:
@@ -91,6 +95,13 @@ class DriveNode(Node):
                 self.get_logger().warning(f"{' and '.join(old)} older than drive.stale_s = {self.stale_s:g} s: zero")
             self.publish(Command(0.0, 0.0, "stale"))
         self.stale = bool(old)
+
+    def hold(self) -> None:
+        """No stale zero until the next scan paired with odometry: the ROS 2 engine's robot, which it paused itself
+        and now resumes. A lockstep world steps on the first cmd_vel after its state, so a zero sent before the node
+        took that state would be the episode's first command and delay every later one by a step. (The engine stops
+        waiting for a robot that never resumes after evaluate.ros2_timeout_s.)"""
+        self.holding = True
 
     def publish(self, cmd: Command) -> None:
         self.counts[cmd.reason] += 1

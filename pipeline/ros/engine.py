@@ -2,9 +2,10 @@
 run through ROS 2 topics, the policy driven as pipeline.drive drives it, against a robot already on the graph.
 
 Per episode, with Gazebo Classic's services (which pipeline.ros_world offers): pause_physics; the robot's `spawn`
-parameter set to the start (lyapnav_world's); reset_simulation; the goal published on goal_pose and awaited on the
-node's drive/goal echo; unpause_physics. The episode's first state is the first scan and odometry at the start pose
-stamped after the pause. Each state after it is one control step, judged by the env's rules on what the topics say:
+parameter set to the start (lyapnav_world's); reset_simulation; the states still queued from before the pause taken;
+the goal published on goal_pose and awaited on the node's drive/goal echo; the drive node's stale zero held back
+until its next state (`DriveNode.hold`); unpause_physics. The episode's first state is the first scan and odometry
+at the start pose stamped after the pause. Each state after it is one control step, judged by the env's rules on what the topics say:
 the scan's beams (envs/scan.py) below collision_range, the odometry's distance to the goal below reach_distance,
 max_episode_steps; the odometry's twist is the command the robot applied, the step's action and its turn rate
 for the reward (envs/rewards.py).
@@ -43,6 +44,9 @@ from pipeline.ros.sync import Pairer
 
 WORLD_NODE = "lyapnav_world"
 POSE_ATOL = 1e-4  # m and rad: the first state's pose is the start (float32 in the world, float64 on the wire)
+# a paused world's queued states are all taken once this many spins in a row (each waiting up to DRAIN_WAIT_S) took
+# none: a spin runs one ready callback, and a timer goes before the subscriptions of the same wait
+DRAIN_SPINS, DRAIN_WAIT_S = 3, 0.05
 
 
 class Episode:
@@ -68,6 +72,7 @@ class Runner(Node):
         self.pairer = Pairer(task.control_dt)
         self.shape, self.index = None, None
         self.latest = -math.inf  # the newest state's stamp
+        self.heard = 0  # scans and odometry taken
         self.episode: Episode | None = None
         self.echo: tuple[float, float] | None = None
         self.create_subscription(LaserScan, self.scan_topic, self.on_scan, qos_profile_sensor_data)
@@ -83,10 +88,12 @@ class Runner(Node):
         self.echo = (msg.pose.position.x, msg.pose.position.y)
 
     def on_scan(self, msg: LaserScan) -> None:
+        self.heard += 1
         ranges, shape, stamp = read_scan(msg)
         self._state(self.pairer.scan(stamp, (ranges, shape)))
 
     def on_odom(self, msg: Odometry) -> None:
+        self.heard += 1
         pose, stamp = read_odom(msg)
         self._state(self.pairer.odometry(stamp, (pose, (msg.twist.twist.linear.x, msg.twist.twist.angular.z))))
 
@@ -147,8 +154,24 @@ def _call(executor, runner: Runner, future, what: str) -> Any:
     return future.result()
 
 
-def _episode(executor, runner: Runner, start: torch.Tensor, goal: torch.Tensor) -> Episode:
-    """One episode: pause, place, goal, unpause, and the states until its end."""
+def _drain(executor, runner: Runner, node: DriveNode) -> None:
+    """Spin until every state the world sent before its pause is taken, by the runner and the drive node alike:
+    DRAIN_SPINS spins in a row that took no scan or odometry, and DRAIN_WAIT_S since the last. An executor takes one
+    message per subscription per wait, so states queued while the process was busy would otherwise still arrive after
+    the goal, be judged as the episode's (at a start the robot already stood on) and drive the resumed world with
+    their commands."""
+    quiet, last = 0, time.monotonic()
+    while quiet < DRAIN_SPINS or time.monotonic() - last < DRAIN_WAIT_S:
+        before = (runner.heard, dict(node.seen))
+        executor.spin_once(timeout_sec=DRAIN_WAIT_S)
+        if (runner.heard, node.seen) == before:
+            quiet += 1
+        else:
+            quiet, last = 0, time.monotonic()
+
+
+def _episode(executor, runner: Runner, node: DriveNode, start: torch.Tensor, goal: torch.Tensor) -> Episode:
+    """One episode: pause, place, drain, goal, unpause, and the states until its end."""
     srv = runner.calls
     for name, client in srv.items():
         _wait(executor, runner, lambda c=client: c.service_is_ready(), f"the robot's {name} service")
@@ -157,11 +180,13 @@ def _episode(executor, runner: Runner, start: torch.Tensor, goal: torch.Tensor) 
     spawn = Parameter("spawn", Parameter.Type.DOUBLE_ARRAY, [float(v) for v in start])
     _call(executor, runner, runner.params.set_parameters([spawn]), f"setting {WORLD_NODE}'s spawn")
     _call(executor, runner, srv["reset_simulation"].call_async(Empty.Request()), "reset_simulation")
+    _drain(executor, runner, node)
     want = (float(goal[0]), float(goal[1]))
     runner.echo = None
     runner.goal_pub.publish(goal_msg(*want, 0.0))
     _wait(executor, runner, lambda: runner.echo == want, "the drive node's goal echo")
     ep = runner.episode = Episode(start, goal, runner.latest)
+    node.hold()
     _call(executor, runner, srv["unpause_physics"].call_async(Empty.Request()), "unpause_physics")
     count = len(ep.states)
     end = time.monotonic() + runner.timeout_s
@@ -197,7 +222,7 @@ def rollout(cfg: DictConfig, env_cfg: DictConfig, episodes: int, seed: int, rand
             executor.add_node(n)
         try:
             for i in range(episodes):
-                record.append(_episode(executor, runner, starts[i], goals[i]))
+                record.append(_episode(executor, runner, node, starts[i], goals[i]))
             _call(executor, runner, runner.calls["pause_physics"].call_async(Empty.Request()), "pause_physics")
         finally:
             node.halt(ack_s=0.1)
