@@ -108,12 +108,29 @@ class MaskSweepConfig(Callback):
                 fh.write(masked_text)
 
 
-def stage_main(run: Callable[[DictConfig], dict[str, Any]]) -> None:
+def expand_aliases(args: list[str], aliases: dict[str, str]) -> list[str]:
+    """A stage's command line with its short keys written out: ``replay=<bag>`` -> ``drive.replay=<bag>`` for
+    aliases {"replay": "drive.replay"} (Hydra's prefixes ~, + and ++ kept); every other argument as it was."""
+    out = []
+    for arg in args:
+        m = re.fullmatch(r"(\+\+|\+|~)?([\w.]+)(=.*)?", arg, flags=re.S)
+        # key=value, +key=, ++key= or ~key[=value] is an override; a bare word is a flag's value (--config-name x)
+        if m and m[2] in aliases and (m[3] or m[1] == "~"):
+            arg = f"{m[1] or ''}{aliases[m[2]]}{m[3] or ''}"
+        out.append(arg)
+    return out
+
+
+def stage_main(run: Callable[[DictConfig], dict[str, Any]], aliases: dict[str, str] | None = None) -> None:
     """A stage's command line, ``python -m pipeline.<stage> [overrides]``: conf/config.yaml composed by Hydra with
-    the overrides, then `run_stage(run, cfg)`, under `hydra_main`."""
+    the overrides (a short key of `aliases` standing for its full key), then `run_stage(run, cfg)`, under
+    `hydra_main`."""
     import hydra
 
     from envs.config import CONF_DIR
+
+    if aliases:
+        sys.argv[1:] = expand_aliases(sys.argv[1:], aliases)
 
     def main(cfg: DictConfig) -> None:
         run_stage(run, cfg)

@@ -2,7 +2,7 @@
 
     python -m pipeline.drive drive.run_dir=artifacts/runs/paper/ppo-lyapunov/s0 drive.goal=[1.0,-0.5]
     python -m pipeline.drive drive.model_uri=models:/lyapnav-ppo-lyapunov/latest drive.use_sim_time=true
-    python -m pipeline.drive drive.run_dir=<run> drive.replay=<bag>     # offline: where the policy now differs
+    python -m pipeline.drive drive.run_dir=<run> replay=<bag>     # offline: where the policy now differs (drive.replay)
 
 It subscribes `scan` (sensor_msgs/LaserScan, sensor-data QoS), `odom` (nav_msgs/Odometry) and `goal_pose`
 (geometry_msgs/PoseStamped), and publishes `cmd_vel` (Twist, or TwistStamped with drive.stamped) once per control
@@ -37,6 +37,8 @@ from pipeline.cli import stage_main
 log = logging.getLogger("lyapnav.drive")
 
 STORAGES = ("mcap", "sqlite3")
+ALIASES = {"replay": "drive.replay"}
+"""The command line's short keys (pipeline.cli.expand_aliases): ``python -m pipeline.drive replay=<bag>``."""
 
 
 @dataclass
@@ -158,7 +160,7 @@ def check_drive(cfg: DictConfig) -> dict[str, Any]:
         require(Path(d.record).absolute().parent.is_dir(), "drive.record", d.record, "its parent folder must exist")
     if d.replay is not None:
         require(isinstance(d.replay, str) and Path(d.replay).is_dir(), "drive.replay", d.replay,
-                "must name a rosbag2 folder (written by drive.record)")
+                "must name a rosbag2 folder (written by drive.record); replay=<bag> sets it")
     return {"goal": _goal(d.goal), "limits": (float(d.limits.v_max), float(d.limits.w_max)),
             "stale_s": float(d.stale_s)}
 
@@ -188,4 +190,4 @@ def run(cfg: DictConfig) -> dict[str, Any]:
 
 
 if __name__ == "__main__":
-    stage_main(run)
+    stage_main(run, ALIASES)

@@ -18,6 +18,7 @@ from omegaconf import OmegaConf
 
 from pipeline import build_world, cli, params, train, tune
 from pipeline.cli import run_stage
+from pipeline.drive import ALIASES as DRIVE_ALIASES
 from pipeline.paths import confine
 from pipeline.policy_io import load_policy
 
@@ -377,6 +378,9 @@ ROS = [
     ("drive-topic-empty", _drive_run, None, ["drive.topics.scan=''"], "drive.topics.scan = ''"),
     ("drive-record-exists", _drive_run, existing_folder, [], "drive.record"),
     ("drive-replay-missing", _drive_run, None, ["drive.replay=/no/such/bag"], "drive.replay = '/no/such/bag'"),
+    # python -m pipeline.drive replay=<bag>: the command line's short key, written out as its __main__ does
+    ("drive-replay-alias-missing", _drive_run, None, cli.expand_aliases(["replay=/no/such/bag"], DRIVE_ALIASES),
+     "drive.replay = '/no/such/bag'"),
     ("drive-no-policy", _drive_run, None, [], "drive.run_dir"),
     ("drive-model-no-store", _drive_run, None, ["drive.model_uri=models:/lyapnav-ppo-none/latest"],
      "drive.model_uri = 'models:/lyapnav-ppo-none/latest'"),

@@ -218,3 +218,15 @@ def test_ros_world_gives_the_envs_own_observation_and_motion_bit_for_bit(run_tmp
     samples = envs.observation.beam_angles(360, "uniform")
     assert torch.equal(world.beam_angles[::15], task.beam_angles) and not torch.equal(samples[::15], task.beam_angles)
     assert torch.equal(world.beam_angles[1:15], samples[1:15])
+
+
+def test_replay_is_short_for_drive_replay():
+    """pipeline.drive's command line writes its short key out (pipeline.cli.expand_aliases), Hydra's prefixes kept;
+    anything else, a flag's bare value included, passes as it was."""
+    from pipeline.cli import expand_aliases
+
+    args = ["replay=/bags/run 1", "+replay=b", "~replay", "drive.replay=c", "replayed=d", "env.replay=e",
+            "--config-name", "replay", "drive.goal=[1,2]"]
+    assert expand_aliases(args, drive.ALIASES) == [
+        "drive.replay=/bags/run 1", "+drive.replay=b", "~drive.replay", "drive.replay=c", "replayed=d", "env.replay=e",
+        "--config-name", "replay", "drive.goal=[1,2]"]

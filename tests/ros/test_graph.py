@@ -56,8 +56,9 @@ def test_closed_loop_equals_the_evaluate_stage(world, run_tmp, monkeypatch):
         return got[random_start]
 
     monkeypatch.setattr(engine, "rollout", spy)
-    cfg = compose(run_tmp, "evaluate.engine=ros2", f"evaluate.episodes={EPISODES}", "evaluate.trajectories=1",
-                  f"evaluate.out_dir={run_tmp / 'artifacts' / 'eval-ros2'}")
+    # a loaded machine may take long to start ros_world (the fixture): its services are waited for up to 120 s
+    cfg = compose(run_tmp, "evaluate.engine=ros2", "evaluate.ros2_timeout_s=120", f"evaluate.episodes={EPISODES}",
+                  "evaluate.trajectories=1", f"evaluate.out_dir={run_tmp / 'artifacts' / 'eval-ros2'}")
     evaluate.run(cfg)
     doc = json.loads((run_tmp / "artifacts" / "eval-ros2" / "eval.json").read_text())
     assert doc["engine"] == "ros2" and set(doc["starts"]) == {"origin", "random"}
@@ -122,9 +123,15 @@ def test_drive_stops_on_sigterm_records_and_replays(world, run_tmp, listener_at,
     assert not _zero(before) and last[0] - before[0] < STALE_S, (listener.cmds[-3:], result)
     from pipeline import drive as drive_stage
 
-    capsys.readouterr()
-    replayed = run_stage(drive_stage.run, compose(run_tmp, f"drive.replay={bag}", "drive.goal=[-1.2,1.1]"))
-    assert replayed["steps"] >= result["commands"]["policy"] and replayed["differ"] == 0, capsys.readouterr().out
+    # the command line's own form, replay=<bag> (drive.replay), offline: no node, no graph
+    proc = start("pipeline.drive", run_tmp, f"replay={bag}", "drive.goal=[-1.2,1.1]")
+    try:
+        out, err = proc.communicate(timeout=120)
+    finally:
+        stop(proc)
+    assert proc.returncode == 0, err[-2000:]
+    replayed = json.loads(out.strip().splitlines()[-1])
+    assert replayed["steps"] >= result["commands"]["policy"] and replayed["differ"] == 0, out
     # replayed towards another goal, the policy acts otherwise: each step that differs is printed, one line each
     capsys.readouterr()
     other = run_stage(drive_stage.run, compose(run_tmp, f"drive.replay={bag}", "drive.goal=[1.2,-1.2]"))
