@@ -98,9 +98,13 @@ def _driving(run_tmp, listener, *overrides):
     """pipeline.drive started with the world paused; once its (stale) zeros reach the listener, the world runs, and
     this returns when the policy's first command arrives."""
     drive = start("pipeline.drive", run_tmp, *overrides)
-    listener.wait(lambda: bool(listener.cmds) or drive.poll() is not None, 90, "pipeline.drive's first cmd_vel")
-    listener.call("unpause")
-    listener.wait(lambda: any(not _zero(c) for c in listener.cmds), 30, "a policy command")
+    try:
+        listener.wait(lambda: bool(listener.cmds) or drive.poll() is not None, 90, "pipeline.drive's first cmd_vel")
+        listener.call("unpause")
+        listener.wait(lambda: any(not _zero(c) for c in listener.cmds), 30, "a policy command")
+    except BaseException:
+        stop(drive, signal.SIGKILL)  # no node left running when the test fails here
+        raise
     return drive
 
 
