@@ -22,8 +22,18 @@ from pipeline.cli import run_stage
 from pipeline.models import OnnxPolicy
 from tests.ros.conftest import compose, start, stop
 
-EPISODES = 10  # per start mode (origin, random): 20 episodes
+# per start mode (origin, random): 20 episodes. The evaluate stage steps each mode's as one batch; below 16 (AVX2; 32
+# with AVX-512) torch's atan2 takes each element alone, as the node's one robot does, while its vectorised kernel
+# rounds 1 in 6 headings an ulp otherwise (measured here), which the loop would then amplify
+EPISODES = 10
 STALE_S, PERIOD = 0.5, 0.2
+# The robot sees the env's observation bit for bit (ros_world casts the samples the policy's beams read along those
+# beams' angles, and drives its env at the commanded velocities themselves), so the policy acts as in the env and
+# nothing compounds; what is left is the engine reading each action back from the odometry's twist in float32,
+# action_of(velocity(a)): for a0, (a0 + 1) rounded (<= 2**-24 * 2), times and divided by 0.11 (2 * 2**-24 relative,
+# of a number < 2), minus 1 (<= 2**-25): at most 4.2e-7; for a1 two relative roundings, 1.2e-7. Measured 1.8e-7;
+# before ros_world cast along the beams' own angles and moved at the velocities themselves, one ulp grew to 8e-3.
+ACTION_ATOL = 1e-6
 
 
 def test_ros_traffic_stays_on_this_machine():
@@ -34,8 +44,8 @@ def test_ros_traffic_stays_on_this_machine():
 
 def test_closed_loop_equals_the_evaluate_stage(world, run_tmp, monkeypatch):
     """evaluate.engine=ros2 against ros_world (lockstep, another process) runs the evaluate stage's 20 episodes: each
-    with the same outcome and step count as evaluate.engine=env on the same engine, the same actions up to the float
-    rounding the closed loop amplifies, and an eval.json of the same form that records its engine."""
+    with the same outcome and step count as evaluate.engine=env on the same engine, the same action at every step to
+    ACTION_ATOL, and an eval.json of the same form that records its engine."""
     from pipeline.ros import engine
 
     got = {}
@@ -46,15 +56,16 @@ def test_closed_loop_equals_the_evaluate_stage(world, run_tmp, monkeypatch):
         return got[random_start]
 
     monkeypatch.setattr(engine, "rollout", spy)
-    cfg = compose(run_tmp, "evaluate.engine=ros2", f"evaluate.episodes={EPISODES}", "evaluate.trajectories=1",
-                  f"evaluate.out_dir={run_tmp / 'artifacts' / 'eval-ros2'}")
+    # a loaded machine may take long to start ros_world (the fixture): its services are waited for up to 120 s
+    cfg = compose(run_tmp, "evaluate.engine=ros2", "evaluate.ros2_timeout_s=120", f"evaluate.episodes={EPISODES}",
+                  "evaluate.trajectories=1", f"evaluate.out_dir={run_tmp / 'artifacts' / 'eval-ros2'}")
     evaluate.run(cfg)
     doc = json.loads((run_tmp / "artifacts" / "eval-ros2" / "eval.json").read_text())
     assert doc["engine"] == "ros2" and set(doc["starts"]) == {"origin", "random"}
 
     policy = OnnxPolicy(onnxruntime.InferenceSession(str(run_tmp / "artifacts" / "run" / "policy.onnx"),
                                                      providers=["CPUExecutionProvider"]), None)
-    first, worst, outcomes = [], [], []
+    worst, outcomes = [], []
     for name, start_mode in evaluate.start_modes(cfg).items():
         actions = []
 
@@ -72,14 +83,10 @@ def test_closed_loop_equals_the_evaluate_stage(world, run_tmp, monkeypatch):
             assert evaluate.outcome(r, i) == outcomes[-1], (name, i)
             steps = int(want["steps"][i])
             assert int(r["steps"][i]) == steps, (name, i)
-            err = (r["actions"][i] - a[:steps, i]).abs().amax(1)
-            first.append(float(err[0]))
-            worst.append(float(err.max()))
+            worst.append(float((r["actions"][i] - a[:steps, i]).abs().max()))
         assert doc["starts"][name]["success_rate"] == pytest.approx(float(want["success"].mean()))
-    # the first action sees the same observation (float32 rounding of the scan's angles and the odometry); later
-    # ones drift with the rounding the policy and the loop amplify over 40 steps, far below the actions' scale
-    assert max(first) < 1e-5, first
-    assert sorted(worst)[len(worst) // 2] < 1e-3 and max(worst) < 5e-2, worst
+
+    assert max(worst) < ACTION_ATOL, worst  # every step of every episode
     assert len(set(outcomes)) >= 2, outcomes  # the policy reaches goals and fails others
 
 
@@ -91,9 +98,13 @@ def _driving(run_tmp, listener, *overrides):
     """pipeline.drive started with the world paused; once its (stale) zeros reach the listener, the world runs, and
     this returns when the policy's first command arrives."""
     drive = start("pipeline.drive", run_tmp, *overrides)
-    listener.wait(lambda: bool(listener.cmds) or drive.poll() is not None, 90, "pipeline.drive's first cmd_vel")
-    listener.call("unpause")
-    listener.wait(lambda: any(not _zero(c) for c in listener.cmds), 30, "a policy command")
+    try:
+        listener.wait(lambda: bool(listener.cmds) or drive.poll() is not None, 90, "pipeline.drive's first cmd_vel")
+        listener.call("unpause")
+        listener.wait(lambda: any(not _zero(c) for c in listener.cmds), 30, "a policy command")
+    except BaseException:
+        stop(drive, signal.SIGKILL)  # no node left running when the test fails here
+        raise
     return drive
 
 
@@ -116,9 +127,15 @@ def test_drive_stops_on_sigterm_records_and_replays(world, run_tmp, listener_at,
     assert not _zero(before) and last[0] - before[0] < STALE_S, (listener.cmds[-3:], result)
     from pipeline import drive as drive_stage
 
-    capsys.readouterr()
-    replayed = run_stage(drive_stage.run, compose(run_tmp, f"drive.replay={bag}", "drive.goal=[-1.2,1.1]"))
-    assert replayed["steps"] >= result["commands"]["policy"] and replayed["differ"] == 0, capsys.readouterr().out
+    # the command line's own form, replay=<bag> (drive.replay), offline: no node, no graph
+    proc = start("pipeline.drive", run_tmp, f"replay={bag}", "drive.goal=[-1.2,1.1]")
+    try:
+        out, err = proc.communicate(timeout=120)
+    finally:
+        stop(proc)
+    assert proc.returncode == 0, err[-2000:]
+    replayed = json.loads(out.strip().splitlines()[-1])
+    assert replayed["steps"] >= result["commands"]["policy"] and replayed["differ"] == 0, out
     # replayed towards another goal, the policy acts otherwise: each step that differs is printed, one line each
     capsys.readouterr()
     other = run_stage(drive_stage.run, compose(run_tmp, f"drive.replay={bag}", "drive.goal=[1.2,-1.2]"))
