@@ -71,6 +71,7 @@ stages:
       - pipeline/policy_io.py
       - pipeline/precision.py
       - pipeline/recorder.py
+      - pipeline/resume.py
       - pipeline/runners
       - pipeline/shaping.py
       - pipeline/tracking.py

@@ -42,12 +42,15 @@ from pipeline.paths import check_writable, confine
 from pipeline.policy_io import export_policy
 from pipeline.precision import PRECISIONS
 from pipeline.models import MODES, log_policy_model, registered_name
+from pipeline.resume import BUDGETS, binding, check_binding, check_fingerprint, fingerprint
 from pipeline.recorder import COLUMNS, EpisodeLog, EpisodeRecorder, final_figures, moving_average
 from pipeline.runners import StageRunner, TrainSpec
 from pipeline.shaping import tracked_params
-from pipeline.tracking import Tracker, check_uri, flatten, git_commit, mask_uri, masked
+from pipeline.tracking import Tracker, check_uri, flatten, git_commit, mask_uri, masked, metric_name, retry
 
 CHECKPOINT_KEYS = ("trainer", "rows", "env_steps", "wall_time", "torch_rng", "env_rng", "run_id")
+"""What every checkpoint holds; one written since resume compared configs also holds "config" (its fingerprint,
+pipeline.resume) and "iterations" (the iteration metrics since the checkpoint before it, [name, value, step])."""
 EPISODE_METRICS = {"train/episode_return": "return", "train/episode_length": "length", "train/goals": "goals",
                    "train/collision": "collision", "train/env_steps": "env_steps"}
 """MLflow metric (step = episode) -> episodes.csv column."""
@@ -57,8 +60,10 @@ MAX_ENVS = 65536
 """The most envs one run steps at once (train.num_envs)."""
 RUN_PARAMS = ("env", "algo", "shaping", "train", "seed")
 """The config sections that define a run, logged as its MLflow params (config.yaml keeps the whole config)."""
-NOT_PARAMS = ("train.run_dir", "train.progress", "train.overwrite")
-"""Where a run is written and how it shows progress, not what it is (the run dir is the lyapnav.run_dir tag)."""
+NOT_PARAMS = ("train.run_dir", "train.progress", "train.overwrite", *BUDGETS)
+"""Where a run is written and how it shows progress, not what it is (the run dir is the lyapnav.run_dir tag), and
+its budget: a resume may grow it, and MLflow never changes a param, so the budget is a tag (updated on resume) and
+the params always equal config.yaml."""
 RUN_FILES = ("run.json", "run.json.tmp", "checkpoint.pt", "checkpoint.pt.tmp", "config.yaml", "episodes.csv",
              "policy.pt", "policy.onnx")
 """Everything a run writes into its run dir (the .tmp names: older versions' half-written files): all that
@@ -75,14 +80,6 @@ def runner_class(cfg: DictConfig) -> type[StageRunner]:
         raise ConfigError(f"algo.runner.class_name = {name!r} is invalid: conf/algo/{cfg.algo.name}.yaml must name "
                           "the runner as module:Class, e.g. pipeline.runners.off_policy_runner:OffPolicyRunner "
                           "or pipeline.runners.on_policy:OnPolicyRunner.") from None
-
-
-def set_learning_rate(trainer: StageRunner, lr: float) -> None:
-    """Use `lr` from now on: the algorithm's own value and every param group of its optimizers."""
-    trainer.alg.learning_rate = lr
-    for opt in trainer.optimizers():
-        for group in opt.param_groups:
-            group["lr"] = lr
 
 
 # a value must have the type its default in conf/ has: train.episodes=true or shaping.eta=abc are refused
@@ -195,7 +192,9 @@ class Plan:
 
 
 def read_marker(out: Path) -> dict[str, Any] | None:
-    """run.json, the mark of a folder this stage created ({"run_id": ..., "tracking_uri": ...}), or None."""
+    """run.json, the mark of a folder this stage created, or None: {"run_id", "tracking_uri", "run_dir", "seed"}
+    (pipeline.resume.binding), and once the run finished "finished": {"episodes", "env_steps"}, what its
+    episodes.csv holds (the report checks the two agree)."""
     try:
         doc = json.loads((out / "run.json").read_text())
     except (OSError, ValueError):
@@ -203,9 +202,10 @@ def read_marker(out: Path) -> dict[str, Any] | None:
     return doc if isinstance(doc, dict) and "run_id" in doc else None
 
 
-def _write_marker(out: Path, run_id: str | None, uri: str) -> None:
+def _write_marker(out: Path, cfg: DictConfig, run_id: str | None, finished: dict[str, int] | None = None) -> None:
+    doc = {**binding(out, cfg.seed, run_id), "tracking_uri": mask_uri(cfg.tracking.uri)}
     with staged(out) as tmp:
-        (tmp / "run.json").write_text(json.dumps({"run_id": run_id, "tracking_uri": mask_uri(uri)}) + "\n")
+        (tmp / "run.json").write_text(json.dumps({**doc, **({"finished": finished} if finished else {})}) + "\n")
 
 
 def load_checkpoint(path: Path) -> dict[str, Any]:
@@ -232,10 +232,13 @@ def plan(cfg: DictConfig, spec: TrainSpec | None = None) -> Plan:
     nonempty = bool(contents(out))
     if cfg.resume and ckpt.exists():
         state = load_checkpoint(ckpt)
-        require(state.get("algo", cfg.algo.name) == cfg.algo.name, "algo", cfg.algo.name,
-                f"{ckpt} was trained with algo={state.get('algo')}; resume it with that algo")
+        check_binding(marker, out, cfg.seed, state["run_id"])
+        require("config" in state, "resume", True, f"{ckpt} records no run config (an older lyapnav wrote it), so "
+                "a changed setting could not be told; start anew with train.overwrite=true")
+        check_fingerprint(state["config"], cfg, ckpt)
         return Plan(out, state, state["run_id"], False, None, spec)
     if cfg.resume and marker is not None:  # killed before its first checkpoint: continue its MLflow run
+        check_binding(marker, out, cfg.seed, None)
         return Plan(out, None, marker["run_id"], marker["run_id"] is None, None, spec)
     require(not nonempty or marker is not None, "train.run_dir", str(out),
             "it is a non-empty folder that no train run created (it has no run.json), so it is left alone; "
@@ -288,7 +291,7 @@ class Session:
         self.env = envs.make(cfg.env, cfg.train.num_envs, backend=cfg.backend, seed=cfg.seed, device=cfg.device)
         self.log = EpisodeLog()
         self.trainer = runner_class(cfg).for_stage(EpisodeRecorder(self.env, self.log), cfg, cfg.device, plan.spec)
-        self.lr = float(cfg.algo.algorithm.learning_rate)
+        self.iterations: list[list[Any]] = []  # the checkpoint's iteration metrics (_sync sends those MLflow lacks)
         if plan.state is not None:
             self._restore(plan.state)
         self.logged = 0  # rows of self.log already in MLflow
@@ -309,12 +312,7 @@ class Session:
             self.env.set_state(state["env"])
         else:  # a checkpoint from before env states were saved: the generator only
             self.env.gen.set_state(state["env_rng"])
-        saved = state.get("learning_rate")
-        if saved is not None and float(saved) != self.lr:
-            # e.g. resuming after a NaN with a smaller rate: the config's rate applies from here on
-            set_learning_rate(self.trainer, self.lr)
-            print(f"warning: resuming with algo.algorithm.learning_rate = {self.lr:g}, not the checkpoint's "
-                  f"{float(saved):g}: the optimizers use {self.lr:g} from here on.", file=sys.stderr)
+        self.iterations = list(state.get("iterations", []))
 
     def _open_run(self, tracker: Tracker) -> None:
         """Continue the plan's MLflow run, or start one (run.json first: a kill leaves no unowned run)."""
@@ -322,16 +320,18 @@ class Session:
         run_id = self.plan.run_id
         if self.plan.adopt:
             run_id = next(iter(tracker.running_runs(RUN_DIR_TAG, str(out))), None)
+        budget = {k: str(OmegaConf.select(cfg, k)) for k in BUDGETS}  # tags: a resume may grow it
         if tracker.exists(run_id):
             tracker.resume(run_id)
+            tracker.tag(budget)
             self._sync(tracker)
             return
-        _write_marker(out, None, cfg.tracking.uri)
+        _write_marker(out, cfg, None)
         tags = {"algo": cfg.algo.name, "shaping": cfg.shaping.name, "seed": str(cfg.seed),
                 "experiment": cfg.experiment_name, "git_commit": git_commit(), "env": cfg.env.name,
-                "backend": cfg.backend, "device": str(cfg.device), RUN_DIR_TAG: str(out)}
+                "backend": cfg.backend, "device": str(cfg.device), RUN_DIR_TAG: str(out), **budget}
         tracker.start(self.run_name, tags, run_params(cfg), entry_point="python -m pipeline.train")
-        _write_marker(out, tracker.run_id, cfg.tracking.uri)
+        _write_marker(out, cfg, tracker.run_id)
         self._sync(tracker)
 
     def _log_iterations(self, tracker: Tracker) -> None:
@@ -341,12 +341,24 @@ class Session:
                                       "tracking_uri": self.cfg.tracking.uri, "run_id": tracker.run_id})
 
     def _sync(self, tracker: Tracker) -> None:
-        """Send the episodes the checkpoint holds and the MLflow run lacks (a kill after the checkpoint)."""
+        """Send what the checkpoint holds and the MLflow run lacks (a kill after the checkpoint, before its metrics
+        were written): its episodes and the iteration metrics since the checkpoint before it. The runner then skips
+        the iterations the run already has (a stop that flushed past the checkpoint): each step is logged once."""
         rows = self.log.rows
         last = tracker.last_steps([*EPISODE_METRICS, MOVING_AVERAGE]) if rows else {}
         for i, row in enumerate(rows):
             tracker.metrics({k: v for k, v in episode_metrics(rows, i).items() if row[0] > last[k]}, step=row[0])
+        logged = retry(lambda: tracker.client.get_run(tracker.run_id)).data.metrics
+        # the runner's metrics: neither the recorder's train/* nor evaluate's eval/*
+        names = {metric_name(tag) for tag, _, _ in self.iterations} | {k for k in logged
+                                                                       if not k.startswith(("train/", "eval/"))}
+        through = tracker.last_steps(sorted(names))
+        for tag, value, step in self.iterations:
+            if step > through[metric_name(tag)]:
+                tracker.metric(tag, value, step)
+                through[metric_name(tag)] = step
         tracker.flush()
+        self.trainer.logger.logged_through = through
         self.logged = len(self.log.rows)
 
     def _checkpoint(self, tracker: Tracker, t0: float) -> None:
@@ -355,9 +367,10 @@ class Session:
         state = {"trainer": self.trainer.state(), "rows": log.rows, "env_steps": log.env_steps,
                  "wall_time": log.wall_time + time.perf_counter() - t0, "torch_rng": torch.get_rng_state(),
                  "env_rng": self.env.gen.get_state(), "env": self.env.state(), "run_id": tracker.run_id,
-                 "algo": self.cfg.algo.name,
-                 "learning_rate": self.lr}
+                 "algo": self.cfg.algo.name, "config": fingerprint(self.cfg),
+                 "iterations": [list(m) for m in self.trainer.logger.window]}
         checkpoint.write(state, self.ckpt_path)
+        self.trainer.logger.window.clear()  # covered: the next checkpoint holds the iterations after this one
         for i in range(self.logged, len(log.rows)):
             tracker.metrics(episode_metrics(log.rows, i), step=log.rows[i][0])
         self.logged = len(log.rows)
@@ -425,8 +438,11 @@ class Session:
             _write_outputs(cfg, out, log, trainer, int(self.env.get_observations()["policy"].shape[-1]))
             tracker.artifacts(out / f for f in ("config.yaml", "episodes.csv", "checkpoint.pt", "policy.pt",
                                                 "policy.onnx"))
+            _write_marker(out, cfg, tracker.run_id, {"episodes": log.episodes, "env_steps": log.env_steps})
             final = {f"train/{k}": v for k, v in final_figures(log.rows).items()}
-            tracker.metrics(final, step=log.episodes)
+            # once: a finished run resumed (a kill after this point) has them at this step already
+            done = tracker.last_steps(final)
+            tracker.metrics({k: v for k, v in final.items() if done[k] < log.episodes}, step=log.episodes)
             version = self._log_model(tracker)
         except NaNError:
             trainer.logger.close()

@@ -10,6 +10,11 @@ iteration:
 - every key of the env's ``extras["log"]`` (``reward/<term>``: each reward term's mean per env step), averaged
   over the steps since the last log.
 
+A resumed run's history is the unkilled run's: every scalar of an iteration is also kept in ``window`` until the
+stage's next checkpoint holds it (the stage then clears it), so a kill before the writer flushed loses nothing (the
+stage re-logs the checkpoint's window on resume); and a scalar at a step the MLflow run already has
+(``logged_through``, set on resume) is not written again when the resumed runner redoes that iteration.
+
 Episode totals are not counted here: the env counts them (``extras["episode"]``, the finished episodes only)
 and the stage's EpisodeRecorder records them, once, into episodes.csv and the per-episode MLflow metrics.
 """
@@ -21,6 +26,8 @@ from typing import Any
 import torch
 from rsl_rl.utils.logger import Logger
 from rsl_rl.utils.utils import resolve_class
+
+from pipeline.tracking import metric_name
 
 
 class StageLogger(Logger):
@@ -37,6 +44,15 @@ class StageLogger(Logger):
         file) is never used, and the stage checkpoints itself (checkpoint.pt, atomic, weights only)."""
         self._sums: dict[str, torch.Tensor] = {}
         self._steps = 0
+        self.window: list[tuple[str, float, int]] = []
+        """(name, value, step) of every scalar logged since the stage's last checkpoint (which then holds them)."""
+        self.logged_through: dict[str, int] = {}
+        """The last step of each metric (by its MLflow name) the run already holds: not written again."""
+
+    def _scalar(self, tag: str, value: float, it: int) -> None:
+        self.window.append((tag, value, it))
+        if it > self.logged_through.get(metric_name(tag), -1):
+            self.sink.add_scalar(tag, value, it)
 
     def log_into(self, logger_cfg: dict[str, Any]) -> None:
         """Log through ``resolve_class(logger_cfg)`` (``{"class_name": "module:Writer", **kwargs}``) from now on."""
@@ -67,18 +83,17 @@ class StageLogger(Logger):
         self.losses = {k: float(v) for k, v in loss_dict.items()}
         if self.sink is None:
             return
-        w = self.sink
         for key, value in self.losses.items():
-            w.add_scalar(f"Loss/{key}", value, it)
-        w.add_scalar("Loss/learning_rate", float(learning_rate), it)
+            self._scalar(f"Loss/{key}", value, it)
+        self._scalar("Loss/learning_rate", float(learning_rate), it)
         if action_std is not None:
-            w.add_scalar("Policy/mean_std", float(action_std.detach().mean()), it)
+            self._scalar("Policy/mean_std", float(action_std.detach().mean()), it)
         steps = steps if steps is not None else int(self.cfg["num_steps_per_env"]) * self.num_envs
-        w.add_scalar("Perf/total_fps", steps / max(collect_time + learn_time, 1e-9), it)
-        w.add_scalar("Perf/collection_time", collect_time, it)
-        w.add_scalar("Perf/learning_time", learn_time, it)
+        self._scalar("Perf/total_fps", steps / max(collect_time + learn_time, 1e-9), it)
+        self._scalar("Perf/collection_time", collect_time, it)
+        self._scalar("Perf/learning_time", learn_time, it)
         for key, total in self._sums.items():
-            w.add_scalar(key, float(total) / self._steps, it)
+            self._scalar(key, float(total) / self._steps, it)
         self._sums, self._steps = {}, 0
 
     def flush(self) -> None:

@@ -6,6 +6,7 @@ others), in its own tmp_path holding the MLflow store and artifacts, which must 
 
 from __future__ import annotations
 
+import json
 import shutil
 import sys
 from collections.abc import Callable
@@ -50,10 +51,30 @@ def finished(tmp_path_factory) -> Path:
 
 
 def _copy_finished(finished: Path, tmp: Path) -> Path:
+    """The finished run and its store as if trained in `tmp` (its run.json bound to the run dir there)."""
     for name in ("artifacts", "mlflow.db"):
         src = finished / name
         (shutil.copytree if src.is_dir() else shutil.copy2)(src, tmp / name)
-    return next((tmp / "artifacts" / "runs").rglob("run.json")).parent
+    out = next((tmp / "artifacts" / "runs").rglob("run.json")).parent
+    marker = json.loads((out / "run.json").read_text())
+    (out / "run.json").write_text(json.dumps({**marker, "run_dir": str(out)}) + "\n")
+    return out
+
+
+def copied_to_seed_5(finished, tmp):
+    """`cp -a .../s0 .../s5` (issue 35, item 3): s5 holds s0's run.json, checkpoint and MLflow run id."""
+    out = _copy_finished(finished, tmp)
+    shutil.copytree(out, out.parent / "s5", symlinks=True)
+    return ["algo=ddpg", "seed=5"]
+
+
+def old_checkpoint(finished, tmp):
+    """A checkpoint without its run's config, as lyapnav wrote before resume compared configs."""
+    out = _copy_finished(finished, tmp)
+    state = torch.load(out / "checkpoint.pt", weights_only=True)
+    del state["config"]
+    torch.save(state, out / "checkpoint.pt")
+    return ["algo=ddpg"]
 
 
 # --- setups: prepare tmp_path (before the snapshot) and return extra overrides ------------------------------
@@ -170,6 +191,18 @@ TRAIN = [
     ("our-run-without-resume", finished_run, [], "train.run_dir"),
     ("truncated-checkpoint", truncated_checkpoint, ["resume=true"], "resume = True"),
     ("pickled-checkpoint", pickled_checkpoint, ["resume=true"], "resume = True"),
+    # issue 35, items 2 and 3: resume continues the run it was, in its own folder, or nothing
+    ("resume-precision-changed", finished_run, ["resume=true", "train.precision=bf16"], "train.precision = 'bf16'"),
+    ("resume-eta-changed", finished_run, ["resume=true", "shaping.eta=0.3"], "shaping.eta = 0.3"),
+    ("resume-max-episode-steps-changed", finished_run, ["resume=true", "env.max_episode_steps=41"],
+     "env.max_episode_steps = 41"),
+    ("resume-lidar-layout-changed", finished_run, ["resume=true", "env.lidar.layout=gazebo"],
+     "env.lidar.layout = 'gazebo'"),
+    ("resume-budget-shrunk", finished_run, ["resume=true", "train.episodes=8"], "train.episodes = 8"),
+    ("resume-budget-kind-changed", finished_run, ["resume=true", "train.episodes=null", "train.env_steps=900"],
+     "train.env_steps = 900"),
+    ("resume-copied-run-dir", copied_to_seed_5, ["resume=true"], "resume = True"),
+    ("resume-checkpoint-without-config", old_checkpoint, ["resume=true"], "resume = True"),
     # issue 22, item 7: each of these wrote a run and then raised, raised a traceback, or was accepted
     ("potential-scale-nan", none, ["shaping=potential", "shaping.scale=nan"], "shaping.scale"),
     ("v-max-0", none, ["env.robot.v_max=0"], "env.robot.v_max = 0"),

@@ -200,14 +200,13 @@ def test_overwrite_replaces_our_run_and_only_ours(tmp_path):
     assert (run_dir / "policy.pt").exists()
 
 
-def test_resuming_with_another_learning_rate_says_so_and_applies_it(tmp_path, capsys):
+def test_resuming_with_another_learning_rate_is_refused(tmp_path):
+    # issue 35: a resume continues the run it was, or nothing (before, it applied the new rate and warned: the run was
+    # then neither run, and its MLflow params, fixed at the start, named the old rate)
     train.run(composed(tmp_path, "algo=ddpg"))
-    capsys.readouterr()
-    session = train.Session(*(lambda c: (c, train.plan(c)))(
-        composed(tmp_path, "algo=ddpg", "resume=true", "algo.algorithm.learning_rate=1e-5")))
-    err = capsys.readouterr().err
-    assert "warning: resuming with algo.algorithm.learning_rate = 1e-05, not the checkpoint's 0.0003" in err
-    assert all(g["lr"] == 1e-5 for opt in session.trainer.optimizers() for g in opt.param_groups)
+    with pytest.raises(ConfigError, match=r"^algo.algorithm.learning_rate = 1e-05 is invalid: .* was trained with "
+                       r"algo.algorithm.learning_rate = 0.0003.* or set train.overwrite=true to start anew.$"):
+        train.plan(composed(tmp_path, "algo=ddpg", "resume=true", "algo.algorithm.learning_rate=1e-5"))
 
 
 # --- item 6 and 7: credentials masked everywhere; policy.onnx loads from MLflow ------------------------------
