@@ -138,6 +138,7 @@ stages:
       - pipeline/cells.py
       - pipeline/cli.py
       - pipeline/errors.py
+      - pipeline/lock.py
       - pipeline/outcomes.py
       - pipeline/params.py
       - pipeline/paths.py

@@ -29,6 +29,7 @@ from pipeline.report.inputs import load, validate
 from pipeline.report.mlflow_log import log_report
 from pipeline.report.summary import summarise
 from pipeline.atomic import STAGING, staged
+from pipeline.lock import one_writer, readers
 from pipeline.tracking import check_uri
 
 __all__ = ["Sequential", "cells", "run", "spec"]
@@ -53,24 +54,26 @@ def run(cfg: DictConfig, sequential: Sequential | None = None) -> dict[str, Any]
     check_uri(cfg.tracking.uri)  # first: a damaged store is named as such, whatever else is missing
     failing.validate(cfg)
     s = spec(cfg, sequential)
-    runs = load(cfg, s.cells)
-    summary = verdicts.decide(cfg, summarise(cfg, s, runs))
     out = Path(cfg.report.out_dir)
-    metrics: dict[str, Any] = {}
+    # the cells read shared (a train rewriting one is refused, or refuses us), the out dir exclusively (one report)
+    cell_dirs = [(d, k) for c in s.cells for d, k in ((c.run_dir, "train.run_dir"), (c.eval_dir, "evaluate.out_dir"))]
+    with readers(cell_dirs), one_writer(out, "report.out_dir", note_pid=False):
+        runs = load(cfg, s.cells)
+        summary = verdicts.decide(cfg, summarise(cfg, s, runs))
+        metrics: dict[str, Any] = {}
 
-    def write(folder: Path) -> None:
-        metrics.update(render.WRITERS[s.kind](cfg, summary, runs, folder))
+        def write(folder: Path) -> None:
+            metrics.update(render.WRITERS[s.kind](cfg, summary, runs, folder))
 
-    _swap_in(out, write)
-    named = {} if s.contrast else {"variants": sorted(summary.variants)}
-    return {"report": str(out / "report.md"), **named, **log_report(cfg, out, metrics)}
+        _swap_in(out, write)
+        named = {} if s.contrast else {"variants": sorted(summary.variants)}
+        return {"report": str(out / "report.md"), **named, **log_report(cfg, out, metrics)}
 
 
 def _swap_in(out: Path, write) -> None:
     """`write(folder)` fills a staging folder beside `out`, then its report.md, metrics.json and results/ replace
     out's: an error leaves the previous report whole."""
-    out.mkdir(parents=True, exist_ok=True)
-    for left in out.glob(f"{STAGING}*"):  # a killed report's staging folder (ours by its name)
+    for left in out.glob(f"{STAGING}*"):  # a killed report's staging folder (ours by its name; we hold out)
         shutil.rmtree(left, ignore_errors=True)
     # write everything beside the target, then swap it in: an error leaves the previous report whole
     with staged(out) as tmp:

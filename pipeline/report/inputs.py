@@ -255,11 +255,68 @@ def read_eval(eval_dir: Path) -> dict[str, Any]:
 
 
 def load(cfg: DictConfig, runs: list[Cell]) -> list[SeedRun]:
-    """Every cell's returns and evaluation; the AUC span is the episodes all runs have."""
+    """Every cell's returns and evaluation, each cell whole (`check_complete`); the AUC span is the episodes all
+    runs have (equal within a variant: a contrast's arms may differ in their budget)."""
     returns = [read_returns(c.run_dir) for c in runs]
+    evals = [read_eval(c.eval_dir) for c in runs]
+    for c, x, e in zip(runs, returns, evals):
+        check_complete(c, len(x), e)
     span = min(len(x) for x in returns)
     scale = reward_scale(cfg)
-    return [SeedRun(c, x, read_eval(c.eval_dir), scale, span) for c, x in zip(runs, returns)]
+    return [SeedRun(c, x, e, scale, span) for c, x, e in zip(runs, returns, evals)]
+
+
+def _yaml_dict(path: Path) -> dict[str, Any]:
+    try:
+        doc = yaml.safe_load(path.read_text()) if path.is_file() else None
+    except (OSError, yaml.YAMLError):
+        doc = None
+    return doc if isinstance(doc, dict) else {}
+
+
+def check_complete(cell: Cell, episodes: int, evaluation: dict[str, Any]) -> None:
+    """A cell is evidence only whole: episodes.csv holds the budget its config.yaml set (train.episodes; an
+    env-steps budget by run.json's finished count), a finished run.json counts the episodes episodes.csv holds, and
+    eval.json evaluated this cell's policy in the world it was trained in (other worlds are declared transfers:
+    evaluate.worlds, its start modes <start>.<world>). Otherwise one sentence naming the cell."""
+    name = f"cell {cell.variant} seed {cell.seed}"
+    conf = _yaml_dict(cell.run_dir / "config.yaml")
+    train = conf.get("train") if isinstance(conf.get("train"), dict) else {}
+    finished = _json_dict(cell.run_dir / "run.json").get("finished")
+    finished = finished if isinstance(finished, dict) else {}
+    ran = f"{episodes} episodes ({cell.run_dir / 'episodes.csv'})"
+    resume = "finish it with python -m pipeline.train ... resume=true, or narrow the matrix"
+    if is_int(train.get("episodes")):
+        require(episodes == train["episodes"], "train.run_dir", str(cell.run_dir), f"{name} holds {ran}, its "
+                f"config.yaml asks for train.episodes = {train['episodes']} (a run cut short or still training); "
+                f"{resume}")
+    elif is_int(train.get("env_steps")):
+        done = finished.get("env_steps")
+        require(is_int(done) and done >= train["env_steps"], "train.run_dir", str(cell.run_dir),
+                f"{name} has no finished run of the train.env_steps = {train['env_steps']} its config.yaml asks for "
+                f"(its run.json counts {done} env steps); {resume}")
+    else:
+        require(False, "train.run_dir", str(cell.run_dir), f"{name} has no config.yaml naming its budget "
+                "(train.episodes or train.env_steps), so a run cut short could not be told; train it again")
+    if "episodes" in finished:
+        require(finished["episodes"] == episodes, "train.run_dir", str(cell.run_dir), f"{name}'s run.json says its "
+                f"run finished with {finished['episodes']} episodes, but it holds {ran}; train it again with "
+                "train.overwrite=true")
+    trained = {"world": (conf.get("env") or {}).get("name") if isinstance(conf.get("env"), dict) else None,
+               "algo": cell.algo, "shaping": cell.shaping, "seed": cell.seed}
+    for key, want in trained.items():
+        got = evaluation.get(key)
+        require(got is None or want is None or got == want, "evaluate.out_dir", str(cell.eval_dir),
+                f"{name} was trained with {key} {want!r} and its eval.json evaluated {key} {got!r} (other worlds "
+                "are evaluated with evaluate.worlds); evaluate this cell's run in its own world")
+
+
+def _json_dict(path: Path) -> dict[str, Any]:
+    try:
+        doc = json.loads(path.read_text()) if path.is_file() else None
+    except (OSError, ValueError):
+        doc = None
+    return doc if isinstance(doc, dict) else {}
 
 
 def start_modes(runs: list[SeedRun]) -> list[str]:

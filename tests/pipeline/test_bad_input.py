@@ -357,6 +357,36 @@ def eval_counts_not_summing(tmp: Path) -> list[str]:
     return evaluated_runs(tmp, lambda entry: entry.update(timeouts=entry["timeouts"] + 1))
 
 
+def _first_cell(tmp: Path):
+    """The smoke matrix's hand-made runs (as evaluated_runs), and its first cell."""
+    from tests.pipeline.test_report import fake_runs
+
+    from pipeline.cells import cells
+
+    cfg = composed(tmp)
+    fake_runs(cfg)
+    return cells(cfg)[0]
+
+
+def run_cut_at_a_row(tmp: Path) -> list[str]:
+    """episodes.csv cut at a row boundary: a whole file of a run short of its budget (issue 35, item 4)."""
+    path = _first_cell(tmp).run_dir / "episodes.csv"
+    path.write_text("".join(path.read_text().splitlines(keepends=True)[:3]))
+    return []
+
+
+def run_json_disagrees(tmp: Path) -> list[str]:
+    (_first_cell(tmp).run_dir / "run.json").write_text('{"run_id": "x", "finished": {"episodes": 9}}\n')
+    return []
+
+
+def evaluated_in_another_world(tmp: Path) -> list[str]:
+    path = _first_cell(tmp).eval_dir / "eval.json"
+    doc = json.loads(path.read_text())
+    path.write_text(json.dumps({**doc, "world": "turtlebot3_stage3"}))
+    return []
+
+
 def _report_run(cfg):
     from pipeline import report
 
@@ -489,6 +519,10 @@ OTHERS = [
     # issue 33: eval.json's outcome counts (pipeline/outcomes.py)
     ("report-eval-without-counts", _report_run, eval_without_counts, [], "evaluate.out_dir"),
     ("report-eval-counts-not-summing", _report_run, eval_counts_not_summing, [], "evaluate.out_dir"),
+    # issue 35, item 4: a report refuses incomplete evidence, naming the cell
+    ("report-run-cut-at-a-row", _report_run, run_cut_at_a_row, [], "train.run_dir"),
+    ("report-run-json-disagrees", _report_run, run_json_disagrees, [], "train.run_dir"),
+    ("report-evaluated-in-another-world", _report_run, evaluated_in_another_world, [], "evaluate.out_dir"),
     *ROS,
 ]
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import os
 import shutil
 from pathlib import Path
 
@@ -82,7 +83,8 @@ def fake_runs(cfg, success_shift: float = 0.0) -> None:
             w.writerows([e, 10 * (e + 1), e + c.seed + offset, 10, 0, 0, 0.1 * e] for e in range(EPISODES))
         success = SUCCESS[(c.algo, c.shaping)][c.seed % len(SEEDS)] + success_shift
         # what train writes: the whole config of the cell (a pooled report compares them)
-        cell = with_values(cfg, {"algo.name": c.algo, "shaping.name": c.shaping, "seed": c.seed})
+        cell = with_values(cfg, {"algo.name": c.algo, "shaping.name": c.shaping, "seed": c.seed,
+                                 "train.episodes": EPISODES, "train.env_steps": None})
         (c.run_dir / "config.yaml").write_text(OmegaConf.to_yaml(cell, resolve=True))
         c.eval_dir.mkdir(parents=True)
         (c.eval_dir / "eval.json").write_text(json.dumps(eval_json(c, success)))
@@ -290,6 +292,9 @@ def test_generalisation_table_from_evaluations_in_other_worlds(tmp_path):
         doc["starts"]["origin.turtlebot3_stage4"] = moved
         doc["world"] = "randomized"
         (c.eval_dir / "eval.json").write_text(json.dumps(doc))
+        trained = OmegaConf.load(c.run_dir / "config.yaml")  # trained in that world (the report checks eval.json's)
+        trained.env.name = "randomized"
+        (c.run_dir / "config.yaml").write_text(OmegaConf.to_yaml(trained))
         shutil.copyfile(png, c.eval_dir / "trajectories_origin.turtlebot3_stage4.png")
     out = Path(cfg.report.out_dir)
     report.run(cfg)
@@ -512,6 +517,55 @@ def test_a_killed_reports_staging_folder_is_removed_by_the_next_report(runs):
     (out / "notes").mkdir()  # not ours: stays
     report.run(runs)
     assert not list(out.glob(f"{report.STAGING}*")) and (out / "notes").is_dir() and (out / "report.md").is_file()
+
+
+# --- issue 35, high item 4: a report refuses incomplete evidence; report and train share locks ---------------------
+
+def test_a_run_cut_at_a_row_boundary_is_refused_naming_its_cell_and_nothing_written(runs, tmp_path):
+    cell = report.cells(runs)[1]
+    path = cell.run_dir / "episodes.csv"
+    text = path.read_text()
+    path.write_text("".join(text.splitlines(keepends=True)[:3]))  # 2 of 4 episodes: a whole file, a short run
+    with pytest.raises(ConfigError, match=rf"^train.run_dir = '{cell.run_dir}' is invalid: cell {cell.variant} seed "
+                       rf"{cell.seed} holds 2 episodes .* asks for train.episodes = 4"):
+        report.run(runs)
+    path.write_text(text)
+    (cell.run_dir / "run.json").write_text(json.dumps({"run_id": "x", "finished": {"episodes": 5}}))
+    with pytest.raises(ConfigError, match=r"run.json says its run finished with 5 episodes, but it holds 4"):
+        report.run(runs)
+    (cell.run_dir / "run.json").unlink()
+    doc = json.loads((cell.eval_dir / "eval.json").read_text())
+    (cell.eval_dir / "eval.json").write_text(json.dumps({**doc, "world": "turtlebot3_stage3"}))
+    with pytest.raises(ConfigError, match=r"^evaluate.out_dir = .* trained with world 'turtlebot3_stage2' and its "
+                       r"eval.json evaluated world 'turtlebot3_stage3'"):
+        report.run(runs)
+    (cell.eval_dir / "eval.json").write_text(json.dumps({**doc, "seed": cell.seed + 1}))
+    with pytest.raises(ConfigError, match=rf"trained with seed {cell.seed} and its eval.json evaluated seed"):
+        report.run(runs)
+    assert not (tmp_path / "reports").exists()
+
+
+def test_report_and_train_exclude_each_other_and_two_reports_one_out_dir(runs, tmp_path):
+    from pipeline.lock import one_writer, readers
+
+    cell = report.cells(runs)[0]
+    with one_writer(cell.run_dir, "train.run_dir"):  # a train (train.overwrite=true) rewriting the cell
+        with pytest.raises(ConfigError, match=rf"^train.run_dir = '{cell.run_dir}' is invalid: another process "
+                           rf"\(pid {os.getpid()}\) is writing it"):
+            report.run(runs)
+    assert not (tmp_path / "reports").exists()
+    with readers([(cell.eval_dir, "evaluate.out_dir")]):  # a report reading the cell: its writers wait
+        with pytest.raises(ConfigError, match=r"^evaluate.out_dir = .* another process is reading or writing it"):
+            with one_writer(cell.eval_dir, "evaluate.out_dir"):
+                pass
+    out = Path(runs.report.out_dir)
+    with one_writer(out, "report.out_dir", note_pid=False):  # the first report, mid-write
+        (out / f"{report.STAGING}first").mkdir()
+        with pytest.raises(ConfigError, match=r"^report.out_dir = .* another process is reading or writing it"):
+            report.run(runs)
+        assert sorted(p.name for p in out.iterdir()) == [f"{report.STAGING}first"]  # the first's, untouched
+    report.run(runs)  # released: it goes ahead (and clears what a killed report left)
+    assert (out / "report.md").is_file() and not list(out.glob(f"{report.STAGING}*"))
 
 
 # --- issue 34: one report path (item 4), one file per experiment (item 7) -------------------------------------------
