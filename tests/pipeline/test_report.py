@@ -368,7 +368,7 @@ def test_contrast_arms_that_differ_in_another_key_are_refused_before_any_write(t
         report.run(cfg)
     assert str(err.value).startswith("report.contrast = ")
     assert str(err.value).endswith(
-        "is invalid: lidar_gazebo's ppo-none seed 4 differs from lidar_uniform's in train.episodes (500 vs 1000); "
+        "is invalid: lidar_gazebo's ppo-none seed 4 differs from lidar_uniform's in train.episodes (500 vs 4); "
         "a contrast's arms may differ only in env.lidar.layout and their seeds.")
     assert not (two_arms / "reports/lidar_layout").exists()
 
@@ -432,7 +432,7 @@ def test_pooled_sources_whose_configs_differ_are_refused_before_any_write(two_so
         report.run(cfg)
     assert str(err.value).endswith(
         f"is invalid: replication's {cell.variant} seed {cell.seed} differs from paper's in train.episodes "
-        "(500 vs 1000); pooled sources may differ only in their seeds.")
+        "(500 vs 4); pooled sources may differ only in their seeds.")
     assert not (two_sources / "reports/pooled").exists()
 
 
