@@ -71,6 +71,7 @@ stages:
       - pipeline/policy_io.py
       - pipeline/precision.py
       - pipeline/recorder.py
+      - pipeline/resume.py
       - pipeline/runners
       - pipeline/shaping.py
       - pipeline/tracking.py
@@ -137,6 +138,7 @@ stages:
       - pipeline/cells.py
       - pipeline/cli.py
       - pipeline/errors.py
+      - pipeline/lock.py
       - pipeline/outcomes.py
       - pipeline/params.py
       - pipeline/paths.py

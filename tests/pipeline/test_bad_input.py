@@ -6,6 +6,7 @@ others), in its own tmp_path holding the MLflow store and artifacts, which must 
 
 from __future__ import annotations
 
+import json
 import shutil
 import sys
 from collections.abc import Callable
@@ -52,10 +53,30 @@ def finished(tmp_path_factory) -> Path:
 
 
 def _copy_finished(finished: Path, tmp: Path) -> Path:
+    """The finished run and its store as if trained in `tmp` (its run.json bound to the run dir there)."""
     for name in ("artifacts", "mlflow.db"):
         src = finished / name
         (shutil.copytree if src.is_dir() else shutil.copy2)(src, tmp / name)
-    return next((tmp / "artifacts" / "runs").rglob("run.json")).parent
+    out = next((tmp / "artifacts" / "runs").rglob("run.json")).parent
+    marker = json.loads((out / "run.json").read_text())
+    (out / "run.json").write_text(json.dumps({**marker, "run_dir": str(out)}) + "\n")
+    return out
+
+
+def copied_to_seed_5(finished, tmp):
+    """`cp -a .../s0 .../s5` (issue 35, item 3): s5 holds s0's run.json, checkpoint and MLflow run id."""
+    out = _copy_finished(finished, tmp)
+    shutil.copytree(out, out.parent / "s5", symlinks=True)
+    return ["algo=ddpg", "seed=5"]
+
+
+def old_checkpoint(finished, tmp):
+    """A checkpoint without its run's config, as lyapnav wrote before resume compared configs."""
+    out = _copy_finished(finished, tmp)
+    state = torch.load(out / "checkpoint.pt", weights_only=True)
+    del state["config"]
+    torch.save(state, out / "checkpoint.pt")
+    return ["algo=ddpg"]
 
 
 # --- setups: prepare tmp_path (before the snapshot) and return extra overrides ------------------------------
@@ -200,6 +221,18 @@ TRAIN = [
     ("our-run-without-resume", finished_run, [], "train.run_dir"),
     ("truncated-checkpoint", truncated_checkpoint, ["resume=true"], "resume = True"),
     ("pickled-checkpoint", pickled_checkpoint, ["resume=true"], "resume = True"),
+    # issue 35, items 2 and 3: resume continues the run it was, in its own folder, or nothing
+    ("resume-precision-changed", finished_run, ["resume=true", "train.precision=bf16"], "train.precision = 'bf16'"),
+    ("resume-eta-changed", finished_run, ["resume=true", "shaping.eta=0.3"], "shaping.eta = 0.3"),
+    ("resume-max-episode-steps-changed", finished_run, ["resume=true", "env.max_episode_steps=41"],
+     "env.max_episode_steps = 41"),
+    ("resume-lidar-layout-changed", finished_run, ["resume=true", "env.lidar.layout=gazebo"],
+     "env.lidar.layout = 'gazebo'"),
+    ("resume-budget-shrunk", finished_run, ["resume=true", "train.episodes=8"], "train.episodes = 8"),
+    ("resume-budget-kind-changed", finished_run, ["resume=true", "train.episodes=null", "train.env_steps=900"],
+     "train.env_steps = 900"),
+    ("resume-copied-run-dir", copied_to_seed_5, ["resume=true"], "resume = True"),
+    ("resume-checkpoint-without-config", old_checkpoint, ["resume=true"], "resume = True"),
     # issue 22, item 7: each of these wrote a run and then raised, raised a traceback, or was accepted
     ("potential-scale-nan", none, ["shaping=potential", "shaping.scale=nan"], "shaping.scale"),
     ("v-max-0", none, ["env.robot.v_max=0"], "env.robot.v_max = 0"),
@@ -360,6 +393,37 @@ def eval_counts_not_summing(tmp: Path) -> list[str]:
 CONFIRMATORY = ["report.design.kind=confirmatory", "report.design.commit=4a82455",
                 "report.design.note=reports/confirm_ddpg/DESIGN.md"]
 
+
+def _first_cell(tmp: Path):
+    """The smoke matrix's hand-made runs (as evaluated_runs), and its first cell."""
+    from tests.pipeline.test_report import fake_runs
+
+    from pipeline.cells import cells
+
+    cfg = composed(tmp)
+    fake_runs(cfg)
+    return cells(cfg)[0]
+
+
+def run_cut_at_a_row(tmp: Path) -> list[str]:
+    """episodes.csv cut at a row boundary: a whole file of a run short of its budget (issue 35, item 4)."""
+    path = _first_cell(tmp).run_dir / "episodes.csv"
+    path.write_text("".join(path.read_text().splitlines(keepends=True)[:3]))
+    return []
+
+
+def run_json_disagrees(tmp: Path) -> list[str]:
+    (_first_cell(tmp).run_dir / "run.json").write_text('{"run_id": "x", "finished": {"episodes": 9}}\n')
+    return []
+
+
+def evaluated_in_another_world(tmp: Path) -> list[str]:
+    path = _first_cell(tmp).eval_dir / "eval.json"
+    doc = json.loads(path.read_text())
+    path.write_text(json.dumps({**doc, "world": "turtlebot3_stage3"}))
+    return []
+
+
 def _report_run(cfg):
     from pipeline import report
 
@@ -506,6 +570,10 @@ OTHERS = [
     # issue 33: eval.json's outcome counts (pipeline/outcomes.py)
     ("report-eval-without-counts", _report_run, eval_without_counts, [], "evaluate.out_dir"),
     ("report-eval-counts-not-summing", _report_run, eval_counts_not_summing, [], "evaluate.out_dir"),
+    # issue 35, item 4: a report refuses incomplete evidence, naming the cell
+    ("report-run-cut-at-a-row", _report_run, run_cut_at_a_row, [], "train.run_dir"),
+    ("report-run-json-disagrees", _report_run, run_json_disagrees, [], "train.run_dir"),
+    ("report-evaluated-in-another-world", _report_run, evaluated_in_another_world, [], "evaluate.out_dir"),
     *ROS,
 ]
 
