@@ -17,11 +17,10 @@ stages:
       - params.yaml
       - envs
       - pipeline/__init__.py
-      - pipeline/atomic.py
       - pipeline/cli.py
       - pipeline/errors.py
       - pipeline/params.py
-      - pipeline/tracking.py
+      - pipeline/uri.py
     outs:
       - artifacts/params_checked.txt:
           cache: false
@@ -33,11 +32,10 @@ stages:
       - artifacts/params_checked.txt
       - envs
       - pipeline/__init__.py
-      - pipeline/atomic.py
       - pipeline/build_world.py
       - pipeline/cli.py
       - pipeline/errors.py
-      - pipeline/tracking.py
+      - pipeline/uri.py
     params:
       - env
       - build_world
@@ -75,6 +73,7 @@ stages:
       - pipeline/runners
       - pipeline/shaping.py
       - pipeline/tracking.py
+      - pipeline/uri.py
       - pipeline/train.py
       - pipeline/variant.py
     params:
@@ -116,6 +115,7 @@ stages:
       - pipeline/policy_io.py
       - pipeline/ros
       - pipeline/tracking.py
+      - pipeline/uri.py
       - pipeline/variant.py
     params:
       - env
@@ -144,6 +144,7 @@ stages:
       - pipeline/paths.py
       - pipeline/report
       - pipeline/tracking.py
+      - pipeline/uri.py
     params:
       - report
       - experiment_name

@@ -185,6 +185,11 @@ report:
   sources: null
   contrast: null
   variant_seeds: {}
+  design:
+    kind: null
+    why: null
+    commit: null
+    note: null
   out_dir: reports
   window: 20
   confidence: 0.95

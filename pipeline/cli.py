@@ -56,6 +56,8 @@ def config_uris(cfg: DictConfig) -> list[str]:
     """The config's URI-valued leaves (none where an interpolation does not resolve: the stage itself says so)."""
     from omegaconf.errors import OmegaConfBaseException
 
+    if cfg is None:  # a command that composes its configs itself (pipeline.report.recount)
+        return []
     try:
         return uri_leaves(to_dict(cfg))
     except OmegaConfBaseException:

@@ -113,8 +113,10 @@ def check_sqlite_schema(db: Path, key: str, value: str, store: str = "MLflow") -
                               f"{LOCK_WAIT_S:g} s); wait for it to finish, or retry.") from None
         raise ConfigError(f"{key} = {value!r} is invalid: {db} is a damaged SQLite database ({err}); restore it "
                           "from a backup, or name another store.") from None
-    if tables and not STORE_TABLES[store] <= tables:
-        other = next((name for name, marks in STORE_TABLES.items() if marks <= tables), None)
+    # a store another process is creating holds some of its tables, or only alembic_version, which both stores
+    # keep: refused is a file with the other store's tables, or with none of this store's
+    other = next((name for name, marks in STORE_TABLES.items() if name != store and marks <= tables), None)
+    if tables and (other is not None or not tables & (STORE_TABLES[store] | {"alembic_version"})):
         listed = ", ".join(sorted(tables)[:4]) + (", ..." if len(tables) > 4 else "")
         what = f"{other}'s store" if other else f"another program's SQLite database (tables {listed})"
         raise ConfigError(f"{key} = {value!r} is invalid: {db} is {what}, not an {store} store, which would write "

@@ -33,10 +33,12 @@ stages:
       - pipeline/policy_io.py
       - pipeline/precision.py
       - pipeline/recorder.py
+      - pipeline/resume.py
       - pipeline/ros
       - pipeline/runners
       - pipeline/shaping.py
       - pipeline/tracking.py
+      - pipeline/uri.py
       - pipeline/train.py
       - pipeline/tune.py
     params:
