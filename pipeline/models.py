@@ -81,13 +81,13 @@ def log_policy_model(uri: str, run_id: str, onnx_path: Path, example: np.ndarray
 
     example = np.asarray(example, dtype=np.float32)
     client = MlflowClient(tracking_uri=uri, registry_uri=uri)
-    model = logged_policy(client, run_id)
+    experiment = client.get_run(run_id).info.experiment_id
+    model = logged_policy(client, experiment, run_id)
     with on_store(uri):
         if model is None or model.status != LoggedModelStatus.READY:
             # MLflow 3 files a model logged with run_id= and no active run under the process's active experiment
             # (Default), where neither the run's Models column nor runs:/<run_id>/policy looks: create it in the
             # run's own experiment, linked to the run, and log into it
-            experiment = client.get_run(run_id).info.experiment_id
             model = client.create_logged_model(experiment_id=experiment, name=ARTIFACT, source_run_id=run_id)
             # onnxruntime's CUDA provider is absent from its CPU wheel: name the CPU one so loading does not warn
             mlflow.onnx.log_model(
@@ -103,10 +103,9 @@ def log_policy_model(uri: str, run_id: str, onnx_path: Path, example: np.ndarray
     return str(version.version)
 
 
-def logged_policy(client, run_id: str):
-    """The run's logged model `policy` (a LoggedModel, the newest where a killed run left more), or None. A run
-    resumed after its model was logged registers that one rather than logging a second."""
-    experiment = client.get_run(run_id).info.experiment_id
+def logged_policy(client, experiment: str, run_id: str):
+    """The logged model `policy` of run `run_id` in its experiment (a LoggedModel, the newest where a killed run left
+    more), or None. A run resumed after its model was logged registers that one rather than logging a second."""
     found = [m for m in client.search_logged_models(experiment_ids=[experiment], filter_string=f"name = '{ARTIFACT}'")
              if m.source_run_id == run_id]
     return max(found, key=lambda m: m.creation_timestamp, default=None)

@@ -13,7 +13,6 @@
 
 from __future__ import annotations
 
-import json
 import re
 import subprocess
 from dataclasses import dataclass
@@ -23,6 +22,7 @@ from omegaconf import DictConfig
 
 from envs.config import ConfigError, require
 from pipeline.cells import Cell
+from pipeline.report.inputs import json_dict
 
 ROOT = Path(__file__).resolve().parents[2]
 KINDS = (None, "confirmatory", "exploratory")
@@ -75,7 +75,7 @@ def check_runs(commit: Commit, cells: list[Cell], client) -> None:
     MlflowClient of tracking.uri); otherwise one sentence naming the first cell that was not."""
     for cell in cells:
         where = f"{cell.variant} seed {cell.seed} ({cell.run_dir})"
-        run_id = json.loads((cell.run_dir / "run.json").read_text()).get("run_id")
+        run_id = json_dict(cell.run_dir / "run.json").get("run_id")
         try:
             run = client.get_run(run_id)
         except Exception:  # noqa: BLE001 - MLflow raises its own error types for an unknown id

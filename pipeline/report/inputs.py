@@ -282,7 +282,7 @@ def check_complete(cell: Cell, episodes: int, evaluation: dict[str, Any]) -> Non
     name = f"cell {cell.variant} seed {cell.seed}"
     conf = _yaml_dict(cell.run_dir / "config.yaml")
     train = conf.get("train") if isinstance(conf.get("train"), dict) else {}
-    finished = _json_dict(cell.run_dir / "run.json").get("finished")
+    finished = json_dict(cell.run_dir / "run.json").get("finished")
     finished = finished if isinstance(finished, dict) else {}
     ran = f"{episodes} episodes ({cell.run_dir / 'episodes.csv'})"
     resume = "finish it with python -m pipeline.train ... resume=true, or narrow the matrix"
@@ -311,7 +311,7 @@ def check_complete(cell: Cell, episodes: int, evaluation: dict[str, Any]) -> Non
                 "are evaluated with evaluate.worlds); evaluate this cell's run in its own world")
 
 
-def _json_dict(path: Path) -> dict[str, Any]:
+def json_dict(path: Path) -> dict[str, Any]:
     try:
         doc = json.loads(path.read_text()) if path.is_file() else None
     except (OSError, ValueError):
