@@ -172,6 +172,15 @@ def expand_aliases(args: list[str], aliases: dict[str, str]) -> list[str]:
     return out
 
 
+def checked(cfg: DictConfig) -> DictConfig:
+    """`cfg` once every leaf is declared and within its declaration (envs/schema.yaml): what every stage's command
+    line does before the stage reads a key, so it writes nothing on a bad one."""
+    from envs import schema
+
+    schema.check(cfg)
+    return cfg
+
+
 def stage_main(run: Callable[[DictConfig], dict[str, Any]], aliases: dict[str, str] | None = None) -> None:
     """A stage's command line, ``python -m pipeline.<stage> [overrides]``: conf/config.yaml composed by Hydra with
     the overrides (a short key of `aliases` standing for its full key), then `run_stage(run, cfg)`, under
@@ -185,7 +194,7 @@ def stage_main(run: Callable[[DictConfig], dict[str, Any]], aliases: dict[str, s
 
     def main(cfg: DictConfig) -> None:
         reveal(cfg)  # the real URIs in place of the stand-ins Hydra held
-        run_stage(run, cfg)
+        run_stage(lambda c: run(checked(c)), cfg)
 
     # Hydra names the job after the task function's module: the stage's, as a @hydra.main written there would
     main.__module__ = run.__module__

@@ -272,6 +272,22 @@ TRAIN = [
     ("tracking-locked-store", locked_store, [], "tracking.uri"),
     ("lyapunov-value-without-critic-hook", none, ["algo.algorithm.class_name=rsl_rl.algorithms:PPO",
                                                   "shaping=lyapunov_value"], "shaping.name = 'lyapunov_value'"),
+    # issue 35, one schema (envs/schema.yaml): silent nonsense and unbounded resources, refused by their declaration
+    ("collision-range-0", none, ["env.collision_range=0"], "env.collision_range = 0"),
+    ("collision-range-100", none, ["env.collision_range=100"], "env.collision_range = 100"),
+    ("robot-radius-negative", none, ["env.robot.radius=-0.1"], "env.robot.radius = -0.1"),
+    ("reach-distance-negative", none, ["env.goal.reach_distance=-0.2"], "env.goal.reach_distance = -0.2"),
+    ("mount-offset-nan", none, ["env.lidar.mount_offset=nan"], "env.lidar.mount_offset = nan"),
+    ("lidar-height-nan", none, ["env.lidar.height=nan"], "env.lidar.height = nan"),
+    ("margin-delta-5", none, ["report.verdict.margins.success_rate.delta=5"],
+     "report.verdict.margins.success_rate.delta = 5"),
+    ("beams-a-million", none, ["env.lidar.beams=1000000"], "env.lidar.beams = 1000000"),
+    ("mesh-segments-1e8", none, ["env.pybullet.mesh_segments=100000000"], "env.pybullet.mesh_segments = 100000000"),
+    ("num-envs-65536", none, ["train.num_envs=65536"], "train.num_envs = 65536"),
+    ("evaluate-episodes-100000", none, ["evaluate.episodes=100000"], "evaluate.episodes = 100000"),
+    ("replay-buffer-past-memory", none, ["algo=ddpg", "algo.algorithm.buffer_size=100000000", "env.lidar.beams=4096"],
+     "algo.algorithm.buffer_size = 100000000"),
+    ("undeclared-key", none, ["+train.speed=9"], "train.speed = 9"),
 ]
 
 
@@ -309,7 +325,8 @@ def test_train_bad_input(finished, tmp_path, monkeypatch, capsys, case, setup, o
 def _stage_exit(capsys, run: Callable, cfg) -> tuple[int, str]:
     capsys.readouterr()
     with pytest.raises(SystemExit) as exit_:
-        run_stage(run, cfg)
+        # as the stage's command line calls it (cli.stage_main): the schema first; params' own config is no stage's
+        run_stage(run if run is params.run else (lambda c: run(cli.checked(c))), cfg)
     return exit_.value.code, capsys.readouterr().err
 
 
