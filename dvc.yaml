@@ -35,6 +35,7 @@ stages:
       - pipeline/build_world.py
       - pipeline/cli.py
       - pipeline/errors.py
+      - pipeline/lock.py
       - pipeline/uri.py
     params:
       - env

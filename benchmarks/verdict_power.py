@@ -56,11 +56,20 @@ def observed(experiment: str, seeds_csv: Path | None) -> tuple[dict[str, np.ndar
     p = cfg.report.verdict.primary
     m = measure(str(p.measure))
     if seeds_csv is not None:
-        with open(seeds_csv) as fh:
-            rows = [r for r in csv.DictReader(fh) if r["group"] == str(p.group) and r["measure"] == m.key]
         found: dict[str, list[float]] = {}
-        for r in rows:
-            found.setdefault(r["variant"], []).append(float(r["value"]))
+        try:
+            with open(seeds_csv) as fh:
+                rows = [r for r in csv.DictReader(fh) if r["group"] == str(p.group) and r["measure"] == m.key]
+            for r in rows:
+                value = float(r["value"])
+                if not math.isfinite(value) or (m.key.endswith("_rate") and not 0 <= value <= 1):
+                    raise ValueError(f"{m.key} {r['value']!r} of {r['variant']} seed {r['seed']}")
+                found.setdefault(r["variant"], []).append(value)
+        except (OSError, KeyError, TypeError, ValueError) as err:  # UnicodeDecodeError is a ValueError
+            sys.exit(f"error: --seeds-csv {str(seeds_csv)!r} is invalid: not a report's results/seeds.csv "
+                     f"({type(err).__name__}: {err}).")
+        if not found:
+            sys.exit(f"error: --seeds-csv {str(seeds_csv)!r} is invalid: it holds no {m.key} of group {p.group}.")
         return {k: np.array(v) for k, v in found.items()}, cfg, m
     done = [c for c in cells(cfg) if (c.eval_dir / "eval.json").is_file() and (c.run_dir / "episodes.csv").is_file()]
     if not done:

@@ -144,6 +144,10 @@ def check(cfg: DictConfig | dict[str, Any]) -> None:
     """Every leaf declared and within its declaration, then the run's memory estimate within this machine's."""
     doc = to_dict(cfg) if isinstance(cfg, DictConfig) else cfg
     for key, value in leaves(doc):
+        below = sorted({d.key.split(".")[key.count(".") + 1] for d in declarations()
+                        if d.key.startswith(key + ".")})
+        require(declaration(key) is not None or not below, key, value, "must be a mapping of its keys ("
+                + ", ".join(below) + ")")
         d = declaration(key)
         require(d is not None, key, value, f"no lyapnav stage reads this key ({SCHEMA.name} declares every one "
                 "that a stage reads)")

@@ -193,11 +193,11 @@ report.rliable.reps: int [1, 1000000]
 report.variant_seeds.*: list[int]
 report.rliable.seed: int [0, 9223372036854775807]
 report.sources: any
-report.verdict.alpha: float (0, 1)
-report.verdict.margins.*.delta: float [0, 1]
+report.verdict.alpha: float (0, 0.5)
+report.verdict.margins.*.delta: float (0, 1]
 report.verdict.margins.*.why: str
 report.verdict.power.grid: list[int]
-report.verdict.power.sims: int [1, 1000000]
+report.verdict.power.sims: int [10, 1000000]
 report.verdict.power.target: float (0, 1)
 report.verdict.primary.group: str
 report.verdict.primary.measure: str

@@ -22,6 +22,7 @@ from envs.geometry import draw as draw_shapes
 from envs.render import render_world
 from envs.urdf import write_urdfs
 from pipeline.cli import stage_main
+from pipeline.lock import one_writer
 
 
 def run(cfg: DictConfig) -> dict[str, Any]:
@@ -35,8 +36,10 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     env.close()
     image = render_world(world, pose[0].numpy(), goal[0].numpy(), ranges)
 
-    # write into a temporary folder, then move into place: a failure leaves no half-written world
-    with tempfile.TemporaryDirectory(dir=out_dir.parent if out_dir.parent.exists() else None) as tmp:
+    # write into a temporary folder, then move into place: a failure leaves no half-written world; one writer at a
+    # time (its folder's lock), or a second build_world would remove the first's world between its rmtree and move
+    with one_writer(out_dir.parent, "build_world.out_dir", note_pid=False), \
+            tempfile.TemporaryDirectory(dir=out_dir.parent) as tmp:
         staged = Path(tmp) / "world"
         write_urdfs(world, staged)
         world.to_json(staged / "world.json")

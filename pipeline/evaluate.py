@@ -54,7 +54,7 @@ from pipeline.paths import check_writable, confine, eval_dir, model_slug  # noqa
 from pipeline.models import load_policy_model  # noqa: E402
 from pipeline.outcomes import EPISODES, OUTCOMES, rates  # noqa: E402
 from pipeline.policy_io import load_policy  # noqa: E402
-from pipeline.tracking import Tracker, check_uri  # noqa: E402
+from pipeline.tracking import Tracker, check_uri, sqlite_path  # noqa: E402
 from pipeline.uri import redacted  # noqa: E402
 
 
@@ -241,8 +241,35 @@ def _target(cfg: DictConfig, run_dir: Path) -> Target:
         "it holds no trained policy (policy.pt); train it first with python -m pipeline.train "
         f"algo={cfg.algo.name} shaping={cfg.shaping.name} seed={cfg.seed}, or name a finished train run dir",
     )
-    run_info = json.loads((run_dir / "run.json").read_text()) if (run_dir / "run.json").exists() else {}
-    return Target(load_policy(run_dir / "policy.pt"), str(run_dir), run_info.get("run_id"), False)
+    return Target(load_policy(run_dir / "policy.pt"), str(run_dir), _run_id(run_dir), False)
+
+
+def _run_id(run_dir: Path) -> str | None:
+    """The MLflow run a train run dir's run.json names (None: no run.json, a run trained before it had one); a
+    run.json that is no JSON object of a string run_id is refused, never read past."""
+    path = run_dir / "run.json"
+    if not path.exists():
+        return None
+    try:
+        doc = json.loads(path.read_text())
+    except (OSError, ValueError):
+        doc = None
+    run_id = doc.get("run_id") if isinstance(doc, dict) else None
+    require(isinstance(run_id, str) and run_id != "", "evaluate.run_dir", str(run_dir), f"its run.json is damaged "
+            "(not the JSON object with a run_id that train writes); train it again with train.overwrite=true")
+    return run_id
+
+
+def _check_run_id(cfg: DictConfig, target: Target) -> None:
+    """The train run whose MLflow record evaluate appends to must be in tracking.uri's store, before anything is
+    written (not after the figures and eval.json, as an unknown run id was)."""
+    if target.is_model or not target.run_id:
+        return
+    store = sqlite_path(cfg.tracking.uri) if str(cfg.tracking.uri).startswith("sqlite:") else None
+    found = (store is None or store.is_file()) and Tracker.has_run(cfg.tracking.uri, target.run_id)
+    require(found, "evaluate.run_dir", target.source, f"its run.json names MLflow run {target.run_id}, which "
+            f"tracking.uri = {redacted(cfg.tracking.uri)!r} does not hold; evaluate with the tracking.uri it was "
+            "trained with")
 
 
 def validate(cfg: DictConfig) -> tuple[Target, Path, dict[str, dict[str, Any]]]:
@@ -271,6 +298,7 @@ def validate(cfg: DictConfig) -> tuple[Target, Path, dict[str, dict[str, Any]]]:
     out = confine(cfg, "evaluate.out_dir", eval_dir(cfg, run_dir))
     check_writable(out, "evaluate.out_dir")
     check_uri(cfg.tracking.uri)
+    _check_run_id(cfg, target)
     return target, out, starts
 
 

@@ -281,10 +281,13 @@ class Tracker:
 
     def exists(self, run_id: str | None) -> bool:
         """Whether this store holds the run `run_id` (in any state)."""
-        if not run_id:
-            return False
+        return bool(run_id) and Tracker.has_run(self.uri, run_id)
+
+    @staticmethod
+    def has_run(uri: str, run_id: str) -> bool:
+        """Whether the existing store at `uri` holds run `run_id`, creating nothing (no experiment, no store)."""
         try:
-            retry(lambda: self.client.get_run(run_id))
+            retry(lambda: MlflowClient(tracking_uri=uri).get_run(run_id))
         except MlflowException:
             return False
         return True

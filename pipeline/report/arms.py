@@ -122,6 +122,17 @@ def shaping_questions(variants: dict[str, tuple[str, str]]) -> list[Question]:
             for n, (a, s) in variants.items() if s != BASELINE and f"{a}-{BASELINE}" in variants]
 
 
+def algorithm_questions(variants: dict[str, tuple[str, str]]) -> list[Question]:
+    """Which algorithm? Every pair of algorithms (in matrix order) per shaping both were trained with, over
+    variants name -> (algo, shaping): the main report's rule, and recount's over a committed report's variants."""
+    algos = list(dict.fromkeys(a for a, _ in variants.values()))
+    shapings = list(dict.fromkeys(s for _, s in variants.values()))
+    return [Question(f"{a}-{s}", f"{b}-{s}", s, a, b, label(a, s).removeprefix(algo_label(a) + " "), algo_label(a),
+                     ALGORITHM)
+            for s in shapings for i, a in enumerate(algos) for b in algos[i + 1:]
+            if f"{a}-{s}" in variants and f"{b}-{s}" in variants]
+
+
 def shaping_spec(cfg: DictConfig, sequential: Sequential | None = None) -> Spec:
     """The main (or pooled, or sequential) report: an arm per variant of report.matrix, a question per shaping of an
     algorithm that has a `none` run."""
@@ -129,14 +140,7 @@ def shaping_spec(cfg: DictConfig, sequential: Sequential | None = None) -> Spec:
     for c in cells(cfg):
         by_variant.setdefault(c.variant, []).append(c)
     algo = {c.variant: (c.algo, c.shaping) for cs in by_variant.values() for c in cs}
-    questions = shaping_questions(algo)
-    algos = list(dict.fromkeys(a for a, _ in algo.values()))
-    shapings = list(dict.fromkeys(s for _, s in algo.values()))
-    # which algorithm? every pair of algorithms (in matrix order) per shaping both were trained with
-    questions += [Question(f"{a}-{s}", f"{b}-{s}", s, a, b, label(a, s).removeprefix(algo_label(a) + " "),
-                           algo_label(a), ALGORITHM)
-                  for s in shapings for i, a in enumerate(algos) for b in algos[i + 1:]
-                  if f"{a}-{s}" in by_variant and f"{b}-{s}" in by_variant]
+    questions = shaping_questions(algo) + algorithm_questions(algo)
     if sequential is not None:
         undecided = [q.treated for q in questions
                      if q.between == SHAPING and sequential.decisions.get(q.treated) not in VERDICTS]

@@ -111,6 +111,9 @@ def validate_verdict(v: DictConfig) -> None:
     require(str(v.primary.measure) in keys, "report.verdict.primary.measure", v.primary.measure,
             "must be one of " + ", ".join(keys))
     require(is_real(v.alpha) and 0 < v.alpha < 0.5, "report.verdict.alpha", v.alpha, "must be in (0, 0.5)")
+    # the primary question is decided in both directions: equivalence needs its measure's margin
+    require(str(v.primary.measure) in v.margins, "report.verdict.margins", sorted(v.margins), "must declare a "
+            f"margin for the primary measure {v.primary.measure!r} (its equivalence test needs one)")
     for key, m in v.margins.items():
         require(key in keys, f"report.verdict.margins.{key}", to_dict(m), "names no measure (one of "
                 + ", ".join(keys) + ")")
@@ -128,9 +131,14 @@ def validate_verdict(v: DictConfig) -> None:
 
 def check_primary(cfg: DictConfig, groups: list[str]) -> None:
     """The primary question's group must be one the runs have (an evaluation start mode, or train)."""
-    g = cfg.report.verdict.primary.group
+    p = cfg.report.verdict.primary
+    g = p.group
     require(str(g) in groups, "report.verdict.primary.group", g, "must be one of the groups these runs have: "
             + ", ".join(groups))
+    kind = "train" if str(g) == "train" else "eval"
+    fits = [m.key for m in MEASURES if m.group == kind]
+    require(str(p.measure) in fits, "report.verdict.primary.measure", p.measure, f"is not measured in group {g!r} "
+            f"(its measures: {', '.join(fits)})")
 
 
 # what a run is, in its config.yaml (pipeline.train's RUN_PARAMS and the engine), less what names it
@@ -214,15 +222,15 @@ def read_returns(run_dir: Path) -> np.ndarray:
     """Episode returns of one train run, in episode order; a file cut short (a row without its newline, a missing
     field, an episode skipped) is refused in one sentence, never read as a shorter or wrong curve."""
     path = run_dir / "episodes.csv"
-    text = path.read_text()
     returns: dict[int, float] = {}
     try:
+        text = path.read_text()
         require(text.endswith("\n"), "train.run_dir", str(run_dir), f"{path} ends mid-row (a cut file)")
         for row in csv.DictReader(io.StringIO(text)):
             returns[int(row["episode"])] = float(row["return"])
             require(math.isfinite(returns[int(row["episode"])]) and None not in row.values(), "train.run_dir",
                     str(run_dir), f"{path} has a damaged row (episode {row['episode']})")
-    except (KeyError, TypeError, ValueError) as err:
+    except (KeyError, TypeError, ValueError) as err:  # UnicodeDecodeError too: bytes that are no text
         if isinstance(err, ConfigError):
             raise
         require(False, "train.run_dir", str(run_dir), f"{path} is not an episodes.csv of lyapnav's train stage")
@@ -282,7 +290,10 @@ def check_complete(cell: Cell, episodes: int, evaluation: dict[str, Any]) -> Non
     name = f"cell {cell.variant} seed {cell.seed}"
     conf = _yaml_dict(cell.run_dir / "config.yaml")
     train = conf.get("train") if isinstance(conf.get("train"), dict) else {}
-    finished = json_dict(cell.run_dir / "run.json").get("finished")
+    marker = cell.run_dir / "run.json"
+    require(not marker.is_file() or json_dict(marker), "train.run_dir", str(cell.run_dir), f"{name}'s run.json is "
+            "damaged (not the JSON object train writes); train it again with train.overwrite=true")
+    finished = json_dict(marker).get("finished")
     finished = finished if isinstance(finished, dict) else {}
     ran = f"{episodes} episodes ({cell.run_dir / 'episodes.csv'})"
     resume = "finish it with python -m pipeline.train ... resume=true, or narrow the matrix"

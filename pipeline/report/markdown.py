@@ -32,5 +32,9 @@ def render(template: str, context: dict[str, Any]) -> str:
 def table(header: Sequence[str], rows: Iterable[Sequence[Any]], rule: Sequence[str]) -> str:
     """One markdown table by the reports' own macro: `rule` the separator cells as written between the bars
     ("---" for a report, " ---: " for a right-aligned benchmark column); no newline after the last row."""
-    macro = _env().get_template("macros.md.j2").module.grid
-    return str(macro(list(header), [list(r) for r in rows], list(rule))).removesuffix("\n")
+    return str(macro("grid")(list(header), [list(r) for r in rows], list(rule))).removesuffix("\n")
+
+
+def macro(name: str) -> Any:
+    """One of macros.md.j2's macros, to call from Python (what a writer splices into a report it does not render)."""
+    return getattr(_env().get_template("macros.md.j2").module, name)

@@ -1,6 +1,6 @@
 """A committed report's verdict numbers recomputed from the exact episode counts its results/seeds.csv holds.
 
-    python -m pipeline.report.recount [--out artifacts/recount] [--override KEY=VALUE ...] [REPORT_DIR ...]
+    python -m pipeline.report.recount [--out artifacts/recount] [--override KEY=VALUE ...] [--rewrite] [REPORT_DIR ...]
 
 Default: every committed report with a results/seeds.csv (reports/ and reports/*/). seeds.csv holds each seed's value
 rounded to 6 digits (tables.num); a success or collision rate over n evaluation episodes (evaluate.episodes of the
@@ -17,7 +17,10 @@ means are as exact as that rounding (1e-6 off the committed ones in places).
 
 Writes <out>/<report>/verdicts_primary.csv and verdicts_secondary.csv (the report's own table format) and
 <out>/recount.md (every primary's Holm-adjusted TOST p and verdict, committed -> exact, and every verdict that
-changes); reports/ is only read.
+changes); reports/ is only read. A report whose committed tables are the exact recomputation already (written from
+counts, or rewritten) is said so and not recomputed again. With --rewrite, each report that is not has its verdict
+part re-rendered in place from the exact counts (rewrite: the report stage's own verdict template, with the
+which-algorithm family and the failing seeds it gained since), the rest of report.md byte for byte as it was.
 """
 
 from __future__ import annotations
@@ -38,10 +41,11 @@ from envs.config import ConfigError, require
 from pipeline.cli import run_stage
 from pipeline.outcomes import OUTCOMES
 from pipeline.params import recompose
-from pipeline.report import hypotheses, stats, tables
-from pipeline.report.arms import CONTRAST, SHAPING, Contrast, Question, Spec, shaping_questions
+from pipeline.atomic import staged
+from pipeline.report import design, hypotheses, inputs, markdown, render, stats, tables
+from pipeline.report.arms import CONTRAST, SHAPING, Contrast, Question, Spec, algorithm_questions, shaping_questions
 from pipeline.report.measures import MEASURES, measure
-from pipeline.report.summary import PRIMARY, SECONDARY, Comparison, Scores, Summary, compare
+from pipeline.report.summary import PRIMARY, SECONDARY, Comparison, Scores, Summary, Variant, ask
 from pipeline.report.verdicts import decide
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -124,11 +128,12 @@ def read(folder: Path, overrides: tuple[str, ...] = ()) -> Committed:
     return Committed(folder, experiment, cfg, arms, values)
 
 
-def spec_of(report: Committed) -> Spec:
+def spec_of(report: Committed, algorithms: bool = False) -> Spec:
     """The report's arms and questions as its seeds.csv holds them (arms.shaping_spec / contrast_spec reads them from
     run dirs, which a committed report does not carry): an arm per variant (a contrast: per variant and experiment),
-    a question per shaping against `none` (a contrast: per variant, treatment against baseline). The which-algorithm
-    questions are left out: committed reports' tables have none, and their Holm family is their own."""
+    a question per shaping against `none` (a contrast: per variant, treatment against baseline), and with
+    `algorithms` the which-algorithm questions (a Holm family of their own, so they move no other verdict: the check
+    against the committed tables, which have none, leaves them out)."""
     keys = list(dict.fromkeys((v, arm) for _, _, v, arm in report.values))
     if report.arms:
         treated, base = report.arms
@@ -140,17 +145,18 @@ def spec_of(report: Committed) -> Spec:
                      for v in variants]
         return Spec(CONTRAST, arms, questions, contrast=contrast, variants=variants)
     arms = {v: [] for v, _ in keys}
-    questions = shaping_questions({v: tuple(v.split("-", 1)) for v in arms})
+    variants = {v: tuple(v.split("-", 1)) for v in arms}
+    questions = shaping_questions(variants) + (algorithm_questions(variants) if algorithms else [])
     return Spec(SHAPING, arms, questions, variants=list(arms))
 
 
-def summary_of(report: Committed, cast: Any = float) -> Summary:
+def summary_of(report: Committed, cast: Any = float, algorithms: bool = False) -> Summary:
     """Every question of the report asked (summary.compare) and decided by family (verdicts.decide) as the report
     does, from seeds.csv's values; `cast` each rate first (float: exact; float32: as the rates were stored before
-    eval.json held counts)."""
+    eval.json held counts). Its arms carry no runs (a committed report has none), only their per-seed values."""
     cfg, r = report.cfg, report.cfg.report
     conf, reps, seed = float(r.confidence), int(r.rliable.reps), int(r.rliable.seed)
-    spec = spec_of(report)
+    spec = spec_of(report, algorithms)
 
     def arm_key(name: str) -> tuple[str, str]:  # arm name -> seeds.csv's (variant, arm)
         return tuple(name.rsplit(" ", 1)) if report.arms else (name, name.split("-", 1)[1])
@@ -164,8 +170,10 @@ def summary_of(report: Committed, cast: Any = float) -> Summary:
                                 for _, v in report.values[(group, m.key, *arm_key(n))]]) for n in spec.arms}
             aggs = {n: stats.aggregate(x, reps, conf, seed, n, group, m.key) for n, x in per.items()}
             scores.append(Scores(group, m, per, aggs))
-            found += [compare(cfg, q, group, m, per, aggs) for q in spec.questions]
-    summary = Summary(spec, {}, {}, scores, found, 0, float(r.verdict.alpha), float(r.verdict.power.target))
+            found += ask(cfg, spec.questions, group, m, per, aggs)
+    # an arm's algo and shaping as the tables label it: its variant's (a contrast's arm is "<variant> <value>")
+    variants = {n: Variant(n, *n.split(" ", 1)[0].split("-", 1), runs=[]) for n in spec.arms}
+    summary = Summary(spec, variants, {}, scores, found, 0, float(r.verdict.alpha), float(r.verdict.power.target))
     return decide(cfg, summary)
 
 
@@ -194,6 +202,18 @@ def within_rounding(row: dict[str, str], column: str, value: str) -> bool:
         return False
 
 
+def written_from_counts(committed: list[dict[str, str]], exact: list[dict[str, str]]) -> bool:
+    """Whether a committed table is the exact recomputation: every column of every row, but what seeds.csv's 6-digit
+    rounding of a measure that is no count explains (its shifts 1e-6 apart, and the power counts a 1e-7 shift of
+    its seeds can move by a grid step; the report stage read them whole)."""
+    def explained(row: dict[str, str], column: str, value: str) -> bool:
+        return within_rounding(row, column, value) or (
+            row["measure"] not in RATES and column in ("seeds_needed", "seeds_assured"))
+
+    return len(committed) == len(exact) and all(
+        set(a) == set(b) and all(a[k] == b[k] or explained(a, k, b[k]) for k in a) for a, b in zip(committed, exact))
+
+
 def finer_grid(cfg: DictConfig, summary: Summary, row: dict[str, str], column: str, value: str,
                c: Comparison) -> bool:
     """A seeds_needed that the power grid explains: the report was written on a coarser report.verdict.power.grid
@@ -209,6 +229,69 @@ def finer_grid(cfg: DictConfig, summary: Summary, row: dict[str, str], column: s
                                    int(cfg.report.rliable.seed)) == n
 
 
+RECOUNTED = ("**Verdicts recounted from counts.** The verdict sections below ({sections}) and their tables in "
+             "results/ ({files}, metrics.json's verdicts) were recomputed by `python -m pipeline.report.recount "
+             "--rewrite` from results/seeds.csv: each success and collision rate recovered as its exact count over "
+             "{n} episodes (k = round(rate x {n})), then decided by the report stage's own code. The runs stored those "
+             "rates as float32; the other sections are theirs, as the report stage wrote them (their means and IQMs "
+             "are within 1e-7 of exact).\n\n")
+PARTS = {SHAPING: ("shaping_verdicts.md.j2", "Variants ", ("Did shaping help?", "Which algorithm?", "Seeds that fail",
+                                                          "Generalisation: worlds never trained in")),
+         CONTRAST: ("contrast_verdicts.md.j2", "Does `", ("Primary", "Secondary (exploratory)", "Seeds that fail"))}
+"""Per kind of report: its verdict part's template, the line its text after the title starts with, and the part's
+own "## " headings (the part runs from the first of them to the next heading that is none of them)."""
+
+
+def splice(text: str, top: str, part: str, lead: str, headings: tuple[str, ...], where: str) -> str:
+    """report.md with `top` between its title and the line starting with `lead` (what was there before, a design or
+    recount note, goes), and its verdict part (from "## <headings[0]>" to the next "## " heading not in `headings`)
+    replaced by `part`: every other section stays as it was, byte for byte."""
+    lines = text.splitlines(keepends=True)
+    own = {f"## {h}" for h in headings}
+    at_lead = next((i for i, line in enumerate(lines) if line.startswith(lead)), None)
+    start = next((i for i, line in enumerate(lines) if line.rstrip("\n") == f"## {headings[0]}"), None)
+    require(at_lead is not None and start is not None and at_lead < start, "report", where,
+            f"its report.md has no line starting {lead!r} followed by a '## {headings[0]}' section to rewrite")
+    end = next((i for i in range(start + 1, len(lines))
+                if lines[i].startswith("## ") and lines[i].rstrip("\n") not in own), len(lines))
+    return "".join([lines[0], "\n", top, *lines[at_lead:start], part, *lines[end:]])
+
+
+def rewrite(rep: Committed, summary: Summary, n: int) -> None:
+    """A committed report's verdict part re-rendered from `summary` (exact counts, with the which-algorithm family):
+    report.md's verdict sections and design note, results/' verdict and failing tables, metrics.json's verdicts.
+    Everything is rendered before anything is written; each file is replaced whole (pipeline.atomic)."""
+    cfg, kind = rep.cfg, summary.spec.kind
+    template, lead, headings = PARTS[kind]
+    if kind == CONTRAST:
+        context, tabs = render.contrast_verdicts(cfg, summary)
+        metrics = tables.contrast_metrics(summary)
+    else:
+        world = cfg.env.name
+        general = rep.folder / "results" / "generalisation.csv"
+        if general.is_file():  # the train world as the report stage read it from eval.json
+            world = next(csv.DictReader(general.open()))["train_world"]
+        context, tabs = render.shaping_verdicts(cfg, summary, str(world))
+        metrics = tables.add_comparisons(inputs.json_dict(rep.folder / "metrics.json"), summary.comparisons)
+    part = markdown.render(template, context)
+    top = design_note(cfg, summary) + RECOUNTED.format(
+        sections=", ".join(f'"{h}"' for h in headings if f"## {h}\n" in part),
+        files=", ".join(f"{t.name}.csv" for t in tabs), n=n)
+    md = splice((rep.folder / "report.md").read_text(), top, part, lead, headings, str(rep.folder))
+    with staged(rep.folder / "results", only=tuple(f"{t.name}.csv" for t in tabs)) as tmp:
+        for t in tabs:
+            t.write_csv(tmp)
+    with staged(rep.folder, only=("report.md", "metrics.json")) as tmp:
+        (tmp / "report.md").write_text(md)
+        tables.write_metrics(tmp / "metrics.json", metrics)
+
+
+def design_note(cfg: DictConfig, summary: Summary) -> str:
+    """The report's design note (templates/macros.md.j2, design), as the report stage writes it."""
+    seeds = sum(len(v) for v in next(s.values for s in summary.scores).values())
+    return markdown.macro("design")(design.context(cfg, seeds))
+
+
 def committed_rows(folder: Path, fam: str) -> list[dict[str, str]]:
     with open(folder / "results" / f"verdicts_{fam}.csv") as fh:
         return list(csv.DictReader(fh))
@@ -218,21 +301,32 @@ def question(row: dict[str, str]) -> str:
     return f"{row['algo']} {row['shaping']}, {measure(row['measure']).label} {row['group']}"
 
 
-def recount(folders: list[Path], out: Path, overrides: tuple[str, ...] = ()) -> dict[str, Any]:
-    """Recompute every report in `folders`; write the exact verdict tables and recount.md into `out`."""
+def recount(folders: list[Path], out: Path, overrides: tuple[str, ...] = (), rewrite_: bool = False) -> dict[str, Any]:
+    """Recompute every report in `folders`; write the exact verdict tables and recount.md into `out`, and with
+    `rewrite_` re-render each report whose committed verdicts are not the exact ones (see rewrite)."""
     reports = [read(f, overrides) for f in folders]  # every report checked before anything is written
+    rewrites = []
     lines = ["| report | primary question | TOST p (Holm), committed | float32 recomputed | exact | verdict, committed "
              "-> exact |", "|---|---|---:|---:|---:|---|"]
     changes, mismatches, same_as_committed = [], [], {}
     for rep in reports:
         name = "paper (reports/)" if rep.folder.resolve() == (ROOT / "reports").resolve() else rep.folder.name
-        exact = verdict_tables(rep, summary_of(rep))
-        s32 = summary_of(rep, np.float32)
-        as32 = verdict_tables(rep, s32)
+        # with the which-algorithm family when rewriting: a Holm family of its own, so the others are the same
+        exact_summary = summary_of(rep, algorithms=rewrite_)
+        exact = verdict_tables(rep, exact_summary)
         folder = out / (rep.folder.name if name != "paper (reports/)" else "paper")
         folder.mkdir(parents=True, exist_ok=True)
         for t in exact.values():
             t.write_csv(folder)
+        if all(written_from_counts(committed_rows(rep.folder, f), csv_rows(exact[f])) for f in exact):
+            same_as_committed[name] = "yes, exactly: written from counts"
+            lines += [f"| {name} | {question(b)} | {b['p_equivalence_holm']} | - | {b['p_equivalence_holm']} | "
+                      f"{b['verdict']} -> {b['verdict']} |" for b in committed_rows(rep.folder, PRIMARY)]
+            continue
+        if rewrite_:
+            rewrites.append((rep, exact_summary))
+        s32 = summary_of(rep, np.float32)
+        as32 = verdict_tables(rep, s32)
         # the committed columns only (the report's tables have gained some since: median_diff, p_mean, ...)
         differ = [(b, k, a[k], c) for f in exact
                   for b, a, c in zip(committed_rows(rep.folder, f), csv_rows(as32[f]),
@@ -265,10 +359,15 @@ def recount(folders: list[Path], out: Path, overrides: tuple[str, ...] = ()) -> 
         + "; ".join(f"{k} {v}" for k, v in same_as_committed.items()) + ".",
         *(f"- {d}" for d in mismatches), "",
         "Verdicts that change with exact rates: " + ("none." if not changes else ""), *changes, ""])
+    for rep, summary in rewrites:  # every report recomputed first: a refusal above leaves reports/ as it was
+        rewrite(rep, summary, episodes_of(rep.folder, rep.cfg, overrides))
+    if rewrites:
+        text += "\nRewritten from exact counts (`--rewrite`): " + ", ".join(str(r.folder) for r, _ in rewrites) + ".\n"
+    out.mkdir(parents=True, exist_ok=True)
     (out / "recount.md").write_text(text)
     print(text)
     return {"out_dir": str(out), "reports": len(reports), "verdicts_changed": len(changes),
-            "float32_equals_committed": same_as_committed}
+            "float32_equals_committed": same_as_committed, "rewritten": [str(r.folder) for r, _ in rewrites]}
 
 
 def committed_reports(root: Path = ROOT / "reports") -> list[Path]:
@@ -283,9 +382,12 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--out", type=Path, default=ROOT / "artifacts" / "recount")
     ap.add_argument("--override", action="append", default=[], metavar="KEY=VALUE",
                     help="a config override the reports were written with (the committed ones: none)")
+    ap.add_argument("--rewrite", action="store_true", help="re-render each report whose committed verdicts are not "
+                    "the exact ones: its verdict sections, verdict and failing tables and metrics.json's verdicts, "
+                    "from its counts (every other section stays as it is)")
     args = ap.parse_args(argv)
     folders = args.reports or [f for f in committed_reports() if (f / "results" / "seeds.csv").is_file()]
-    run_stage(lambda _: recount(folders, args.out, tuple(args.override)), None)
+    run_stage(lambda _: recount(folders, args.out, tuple(args.override), args.rewrite), None)
 
 
 if __name__ == "__main__":

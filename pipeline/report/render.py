@@ -101,12 +101,10 @@ def shaping_report(cfg: DictConfig, summary: Summary, runs: list[SeedRun], out: 
     figures.improvement([c for c in summary.comparisons if c.family != ALGORITHM], res / "improvement.png", conf)
 
     groups = _groups(cfg, summary, runs)
-    primary, secondary, versus = (tables.verdict_table(summary, f, conf) for f in (PRIMARY, SECONDARY, ALGORITHM))
+    verdicts, verdict_tables = shaping_verdicts(cfg, summary, str(runs[0].eval.get("world", cfg.env.name)))
     table2 = tables.table2(summary, conf)
-    general = tables.generalisation(summary, str(runs[0].eval.get("world", cfg.env.name)))
     per_seed = tables.seed_values(summary)
-    failing_table = tables.failing_seeds(summary, cfg)
-    for t in (primary, secondary, *([versus] if versus.rows else []), failing_table, table2, per_seed, *(g["table"] for g in groups), *([general] if general else [])):
+    for t in (*verdict_tables, table2, per_seed, *(g["table"] for g in groups)):
         t.write_csv(res)
     for t in tables.curve_rows(summary).values():
         t.write_csv(res / "curves")
@@ -128,6 +126,27 @@ def shaping_report(cfg: DictConfig, summary: Summary, runs: list[SeedRun], out: 
         "reward": cfg.env.reward.name,
         "starts": starts,
         "world": world.is_file(),
+        **verdicts,
+        "reps": reps,
+        "window": window,
+        "groups": groups,
+        "panels": panels,
+        "table2": table2,
+        "trajectories": trajectories,
+        "sources": [{"experiment": e, "seeds": seeds} for e, seeds in sources(cfg)] if cfg.report.sources else [],
+    }))
+    return metrics
+
+
+def shaping_verdicts(cfg: DictConfig, summary: Summary, train_world: str) -> tuple[dict[str, Any], list[tables.Table]]:
+    """The main report's verdict part: its template's context (templates/shaping_verdicts.md.j2, every family's
+    table, seeds that fail, generalisation) and the tables it writes to results/. Only per-seed values and the
+    decided comparisons go in, so recount renders the same part from a committed report's seeds.csv."""
+    conf = float(cfg.report.confidence)
+    primary, secondary, versus = (tables.verdict_table(summary, f, conf) for f in (PRIMARY, SECONDARY, ALGORITHM))
+    general = tables.generalisation(summary, train_world)
+    failing_table = tables.failing_seeds(summary, cfg)
+    context = {
         "confidence_pct": int(100 * conf),
         "alpha_pct": tables.pct(summary.alpha),
         "primary": {"measure": measure(str(cfg.report.verdict.primary.measure)).label,
@@ -140,19 +159,12 @@ def shaping_report(cfg: DictConfig, summary: Summary, runs: list[SeedRun], out: 
         "margins": _margins(cfg, [m.key for m in MEASURES if m.key in cfg.report.verdict.margins]),
         "power": cfg.report.verdict.power,
         "power_pct": tables.pct(summary.power_target),
-        "reps": reps,
-        "window": window,
         "primary_table": primary,
         "secondary_table": secondary,
         "generalisation": general,
-        "groups": groups,
-        "panels": panels,
-        "table2": table2,
-        "trajectories": trajectories,
         "sequential": summary.spec.sequential,
-        "sources": [{"experiment": e, "seeds": seeds} for e, seeds in sources(cfg)] if cfg.report.sources else [],
-    }))
-    return metrics
+    }
+    return context, [primary, secondary, *([versus] if versus.rows else []), failing_table, *([general] if general else [])]
 
 
 def _margins(cfg: DictConfig, keys) -> list[dict[str, str]]:
@@ -180,14 +192,12 @@ def contrast_report(cfg: DictConfig, summary: Summary, runs: list[SeedRun], out:
     """A contrast report: report.md, metrics.json and results/ (verdict tables, means, per-seed values) into `out`;
     returns metrics.json's content."""
     conf, c = float(cfg.report.confidence), summary.spec.contrast
-    t = {f: tables.verdict_table(summary, f, conf) for f in (PRIMARY, SECONDARY)}
-    t["failing"] = tables.failing_seeds(summary, cfg)
-    t["means"] = tables.contrast_means(summary, conf)
-    t["seeds"] = tables.contrast_seeds(summary)
+    verdicts, verdict_tables = contrast_verdicts(cfg, summary)
+    means, per_seed = tables.contrast_means(summary, conf), tables.contrast_seeds(summary)
     metrics = tables.contrast_metrics(summary)
     res = out / "results"
     res.mkdir(parents=True)
-    for table in t.values():
+    for table in (*verdict_tables, means, per_seed):
         table.write_csv(res)
     tables.write_metrics(out / "metrics.json", metrics)
     base, treated = (f"`{c.key}={val}` (experiment `{e}`)" for val, e in zip(c.values, c.experiments, strict=True))
@@ -204,13 +214,21 @@ def contrast_report(cfg: DictConfig, summary: Summary, runs: list[SeedRun], out:
         "alpha_pct": tables.pct(summary.alpha),
         "primary": _primary(cfg),
         "margins": _margins(cfg, list(cfg.report.verdict.margins)),
-        "primary_table": t[PRIMARY],
-        "secondary_table": t[SECONDARY],
-        "means_table": t["means"],
-        "failing_table": t["failing"],
-        "failing": _failing(cfg, "arm (a variant in one experiment)"),
+        "means_table": means,
+        **verdicts,
     }))
     return metrics
+
+
+def contrast_verdicts(cfg: DictConfig, summary: Summary) -> tuple[dict[str, Any], list[tables.Table]]:
+    """A contrast report's verdict part: its template's context (templates/contrast_verdicts.md.j2: both families'
+    tables, seeds that fail) and the tables it writes to results/ (see shaping_verdicts)."""
+    conf = float(cfg.report.confidence)
+    primary, secondary = (tables.verdict_table(summary, f, conf) for f in (PRIMARY, SECONDARY))
+    failing_table = tables.failing_seeds(summary, cfg)
+    context = {"primary_table": primary, "secondary_table": secondary, "failing_table": failing_table,
+               "failing": _failing(cfg, "arm (a variant in one experiment)")}
+    return context, [primary, secondary, failing_table]
 
 
 WRITERS = {SHAPING: shaping_report, CONTRAST: contrast_report}

@@ -165,6 +165,13 @@ def compare(cfg: DictConfig, q: Question, group: str, m: Measure, per: dict[str,
                       hypotheses.test(x, y, m.higher_is_better, delta), family, delta)
 
 
+def ask(cfg: DictConfig, questions: list[Question], group: str, m: Measure, per: dict[str, np.ndarray],
+        aggs: dict[str, stats.Aggregate]) -> list[Comparison]:
+    """Every question asked of one measure (compare), but the which-algorithm ones only of the primary measure:
+    their family is the paper's PPO-against-DDPG claim on it, no more. The report's rule, and recount's."""
+    return [compare(cfg, q, group, m, per, aggs) for q in questions if q.between != ALGORITHM or is_primary(cfg, group, m)]
+
+
 def summarise(cfg: DictConfig, spec: Spec, runs: list[SeedRun]) -> Summary:
     """Every arm's per-seed values and aggregates per group and measure, and every question of the spec asked of
     each (P(improvement), both raw tests), undecided: verdicts.decide decides them by family. `runs`: spec.cells
@@ -179,7 +186,6 @@ def summarise(cfg: DictConfig, spec: Spec, runs: list[SeedRun]) -> Summary:
             per = {n: np.array([m.per_seed(x, group) for x in v.runs]) for n, v in variants.items()}
             aggs = {n: stats.aggregate(x, reps, conf, seed, n, group, m.key) for n, x in per.items()}
             scores.append(Scores(group, m, per, aggs))
-            comparisons += [compare(cfg, q, group, m, per, aggs) for q in spec.questions
-                            if q.between != ALGORITHM or is_primary(cfg, group, m)]
+            comparisons += ask(cfg, spec.questions, group, m, per, aggs)
     return Summary(spec, variants, groups, scores, comparisons, min(x.span for x in runs), float(r.verdict.alpha),
                    float(r.verdict.power.target))

@@ -227,9 +227,10 @@ def generalisation(summary: Summary, train_world: str) -> Table | None:
     for g in groups:
         start, world = split_group(g)
         for name, v in summary.variants.items():
+            n = len(scores[(g, keys[0])].values[name])  # its seeds (a recounted report has no runs, only values)
             row = [train_world, world or f"{train_world} (trained in)", GROUP_LABELS.get(start, start),
-                   label(v.algo, v.shaping), str(len(v.runs))]
-            crow: list[Any] = [train_world, world or train_world, start, name, len(v.runs)]
+                   label(v.algo, v.shaping), str(n)]
+            crow: list[Any] = [train_world, world or train_world, start, name, n]
             for k in keys:
                 s = scores[(g, k)]
                 a, f = s.aggregates[name], s.measure.value
@@ -367,7 +368,13 @@ def metrics(summary: Summary) -> dict[str, Any]:
             entry = out.setdefault(v.algo, {}).setdefault(s.group, {}).setdefault(
                 s.measure.key, {"variants": {}, "improvement": {}})
             entry["variants"][v.shaping] = _agg_json(s.aggregates[name], len(v.runs))
-    for c in summary.comparisons:
+    return add_comparisons(out, summary.comparisons)
+
+
+def add_comparisons(out: dict[str, Any], comparisons: list[Comparison]) -> dict[str, Any]:
+    """Each comparison into metrics.json's [algo][group][measure] entry (which must exist): "improvement" for a
+    shaping's question, "versus" for an algorithm's; recount puts a committed report's recomputed ones back so."""
+    for c in comparisons:
         q = c.question
         entry = out[q.treatment if c.family == ALGORITHM else q.subject][c.group][c.measure.key]
         if c.family == ALGORITHM:  # [algo][group][measure]["versus"][shaping][other algo]

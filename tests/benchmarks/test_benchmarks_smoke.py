@@ -370,3 +370,19 @@ def test_update_batching_tiny(capsys):
     for mode in ("fp32", "bf16"):
         assert any(line.startswith(f"| {mode} |") and line.endswith("x |") for line in out.splitlines())
     assert "fused Adam + Polyak over one seed's parameters" in out
+
+
+@pytest.mark.parametrize("text", [b"variant,seed\n\x80\x81\n", b"variant,algo\nppo-none,ppo\n",
+                                  b"variant,algo,shaping,experiment,seed,group,measure,value\n"
+                                  b"ppo-none,ppo,none,paper,0,random,success_rate,7.5\n"])
+def test_verdict_power_refuses_a_damaged_seeds_csv_in_one_sentence(tmp_path, text):
+    """Issue 35 (Low): bytes that are no text, missing columns, or a rate outside [0, 1] were tracebacks."""
+    import importlib
+
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    verdict_power = importlib.import_module("verdict_power")
+    path = tmp_path / "seeds.csv"
+    path.write_bytes(text)
+    with pytest.raises(SystemExit) as exit_:
+        verdict_power.observed("paper", path)
+    assert str(exit_.value.code).startswith(f"error: --seeds-csv '{path}' is invalid: ")

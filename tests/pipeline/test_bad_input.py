@@ -479,6 +479,15 @@ def shipped_policy(tmp: Path):
     return []
 
 
+def run_json_of(text: str) -> Callable[[Path], list[str]]:
+    """The shipped policy's run dir with `text` as its run.json (issue 35: evaluate read it past a damage)."""
+    def setup(tmp: Path) -> list[str]:
+        shipped_policy(tmp)
+        (tmp / "artifacts" / "runs" / "smoke" / "ppo-lyapunov" / "s0" / "run.json").write_text(text)
+        return []
+    return setup
+
+
 ROS = [
     # pipeline.drive, pipeline.ros_world and evaluate.engine=ros2 (issue 32): refused before any node starts
     ("drive-stale-s-0", _drive_run, None, ["drive.stale_s=0"], "drive.stale_s = 0"),
@@ -582,6 +591,11 @@ OTHERS = [
     ("build-world-radius-negative", build_world.run, None, ["env.obstacles.radius=-0.15"], "env.obstacles.radius"),
     ("build-world-v-max-nan", build_world.run, None, ["env.robot.v_max=nan"], "env.robot.v_max = nan"),
     ("evaluate-damaged-store", _evaluate_run, trained_then_damaged_store, [], "tracking.uri"),
+    # issue 35: a damaged run.json, refused before evaluate writes a file (an unknown run id was, after 11)
+    ("evaluate-run-json-not-json", _evaluate_run, run_json_of("{not json"), [], "evaluate.run_dir"),
+    ("evaluate-run-json-a-list", _evaluate_run, run_json_of("[1, 2]"), [], "evaluate.run_dir"),
+    ("evaluate-run-json-unknown-run", _evaluate_run, run_json_of('{"run_id": "0123456789abcdef"}'), [],
+     "evaluate.run_dir"),
     ("report-damaged-store", _report_run, damaged_store, [], "tracking.uri"),
     ("tune-storage-foreign-sqlite", tune.run, lambda tmp: foreign_sqlite(tmp, "optuna.db"), [], "tune.storage"),
     # issue 33: eval.json's outcome counts (pipeline/outcomes.py)
@@ -658,3 +672,19 @@ def test_a_store_is_told_locked_damaged_or_foreign(tmp_path, monkeypatch):
     damaged_store(tmp_path)  # mlflow.db, a garbage body
     with pytest.raises(ConfigError, match="is a damaged SQLite database"):
         tracking.check_sqlite_schema(tmp_path / "mlflow.db", "tracking.uri", "sqlite:///mlflow.db")
+
+
+def test_build_world_is_one_writer(tmp_path, monkeypatch, capsys):
+    """Issue 35 (Low): two build_worlds into one folder raced (one removed the other's world between its rmtree and
+    its move); the second now waits for nothing and is refused in one sentence, writing nothing."""
+    from pipeline.lock import one_writer
+
+    monkeypatch.chdir(tmp_path)
+    cfg = composed(tmp_path)
+    parent = Path(cfg.build_world.out_dir).parent
+    with one_writer(parent, "another build_world", note_pid=False):
+        before = snapshot(tmp_path)
+        code, err = _stage_exit(capsys, build_world.run, cfg)
+        assert code == 2 and snapshot(tmp_path) == before
+    assert _one_sentence(err, "build_world.out_dir").startswith(f"error: build_world.out_dir = '{parent}' is invalid")
+    assert not (parent / "world").exists()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import json
 import shutil
 from pathlib import Path
 
@@ -61,3 +62,50 @@ def test_recount_gives_the_reports_own_verdicts_back(tmp_path, capsys):
     err = capsys.readouterr().err
     assert exit_.value.code == 2 and f"error: report = '{path}:{i + 1}' is invalid: its rate" in err
     assert not (tmp_path / "never").exists()
+
+
+def test_rewrite_renders_a_float32_reports_verdicts_from_its_counts_and_leaves_the_rest(tmp_path):
+    """A committed report whose verdict tables are not the exact ones (here: one p-value as a float32 rate would have
+    made it, and no Seeds-that-fail section yet) is re-rendered by --rewrite: its verdict part and tables are the
+    report stage's own from the counts again, every other line of report.md byte for byte as it was, a note says so;
+    a second --rewrite finds it exact and writes nothing."""
+    cfg = make_cfg(tmp_path)
+    fake_runs(cfg)
+    report.run(cfg)
+    folder = Path(cfg.report.out_dir)
+    res = folder / "results"
+    original = {p.name: p.read_text() for p in (folder / "report.md", res / "verdicts_primary.csv",
+                                                 res / "verdicts_secondary.csv", res / "failing.csv")}
+    metrics = json.loads((folder / "metrics.json").read_text())
+
+    # the report as the float32 code wrote it: another TOST p, no failing seeds
+    rows = list(csv.DictReader((res / "verdicts_primary.csv").open()))
+    stale = rows[0]["p_equivalence_holm"]
+    rows[0]["p_equivalence_holm"] = "0.999"
+    with (res / "verdicts_primary.csv").open("w", newline="") as fh:
+        w = csv.DictWriter(fh, list(rows[0]), lineterminator="\n")
+        w.writeheader()
+        w.writerows(rows)
+    md = original["report.md"]
+    a, b = md.index("## Seeds that fail"), md.index("## Evaluation ")
+    (folder / "report.md").write_text(md[:a] + md[b:])
+    (res / "failing.csv").unlink()
+
+    result = recount.recount([folder], tmp_path / "out", OVERRIDES, rewrite_=True)
+    assert result["rewritten"] == [str(folder)]
+    new = (folder / "report.md").read_text()
+    note = new.splitlines(keepends=True)[2]
+    assert note.startswith("**Verdicts recounted from counts.**") and '"Seeds that fail"' in note
+    # every line but the note is the report stage's (the AUC rows aside: seeds.csv holds the AUC to 6 digits)
+    back = [x for x in new.replace(note + "\n", "", 1).splitlines() if "training return (AUC)" not in x]
+    assert back == [x for x in md.splitlines() if "training return (AUC)" not in x]
+    assert (res / "failing.csv").read_text() == original["failing.csv"]
+    again = list(csv.DictReader((res / "verdicts_primary.csv").open()))
+    assert again[0]["p_equivalence_holm"] == stale
+    # metrics.json's verdicts are the report's own again, the same keys
+    assert json.loads((folder / "metrics.json").read_text()).keys() == metrics.keys()
+
+    before = {p: p.read_bytes() for p in folder.rglob("*") if p.is_file()}
+    second = recount.recount([folder], tmp_path / "out2", OVERRIDES, rewrite_=True)
+    assert second["rewritten"] == [] and {p: p.read_bytes() for p in folder.rglob("*") if p.is_file()} == before
+    assert all(v.startswith("yes") for v in second["float32_equals_committed"].values())

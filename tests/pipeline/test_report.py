@@ -604,7 +604,8 @@ def test_every_report_renders_its_tables_through_the_shared_macros():
     from pipeline.report import markdown
 
     templates = sorted((ROOT / "pipeline/report/templates").glob("*.md.j2"))
-    assert {t.name for t in templates} == {"report.md.j2", "contrast.md.j2", "macros.md.j2"}
+    assert {t.name for t in templates} == {"report.md.j2", "contrast.md.j2", "macros.md.j2", "shaping_verdicts.md.j2",
+                                           "contrast_verdicts.md.j2"}
     for t in templates:
         if t.name != "macros.md.j2":
             assert t.read_text().startswith('{%- import "macros.md.j2" as macros -%}'), t.name

@@ -47,7 +47,7 @@ def test_every_leaf_of_every_composed_config_is_declared_and_in_range():
     ("env.lidar.mount_offset=nan", "env.lidar.mount_offset = nan is invalid: must be a number in [-1, 1]."),
     ("env.lidar.height=nan", "env.lidar.height = nan is invalid: must be a number in [0, 10]."),
     ("report.verdict.margins.success_rate.delta=5",
-     "report.verdict.margins.success_rate.delta = 5 is invalid: must be a number in [0, 1]."),
+     "report.verdict.margins.success_rate.delta = 5 is invalid: must be a number in (0, 1]."),
     ("env.lidar.beams=1000000", "env.lidar.beams = 1000000 is invalid: must be an integer in [1, 4096]."),
     ("env.pybullet.mesh_segments=100000000",
      "env.pybullet.mesh_segments = 100000000 is invalid: must be an integer in [3, 4096]."),
