@@ -114,6 +114,7 @@ stages:
       - pipeline/params.py
       - pipeline/paths.py
       - pipeline/policy_io.py
+      - pipeline/resume.py
       - pipeline/ros
       - pipeline/tracking.py
       - pipeline/uri.py
@@ -144,6 +145,7 @@ stages:
       - pipeline/params.py
       - pipeline/paths.py
       - pipeline/report
+      - pipeline/resume.py
       - pipeline/tracking.py
       - pipeline/uri.py
     params:

@@ -40,6 +40,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from envs.config import ConfigError, require  # noqa: E402
+from envs.schema import check_row  # noqa: E402
 from pipeline.adaptive import ADASTOP_VERDICTS, Study  # noqa: E402
 from pipeline.report import hypotheses  # noqa: E402
 from pipeline.report.measures import BASELINE, measure  # noqa: E402
@@ -59,15 +61,16 @@ def observed(experiment: str, seeds_csv: Path | None) -> tuple[dict[str, np.ndar
         found: dict[str, list[float]] = {}
         try:
             with open(seeds_csv) as fh:
-                rows = [r for r in csv.DictReader(fh) if r["group"] == str(p.group) and r["measure"] == m.key]
+                rows = [check_row("seeds.csv", r, "--seeds-csv", seeds_csv, f"{seeds_csv}:{i}", "name a report's "
+                                  "results/seeds.csv") for i, r in enumerate(csv.DictReader(fh), start=2)]
             for r in rows:
-                value = float(r["value"])
-                if not math.isfinite(value) or (m.key.endswith("_rate") and not 0 <= value <= 1):
-                    raise ValueError(f"{m.key} {r['value']!r} of {r['variant']} seed {r['seed']}")
-                found.setdefault(r["variant"], []).append(value)
-        except (OSError, KeyError, TypeError, ValueError) as err:  # UnicodeDecodeError is a ValueError
-            sys.exit(f"error: --seeds-csv {str(seeds_csv)!r} is invalid: not a report's results/seeds.csv "
-                     f"({type(err).__name__}: {err}).")
+                if r["group"] == str(p.group) and r["measure"] == m.key:
+                    require(not m.key.endswith("_rate") or 0 <= r["value"] <= 1, "--seeds-csv", str(seeds_csv),
+                            f"its {m.key} {r['value']!r} of {r['variant']} seed {r['seed']} is no rate in [0, 1]")
+                    found.setdefault(r["variant"], []).append(r["value"])
+        except (OSError, ValueError) as err:  # UnicodeDecodeError is a ValueError; ConfigError says its own sentence
+            sys.exit(f"error: {err}" if isinstance(err, ConfigError) else f"error: --seeds-csv {str(seeds_csv)!r} "
+                     f"is invalid: not a report's results/seeds.csv ({type(err).__name__}).")
         if not found:
             sys.exit(f"error: --seeds-csv {str(seeds_csv)!r} is invalid: it holds no {m.key} of group {p.group}.")
         return {k: np.array(v) for k, v in found.items()}, cfg, m

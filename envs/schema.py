@@ -120,39 +120,168 @@ def declarations() -> tuple[Decl, ...]:
     return tuple(parse(k, v) for k, v in doc.items())
 
 
-def declaration(key: str) -> Decl | None:
-    """The line declaring `key`: its own, else the first pattern matching it."""
-    decls = declarations()
+def declaration(key: str, decls: tuple[Decl, ...] | None = None) -> Decl | None:
+    """The line declaring `key` (among `decls`, default schema.yaml's): its own, else the first pattern matching it."""
+    decls = declarations() if decls is None else decls
     return next((d for d in decls if d.key == key), None) or next((d for d in decls if d.matches(key)), None)
 
 
-def _has_children(key: str) -> bool:
+def _has_children(key: str, decls: tuple[Decl, ...]) -> bool:
     depth = key.count(".") + 1
     return any(d.key.count(".") >= depth and Decl(".".join(d.key.split(".")[:depth]), "any").matches(key)
-               for d in declarations())
+               for d in decls)
 
 
-def leaves(node: Any, prefix: str = "") -> list[tuple[str, Any]]:
+def leaves(node: Any, prefix: str = "", decls: tuple[Decl, ...] | None = None) -> list[tuple[str, Any]]:
     """Every leaf of a resolved config as (dotted key, value): a mapping is descended where the schema declares
     keys below it (else it is one leaf, for an `any`), a list is one leaf."""
-    if isinstance(node, dict) and (not prefix or _has_children(prefix)):
-        return [leaf for k, v in node.items() for leaf in leaves(v, f"{prefix}.{k}" if prefix else str(k))]
+    decls = declarations() if decls is None else decls
+    if isinstance(node, dict) and (not prefix or _has_children(prefix, decls)):
+        return [leaf for k, v in node.items() for leaf in leaves(v, f"{prefix}.{k}" if prefix else str(k), decls)]
+    return [(prefix, node)]
+
+
+PLUGIN = "algo.declare"
+"""Where an algorithm's own config (conf/algo/<name>.yaml) declares the keys only it reads, in this grammar: a plugin
+algorithm is its module and its yaml, and no line of schema.yaml names it."""
+
+
+def plugin_declarations(doc: dict[str, Any]) -> tuple[Decl, ...]:
+    """The algorithm's own declarations (algo.declare: a mapping mirroring algo's keys, each leaf a spec), as keys
+    under algo.; one that would redeclare a key schema.yaml declares is refused: a plugin adds keys, it does not
+    widen a shared one's range."""
+    own = (doc.get("algo") or {}).get("declare") if isinstance(doc.get("algo"), dict) else None
+    if own is None:
+        return ()
+    require(isinstance(own, dict), PLUGIN, own, "must be a mapping of the algorithm's own keys to their specs "
+            f"({SCHEMA.name}'s grammar)")
+    out = []
+    for key, spec in _flat(own):
+        full = f"algo.{key}"
+        require(declaration(full) is None, f"{PLUGIN}.{key}", spec, f"may declare only keys {SCHEMA.name} does not "
+                f"({full} is declared there: {declaration(full).allowed if declaration(full) else ''})")
+        try:
+            out.append(parse(full, spec))
+        except ValueError:
+            require(False, f"{PLUGIN}.{key}", spec, f"must be a spec of {SCHEMA.name}'s grammar (its header), such "
+                    "as 'float [0, 1]'")
+    return tuple(out)
+
+
+def _flat(node: Any, prefix: str = "") -> list[tuple[str, Any]]:
+    if isinstance(node, dict):
+        return [leaf for k, v in node.items() for leaf in _flat(v, f"{prefix}.{k}" if prefix else str(k))]
     return [(prefix, node)]
 
 
 def check(cfg: DictConfig | dict[str, Any]) -> None:
-    """Every leaf declared and within its declaration, then the run's memory estimate within this machine's."""
+    """Every leaf declared (by schema.yaml or the algorithm's algo.declare) and within its declaration, then the
+    run's memory estimate within this machine's."""
     doc = to_dict(cfg) if isinstance(cfg, DictConfig) else cfg
-    for key, value in leaves(doc):
-        below = sorted({d.key.split(".")[key.count(".") + 1] for d in declarations()
-                        if d.key.startswith(key + ".")})
-        require(declaration(key) is not None or not below, key, value, "must be a mapping of its keys ("
+    decls = declarations() + plugin_declarations(doc)
+    for key, value in leaves(doc, "", decls):
+        below = sorted({d.key.split(".")[key.count(".") + 1] for d in decls if d.key.startswith(key + ".")})
+        require(declaration(key, decls) is not None or not below, key, value, "must be a mapping of its keys ("
                 + ", ".join(below) + ")")
-        d = declaration(key)
+        d = declaration(key, decls)
         require(d is not None, key, value, f"no lyapnav stage reads this key ({SCHEMA.name} declares every one "
                 "that a stage reads)")
         require(d.ok(value), key, value, d.allowed)
     check_memory(doc)
+
+
+# --- files: what a stage reads back (files.yaml) -------------------------------------------------------------------
+
+FILES = Path(__file__).with_name("files.yaml")
+
+
+@cache
+def file_declarations(name: str) -> tuple[Decl, ...]:
+    """files.yaml's fields of the file `name` (eval.json, run.json, episodes.csv, seeds.csv)."""
+    return tuple(parse(k, v) for k, v in yaml.safe_load(FILES.read_text())[name].items())
+
+
+def _required(doc: dict[str, Any], parts: list[str], decl: Decl, found: str = "") -> list[str]:
+    """The concrete fields `decl` asks of `doc` that it lacks (`*` over the names there; a mapping on the way may
+    be missing only where the declaration may be null, as every field below run.json's `finished` may)."""
+    if not parts:
+        return []
+    head, rest = parts[0], parts[1:]
+    names = list(doc) if head == "*" else [head]
+    missing = []
+    for n in names:
+        at = f"{found}.{n}" if found else n
+        if n not in doc or (rest and not isinstance(doc[n], dict)):
+            missing += [] if decl.nullable or (rest and n in doc) else [at]  # a non-mapping: its leaf check refuses it
+        elif rest:
+            missing += _required(doc[n], rest, decl, at)
+    return missing
+
+
+def _fits(decl: Decl, parts: tuple[str, ...], below: bool = False) -> bool:
+    """Whether `decl` declares the field at `parts` (below: a field under it). Paths as tuples, not dotted text: an
+    eval.json start mode is named <start>.<world>."""
+    mine = decl.key.split(".")
+    if below:
+        mine = mine[: len(parts)] if len(mine) > len(parts) else []
+    return len(mine) == len(parts) and all(m in ("*", t) for m, t in zip(mine, parts))
+
+
+def _file_leaves(node: Any, parts: tuple[str, ...], decls: tuple[Decl, ...]) -> list[tuple[tuple[str, ...], Any]]:
+    if isinstance(node, dict) and (not parts or any(_fits(d, parts, below=True) for d in decls)):
+        return [leaf for k, v in node.items() for leaf in _file_leaves(v, (*parts, str(k)), decls)]
+    return [(parts, node)]
+
+
+def check_file(name: str, doc: Any, key: str, value: Any, where: Path | str, remedy: str) -> dict[str, Any]:
+    """`doc` (the file `name` read back from `where`, through the config key `key` = `value`) against files.yaml:
+    a mapping, every field declared and within its declaration, none missing. Returns doc; raises ConfigError
+    "<key> = <value> is invalid: <where> ...; <remedy>." at the first field that is not."""
+    decls = file_declarations(name)
+    require(isinstance(doc, dict), key, str(value), f"{where} is not the JSON object lyapnav writes as {name} "
+            f"(a {type(doc).__name__}); {remedy}")
+    for parts, v in _file_leaves(doc, (), decls):
+        field = ".".join(parts)
+        d = next((d for d in decls if _fits(d, parts)), None)
+        require(d is not None or not any(_fits(d, parts, below=True) for d in decls), key, str(value),
+                f"{where} has {field} = {v!r}, which must be a mapping of its fields; {remedy}")
+        require(d is not None, key, str(value), f"{where} has a field {field!r} that no {name} lyapnav writes "
+                f"has ({FILES.name} declares them); {remedy}")
+        require(d.ok(v), key, str(value), f"{where} has {field} = {v!r}, which {d.allowed}; {remedy}")
+    for d in decls:
+        missing = _required(doc, d.key.split("."), d)
+        require(not missing, key, str(value), f"{where} lacks the field {missing[:1][0] if missing else ''} "
+                f"({d.allowed.removeprefix('must be ')}); {remedy}")
+    return doc
+
+
+def _cell(kind: str, text: str) -> Any:
+    """A CSV cell as its declared type (int or float by Python's own parse, else the text): an int column's "1.5"
+    stays text, so its check refuses it."""
+    try:
+        return {"int": int, "float": float}.get(kind, str)(text)
+    except ValueError:
+        return text
+
+
+def check_row(name: str, row: dict[str | None, Any], key: str, value: Any, where: str, remedy: str) -> dict[str, Any]:
+    """One csv.DictReader row of the file `name` (read from `where`, e.g. "<path>:<line>") as its declared types,
+    after checking it: every column declared, none missing or extra (a row cut short or too long), every cell
+    within its declaration; an empty cell, or a column the file lacks, is null where the column may be. Raises
+    ConfigError as check_file."""
+    decls = {d.key: d for d in file_declarations(name)}
+    require(None not in row and None not in row.values(), key, str(value), f"{where} has a row with "
+            f"{'more' if None in row else 'fewer'} fields than its header (a damaged or cut file); {remedy}")
+    out: dict[str, Any] = {}
+    for column, text in row.items():
+        d = decls.get(column)
+        require(d is not None, key, str(value), f"{where} has a column {column!r} that no {name} lyapnav writes has "
+                f"({FILES.name} declares them); {remedy}")
+        out[column] = None if text == "" and d.nullable else _cell(d.type, text)
+        require(d.ok(out[column]), key, str(value), f"{where} has {column} = {text!r}, which {d.allowed}; {remedy}")
+    missing = [c for c, d in decls.items() if c not in out and not d.nullable]
+    require(not missing, key, str(value), f"{where} lacks the column {missing[:1][0] if missing else ''}; {remedy}")
+    return {**{c: None for c in decls}, **out}  # a column the file may lack reads as null
 
 
 # --- memory: the resource keys' product, not only each key's bound -----------------------------------------------

@@ -94,6 +94,7 @@ shaping.scale: float [-1000000, 1000000]
 shaping.distance_index: int [0, 100000]
 
 algo.name: str
+algo.declare: any  # a plugin algorithm's own keys and their specs (envs/schema.py, plugin_declarations)
 algo.check_for_nan: bool
 algo.num_steps_per_env: int [2, 100000]
 algo.num_warmup_steps: int [0, 100000000]
@@ -126,7 +127,7 @@ algo.algorithm.entropy_coef: float [0, 100]
 algo.algorithm.gamma: float [0, 1]
 algo.algorithm.init_alpha: float (0, 1000]
 algo.algorithm.lam: float [0, 1]
-algo.algorithm.learning_rate: float (0, 10]
+algo.algorithm.learning_rate: float (0, inf)  # any positive step: one that diverges is train's NaN stop (exit 3)
 algo.algorithm.max_grad_norm: float (0, 1000000]
 algo.algorithm.noise.std: float [0, 100]
 algo.algorithm.noise.type: str

@@ -54,6 +54,7 @@ from pipeline.paths import check_writable, confine, eval_dir, model_slug  # noqa
 from pipeline.models import load_policy_model  # noqa: E402
 from pipeline.outcomes import EPISODES, OUTCOMES, rates  # noqa: E402
 from pipeline.policy_io import load_policy  # noqa: E402
+from pipeline.resume import read_run  # noqa: E402
 from pipeline.tracking import Tracker, check_uri, sqlite_path  # noqa: E402
 from pipeline.uri import redacted  # noqa: E402
 
@@ -247,16 +248,13 @@ def _target(cfg: DictConfig, run_dir: Path) -> Target:
 def _run_id(run_dir: Path) -> str | None:
     """The MLflow run a train run dir's run.json names (None: no run.json, a run trained before it had one); a
     run.json that is no JSON object of a string run_id is refused, never read past."""
-    path = run_dir / "run.json"
-    if not path.exists():
+    again = "train it again with train.overwrite=true"
+    doc = read_run(run_dir, "evaluate.run_dir", again)
+    if doc is None:
         return None
-    try:
-        doc = json.loads(path.read_text())
-    except (OSError, ValueError):
-        doc = None
-    run_id = doc.get("run_id") if isinstance(doc, dict) else None
-    require(isinstance(run_id, str) and run_id != "", "evaluate.run_dir", str(run_dir), f"its run.json is damaged "
-            "(not the JSON object with a run_id that train writes); train it again with train.overwrite=true")
+    run_id = doc["run_id"]
+    require(run_id is not None and run_id != "", "evaluate.run_dir", str(run_dir), f"its run.json names no MLflow "
+            f"run (a run killed before it had one); {again}")
     return run_id
 
 

@@ -12,12 +12,14 @@ another seed, is refused rather than appended to the MLflow run it names (which 
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Any
 
 from omegaconf import DictConfig
 
-from envs.config import ConfigError, is_int, to_dict
+from envs.config import ConfigError, is_int, require, to_dict
+from envs.schema import check_file
 from pipeline.tracking import flatten
 from pipeline.uri import redacted_config
 
@@ -58,6 +60,19 @@ def check_fingerprint(saved: dict[str, Any], cfg: DictConfig, ckpt: Path) -> Non
 def binding(out: Path, seed: int, run_id: str | None) -> dict[str, Any]:
     """What run.json records: the MLflow run of the run dir `out` trained with `seed`."""
     return {"run_id": run_id, "run_dir": str(out), "seed": int(seed)}
+
+
+def read_run(out: Path, key: str, remedy: str) -> dict[str, Any] | None:
+    """run.json of the run dir `out`, held against its declaration (envs/files.yaml) before any field is read, or
+    None where the run dir has none (a run trained before run.json existed). Raises ConfigError naming `key` = out."""
+    path = out / "run.json"
+    if not path.is_file():
+        return None
+    try:
+        doc = json.loads(path.read_text())
+    except (OSError, ValueError) as err:  # UnicodeDecodeError is a ValueError
+        require(False, key, str(out), f"{path} is not JSON ({type(err).__name__}); {remedy}")
+    return check_file("run.json", doc, key, out, path, remedy)
 
 
 def check_binding(marker: dict[str, Any] | None, out: Path, seed: int, ckpt_run_id: str | None) -> None:

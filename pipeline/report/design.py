@@ -22,7 +22,7 @@ from omegaconf import DictConfig
 
 from envs.config import ConfigError, require
 from pipeline.cells import Cell
-from pipeline.report.inputs import json_dict
+from pipeline.resume import read_run
 
 ROOT = Path(__file__).resolve().parents[2]
 KINDS = (None, "confirmatory", "exploratory")
@@ -75,7 +75,7 @@ def check_runs(commit: Commit, cells: list[Cell], client) -> None:
     MlflowClient of tracking.uri); otherwise one sentence naming the first cell that was not."""
     for cell in cells:
         where = f"{cell.variant} seed {cell.seed} ({cell.run_dir})"
-        run_id = json_dict(cell.run_dir / "run.json").get("run_id")
+        run_id = (read_run(cell.run_dir, "train.run_dir", "train it again with train.overwrite=true") or {}).get("run_id")
         try:
             run = client.get_run(run_id)
         except Exception:  # noqa: BLE001 - MLflow raises its own error types for an unknown id

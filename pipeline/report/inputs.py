@@ -6,7 +6,6 @@ import copy
 import csv
 import io
 import json
-import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -16,10 +15,12 @@ import yaml
 from omegaconf import DictConfig, OmegaConf
 
 from envs.config import ConfigError, is_int, is_real, require, to_dict
+from envs.schema import check_file, check_row
 from pipeline.cells import Cell
 from pipeline.outcomes import exact_rates
 from pipeline.params import first_difference
 from pipeline.paths import check_writable, confine
+from pipeline.resume import read_run
 from pipeline.report.measures import MEASURES
 from pipeline.tracking import check_uri
 
@@ -220,20 +221,20 @@ def check_sources(cfg: DictConfig, cells: list[Cell], differ_in: str | None = No
 
 def read_returns(run_dir: Path) -> np.ndarray:
     """Episode returns of one train run, in episode order; a file cut short (a row without its newline, a missing
-    field, an episode skipped) is refused in one sentence, never read as a shorter or wrong curve."""
+    field, an episode skipped) or a row off its declaration (envs/files.yaml) is refused in one sentence, never read
+    as a shorter or wrong curve."""
     path = run_dir / "episodes.csv"
+    again = "train it again with train.overwrite=true"
     returns: dict[int, float] = {}
     try:
         text = path.read_text()
-        require(text.endswith("\n"), "train.run_dir", str(run_dir), f"{path} ends mid-row (a cut file)")
-        for row in csv.DictReader(io.StringIO(text)):
-            returns[int(row["episode"])] = float(row["return"])
-            require(math.isfinite(returns[int(row["episode"])]) and None not in row.values(), "train.run_dir",
-                    str(run_dir), f"{path} has a damaged row (episode {row['episode']})")
-    except (KeyError, TypeError, ValueError) as err:  # UnicodeDecodeError too: bytes that are no text
-        if isinstance(err, ConfigError):
-            raise
-        require(False, "train.run_dir", str(run_dir), f"{path} is not an episodes.csv of lyapnav's train stage")
+    except (OSError, ValueError) as err:  # UnicodeDecodeError: bytes that are no text
+        require(False, "train.run_dir", str(run_dir), f"{path} is not an episodes.csv of lyapnav's train stage "
+                f"({type(err).__name__}); {again}")
+    require(text.endswith("\n"), "train.run_dir", str(run_dir), f"{path} ends mid-row (a cut file)")
+    for line, row in enumerate(csv.DictReader(io.StringIO(text)), start=2):
+        row = check_row("episodes.csv", row, "train.run_dir", run_dir, f"{path}:{line}", again)
+        returns[row["episode"]] = row["return"]
     require(sorted(returns) == list(range(len(returns))), "train.run_dir", str(run_dir),
             f"{path} skips episodes")
     return np.array([returns[i] for i in range(len(returns))])
@@ -253,10 +254,11 @@ def read_eval(eval_dir: Path) -> dict[str, Any]:
     except ValueError as err:  # JSONDecodeError is one
         raise ConfigError(f"evaluate.out_dir = {str(eval_dir)!r} is invalid: {path} is not strict JSON "
                           f"({' '.join(str(err).split())[:120]}); rerun the evaluation.") from None
-    starts = doc.get("starts") if isinstance(doc, dict) else None
-    require(isinstance(starts, dict) and len(starts) > 0 and all(isinstance(s, dict) for s in starts.values()),
-            "evaluate.out_dir", str(eval_dir), "its eval.json has no 'starts' (an evaluation from an older lyapnav); "
-            "rerun the evaluation (dvc repro)")
+    check_file("eval.json", doc, "evaluate.out_dir", eval_dir, path, "rerun the evaluation (dvc repro; an older "
+               "lyapnav's eval.json, without outcome counts, is refused so)")
+    starts = doc.get("starts")
+    require(isinstance(starts, dict) and len(starts) > 0, "evaluate.out_dir", str(eval_dir),
+            "its eval.json has no 'starts' (an evaluation from an older lyapnav); rerun the evaluation (dvc repro)")
     for group, entry in starts.items():
         entry.update(exact_rates(entry, eval_dir, group))
     return doc
@@ -290,11 +292,8 @@ def check_complete(cell: Cell, episodes: int, evaluation: dict[str, Any]) -> Non
     name = f"cell {cell.variant} seed {cell.seed}"
     conf = _yaml_dict(cell.run_dir / "config.yaml")
     train = conf.get("train") if isinstance(conf.get("train"), dict) else {}
-    marker = cell.run_dir / "run.json"
-    require(not marker.is_file() or json_dict(marker), "train.run_dir", str(cell.run_dir), f"{name}'s run.json is "
-            "damaged (not the JSON object train writes); train it again with train.overwrite=true")
-    finished = json_dict(marker).get("finished")
-    finished = finished if isinstance(finished, dict) else {}
+    marker = read_run(cell.run_dir, "train.run_dir", f"{name}: train it again with train.overwrite=true") or {}
+    finished = {k: v for k, v in (marker.get("finished") or {}).items() if v is not None}
     ran = f"{episodes} episodes ({cell.run_dir / 'episodes.csv'})"
     resume = "finish it with python -m pipeline.train ... resume=true, or narrow the matrix"
     if is_int(train.get("episodes")):

@@ -38,6 +38,7 @@ import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
 from envs.config import ConfigError, require
+from envs.schema import check_row
 from pipeline.cli import run_stage
 from pipeline.outcomes import OUTCOMES
 from pipeline.params import recompose
@@ -112,13 +113,18 @@ def read(folder: Path, overrides: tuple[str, ...] = ()) -> Committed:
             "were written): its numbers cannot be recomputed, rerun it")
     n = episodes_of(folder, cfg, overrides)
     values: dict[tuple[str, str, str, str], list[tuple[int, float]]] = {}
-    with open(path) as fh:
-        for i, row in enumerate(csv.DictReader(fh), start=2):
-            arm = row.get("arm") or row["shaping"]
-            value = float(row["value"])
-            if row["measure"] in RATES:
-                value = recover(value, n, f"{path}:{i}")
-            values.setdefault((row["group"], row["measure"], row["variant"], arm), []).append((int(row["seed"]), value))
+    try:
+        rows = list(csv.DictReader(io.StringIO(path.read_text())))
+    except (OSError, ValueError) as err:  # UnicodeDecodeError: bytes that are no text
+        require(False, "report", str(folder), f"{path} is no text ({type(err).__name__}); rerun the report")
+    for i, raw in enumerate(rows, start=2):
+        row = check_row("seeds.csv", raw, "report", folder, f"{path}:{i}", "rerun the report")
+        arm = row["arm"] or row["shaping"]
+        require(arm is not None, "report", str(folder), f"{path}:{i} names neither an arm nor a shaping")
+        value = row["value"]
+        if row["measure"] in RATES:
+            value = recover(value, n, f"{path}:{i}")
+        values.setdefault((row["group"], row["measure"], row["variant"], arm), []).append((row["seed"], value))
     arms = None
     if OmegaConf.select(cfg, "report.contrast") is not None:
         with open(folder / "results" / "verdicts_primary.csv") as fh:

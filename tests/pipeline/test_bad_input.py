@@ -430,7 +430,30 @@ def run_cut_at_a_row(tmp: Path) -> list[str]:
 
 
 def run_json_disagrees(tmp: Path) -> list[str]:
-    (_first_cell(tmp).run_dir / "run.json").write_text('{"run_id": "x", "finished": {"episodes": 9}}\n')
+    """A run.json within its declaration whose finished run counts other episodes than episodes.csv holds."""
+    cell = _first_cell(tmp)
+    (cell.run_dir / "run.json").write_text(json.dumps({"run_id": "x", "run_dir": str(cell.run_dir), "seed": cell.seed,
+                                                        "tracking_uri": "sqlite:///mlflow.db",
+                                                        "finished": {"episodes": 9, "env_steps": 90}}) + "\n")
+    return []
+
+
+def run_json_off_its_declaration(tmp: Path) -> list[str]:
+    """run.json whose finished episode count is text (envs/files.yaml declares an integer)."""
+    cell = _first_cell(tmp)
+    (cell.run_dir / "run.json").write_text(json.dumps({"run_id": "x", "run_dir": str(cell.run_dir), "seed": cell.seed,
+                                                        "tracking_uri": "sqlite:///mlflow.db",
+                                                        "finished": {"episodes": "12", "env_steps": 90}}) + "\n")
+    return []
+
+
+def episodes_csv_off_its_declaration(tmp: Path) -> list[str]:
+    """episodes.csv whose first row's collision is 2 (a flag: 0 or 1)."""
+    path = _first_cell(tmp).run_dir / "episodes.csv"
+    lines = path.read_text().splitlines(keepends=True)
+    fields = lines[1].rstrip("\n").split(",")
+    fields[5] = "2"
+    path.write_text("".join([lines[0], ",".join(fields) + "\n", *lines[2:]]))
     return []
 
 
@@ -480,10 +503,12 @@ def shipped_policy(tmp: Path):
 
 
 def run_json_of(text: str) -> Callable[[Path], list[str]]:
-    """The shipped policy's run dir with `text` as its run.json (issue 35: evaluate read it past a damage)."""
+    """The shipped policy's run dir with `text` as its run.json (issue 35: evaluate read it past a damage); {run_dir}
+    in it is the run dir."""
     def setup(tmp: Path) -> list[str]:
         shipped_policy(tmp)
-        (tmp / "artifacts" / "runs" / "smoke" / "ppo-lyapunov" / "s0" / "run.json").write_text(text)
+        out = tmp / "artifacts" / "runs" / "smoke" / "ppo-lyapunov" / "s0"
+        (out / "run.json").write_text(text.replace("{run_dir}", str(out)))
         return []
     return setup
 
@@ -594,7 +619,12 @@ OTHERS = [
     # issue 35: a damaged run.json, refused before evaluate writes a file (an unknown run id was, after 11)
     ("evaluate-run-json-not-json", _evaluate_run, run_json_of("{not json"), [], "evaluate.run_dir"),
     ("evaluate-run-json-a-list", _evaluate_run, run_json_of("[1, 2]"), [], "evaluate.run_dir"),
-    ("evaluate-run-json-unknown-run", _evaluate_run, run_json_of('{"run_id": "0123456789abcdef"}'), [],
+    ("evaluate-run-json-unknown-run", _evaluate_run, run_json_of('{"run_id": "0123456789abcdef", "run_dir": '
+                                                                 '"{run_dir}", "seed": 0, "tracking_uri": "x"}'), [],
+     "evaluate.run_dir"),
+    # issue 35: run.json held against its declaration (envs/files.yaml) before a field is read
+    ("evaluate-run-json-seed-text", _evaluate_run, run_json_of('{"run_id": "0123456789abcdef", "run_dir": '
+                                                               '"{run_dir}", "seed": "0", "tracking_uri": "x"}'), [],
      "evaluate.run_dir"),
     ("report-damaged-store", _report_run, damaged_store, [], "tracking.uri"),
     ("tune-storage-foreign-sqlite", tune.run, lambda tmp: foreign_sqlite(tmp, "optuna.db"), [], "tune.storage"),
@@ -604,6 +634,8 @@ OTHERS = [
     # issue 35, item 4: a report refuses incomplete evidence, naming the cell
     ("report-run-cut-at-a-row", _report_run, run_cut_at_a_row, [], "train.run_dir"),
     ("report-run-json-disagrees", _report_run, run_json_disagrees, [], "train.run_dir"),
+    ("report-run-json-off-its-declaration", _report_run, run_json_off_its_declaration, [], "train.run_dir"),
+    ("report-episodes-csv-off-its-declaration", _report_run, episodes_csv_off_its_declaration, [], "train.run_dir"),
     ("report-evaluated-in-another-world", _report_run, evaluated_in_another_world, [], "evaluate.out_dir"),
     *ROS,
 ]

@@ -52,6 +52,22 @@ def test_eval_json_holds_every_start_mode_as_strict_json(smoke_pipeline):  # noq
         assert doc["starts"]["origin"]["episode_seed"] != doc["starts"]["random"]["episode_seed"]
 
 
+def test_every_file_the_pipeline_wrote_is_within_its_declaration(smoke_pipeline):  # noqa: F811
+    """eval.json, run.json and episodes.csv as the stages wrote them pass envs/files.yaml: the declaration is of the
+    files lyapnav writes, not of hand-made ones."""
+    import csv
+
+    from envs.schema import check_file, check_row
+
+    for cell in CELLS:
+        for name, path in (("eval.json", smoke_pipeline / "artifacts/eval/tiny" / cell / "eval.json"),
+                           ("run.json", smoke_pipeline / "artifacts/runs/tiny" / cell / "run.json")):
+            check_file(name, json.loads(path.read_text()), "k", "v", path, "x")
+        with open(smoke_pipeline / "artifacts/runs/tiny" / cell / "episodes.csv") as fh:
+            rows = [check_row("episodes.csv", r, "k", "v", "f", "x") for r in csv.DictReader(fh)]
+        assert rows and [r["episode"] for r in rows] == list(range(len(rows)))
+
+
 def test_random_starts_are_free_poses_away_from_the_goal():
     """rollout(random_start=True) starts at varied free poses, each goal off the start's 1 m box."""
     from pipeline.evaluate import rollout

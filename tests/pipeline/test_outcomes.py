@@ -28,7 +28,15 @@ def episodes(successes: int, n: int = 200) -> dict[str, torch.Tensor]:
 
 def eval_entry(successes: int, n: int = 200) -> dict:
     """What evaluate writes into eval.json for one start mode (its metrics without the eval/ prefix)."""
-    return {k.removeprefix("eval/"): v for k, v in metrics(episodes(successes, n), 0.2, 0.2).items()}
+    return {"episode_seed": 200000, "random_start": True, "world": "turtlebot3_stage2", "pybullet_collision": None,
+            **{k.removeprefix("eval/"): v for k, v in metrics(episodes(successes, n), 0.2, 0.2).items()}}
+
+
+def eval_doc(entry: dict) -> str:
+    """eval.json as evaluate writes it, with `entry` as its one start mode."""
+    return json.dumps({"run_dir": "artifacts/runs/x/ppo-none/s0", "algo": "ppo", "shaping": "none", "seed": 0,
+                       "backend": "batched", "engine": "env", "world": "turtlebot3_stage2",
+                       "starts": {"random": entry}})
 
 
 def report_rates(tmp_path, ks: list[int]) -> list[float]:
@@ -37,7 +45,7 @@ def report_rates(tmp_path, ks: list[int]) -> list[float]:
     for i, k in enumerate(ks):
         folder = tmp_path / f"s{i}"
         folder.mkdir(parents=True)
-        (folder / "eval.json").write_text(json.dumps({"starts": {"random": eval_entry(k)}}))
+        (folder / "eval.json").write_text(eval_doc(eval_entry(k)))
         out.append(read_eval(folder)["starts"]["random"]["success_rate"])
     return out
 
@@ -96,17 +104,20 @@ def test_rollout_outcomes_come_from_the_episode_path():
 
 
 @pytest.mark.parametrize("change, says", [
-    ({"successes": None}, "must hold integer episode counts"),
-    ({"episodes": 200.0}, "must hold integer episode counts"),
-    ({"successes": 201, "collisions": -1}, "each outcome must lie in [0, episodes]"),
+    # one field off its declaration (envs/files.yaml) is the schema's sentence, before any count is read
+    ({"successes": None}, "lacks the field starts.random.successes (an integer in [0, inf))"),
+    ({"episodes": 200.0}, "has starts.random.episodes = 200.0, which must be an integer in [1, inf)"),
+    ({"successes": 201, "collisions": -1}, "has starts.random.collisions = -1, which must be an integer in [0, inf)"),
+    # counts each within its declaration that disagree with one another are pipeline.outcomes'
+    ({"successes": 201}, "start mode 'random', has counts"),
     ({"timeouts": 3}, "the three must sum to episodes"),
     ({"success_rate": 0.95499998}, "not its counts' k / episodes"),
 ])
 def test_bad_counts_are_one_sentence(tmp_path, change, says):
     entry = {k: v for k, v in {**eval_entry(191), **change}.items() if v is not None}
-    (tmp_path / "eval.json").write_text(json.dumps({"starts": {"random": entry}}))
+    (tmp_path / "eval.json").write_text(eval_doc(entry))
     with pytest.raises(ConfigError) as err:
         read_eval(tmp_path)
     text = str(err.value)
     assert text.startswith(f"evaluate.out_dir = {str(tmp_path)!r} is invalid: ") and says in text
-    assert "start mode 'random'" in text and "\n" not in text and text.endswith(".")
+    assert "\n" not in text and text.endswith(".")

@@ -129,6 +129,9 @@ algorithm:
   gamma: 0.99
   learning_rate: 0.01
   std: 0.2
+declare:  # the keys only this algorithm reads, in envs/schema.yaml's grammar: checked like every other
+  algorithm:
+    std: float [0, 10]
 """
 
 

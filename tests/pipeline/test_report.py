@@ -57,16 +57,18 @@ def make_cfg(tmp_path: Path, *overrides: str, seeds: list[int] = SEEDS):
 def start_entry(successes: int, episode_seed: int, episodes: int = 200) -> dict:
     """One start mode of pipeline/evaluate.py's eval.json: `successes` of `episodes`, the others collisions."""
     counts = {"successes": successes, "collisions": episodes - successes, "timeouts": 0, "episodes": episodes}
-    return {"episode_seed": episode_seed, **counts, **outcomes.rates(counts), "spl": 0.8 * successes / episodes,
+    return {"episode_seed": episode_seed, "random_start": episode_seed >= 200000, "world": "turtlebot3_stage2",
+            "pybullet_collision": "mesh", **counts, **outcomes.rates(counts), "spl": 0.8 * successes / episodes,
             "time_to_goal_s": 9.0, "return_mean": 100.0, "return_min": -150.0, "return_max": 300.0}
 
 
-def eval_json(c, success: float) -> dict:
+def eval_json(c, success: float, world: str = "turtlebot3_stage2") -> dict:
     """pipeline/evaluate.py's eval.json: from the origin `success` (of 200 episodes), from random starts 0.1 lower."""
     def start(rate: float, episode_seed: int) -> dict:
         return start_entry(round(200 * rate), episode_seed)
     return {"run_dir": str(c.run_dir), "algo": c.algo, "shaping": c.shaping, "seed": c.seed,
-            "backend": "pybullet", "starts": {"origin": start(success, 100000 + c.seed),
+            "backend": "pybullet", "engine": "env", "world": world,
+            "starts": {"origin": start(success, 100000 + c.seed),
                                               "random": start(success - 0.1, 200000 + c.seed)}}
 
 
@@ -87,7 +89,7 @@ def fake_runs(cfg, success_shift: float = 0.0) -> None:
                                  "train.episodes": EPISODES, "train.env_steps": None})
         (c.run_dir / "config.yaml").write_text(OmegaConf.to_yaml(cell, resolve=True))
         c.eval_dir.mkdir(parents=True)
-        (c.eval_dir / "eval.json").write_text(json.dumps(eval_json(c, success)))
+        (c.eval_dir / "eval.json").write_text(json.dumps(eval_json(c, success, str(cfg.env.name))))
         for start in ("origin", "random"):
             shutil.copyfile(png, c.eval_dir / f"trajectories_{start}.png")
 
@@ -288,7 +290,7 @@ def test_generalisation_table_from_evaluations_in_other_worlds(tmp_path):
         doc = json.loads((c.eval_dir / "eval.json").read_text())
         # in stage 4: half the origin success rate of the train world, with world names recorded
         origin = doc["starts"]["origin"]
-        moved = dict(origin, **start_entry(origin["successes"] // 2, origin["episode_seed"]), world="turtlebot3_stage4")
+        moved = {**origin, **start_entry(origin["successes"] // 2, origin["episode_seed"]), "world": "turtlebot3_stage4"}
         doc["starts"]["origin.turtlebot3_stage4"] = moved
         doc["world"] = "randomized"
         (c.eval_dir / "eval.json").write_text(json.dumps(doc))
@@ -498,7 +500,7 @@ def test_an_episodes_csv_cut_mid_row_is_refused_and_nothing_written(runs, tmp_pa
     with pytest.raises(ConfigError, match=r"^train.run_dir = .* is invalid: .*episodes.csv ends mid-row"):
         report.run(runs)
     path.write_text(text.replace("\n3,", "\n", 1))  # a whole row lost: episode 3 skipped
-    with pytest.raises(ConfigError, match="skips episodes|damaged row|not an episodes.csv"):
+    with pytest.raises(ConfigError, match="skips episodes|fewer fields than its header|not an episodes.csv"):
         report.run(runs)
     assert not (tmp_path / "reports").exists()
 

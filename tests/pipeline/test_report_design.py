@@ -32,7 +32,8 @@ def tracked_runs(cfg, commit: str, start_ms: int) -> None:
     experiment = client.create_experiment("design-test")
     for c in report.cells(cfg):
         run = client.create_run(experiment, start_time=start_ms, tags={"git_commit": commit})
-        (c.run_dir / "run.json").write_text(json.dumps({"run_id": run.info.run_id}) + "\n")
+        (c.run_dir / "run.json").write_text(json.dumps({"run_id": run.info.run_id, "run_dir": str(c.run_dir),
+                                                         "seed": c.seed, "tracking_uri": "sqlite:///mlflow.db"}) + "\n")
 
 
 def report_runs(cfg) -> list[str]:
