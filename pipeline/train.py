@@ -42,7 +42,7 @@ from pipeline.paths import check_writable, confine
 from pipeline.policy_io import export_policy
 from pipeline.precision import PRECISIONS
 from pipeline.models import MODES, log_policy_model, registered_name
-from pipeline.resume import BUDGETS, binding, check_binding, check_fingerprint, fingerprint
+from pipeline.resume import BUDGETS, binding, check_binding, check_fingerprint, fingerprint, read_run
 from pipeline.recorder import COLUMNS, EpisodeLog, EpisodeRecorder, final_figures, moving_average
 from pipeline.runners import StageRunner, TrainSpec
 from pipeline.shaping import tracked_params
@@ -195,12 +195,10 @@ class Plan:
 def read_marker(out: Path) -> dict[str, Any] | None:
     """run.json, the mark of a folder this stage created, or None: {"run_id", "tracking_uri", "run_dir", "seed"}
     (pipeline.resume.binding), and once the run finished "finished": {"episodes", "env_steps"}, what its
-    episodes.csv holds (the report checks the two agree)."""
-    try:
-        doc = json.loads((out / "run.json").read_text())
-    except (OSError, ValueError):
-        return None
-    return doc if isinstance(doc, dict) and "run_id" in doc else None
+    episodes.csv holds (the report checks the two agree). One off its declaration (envs/files.yaml) is refused: a
+    folder whose mark cannot be read is not known to be ours, so it is neither resumed nor replaced."""
+    return read_run(out, "train.run_dir", "lyapnav cannot tell the folder is its run, so it is left alone; name a "
+                    "new or empty folder")
 
 
 def _write_marker(out: Path, cfg: DictConfig, run_id: str | None, finished: dict[str, int] | None = None) -> None:

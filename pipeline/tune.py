@@ -46,6 +46,7 @@ from pipeline.evaluate import metrics, rollout  # noqa: E402
 from pipeline.policy_io import load_policy  # noqa: E402
 from pipeline.errors import NaNError  # noqa: E402
 from pipeline.paths import check_writable, confine  # noqa: E402
+from pipeline.resume import read_run  # noqa: E402
 from pipeline.tracking import (  # noqa: E402
     Tracker,
     check_database,
@@ -339,8 +340,9 @@ class Objective:
             raise TrainingFailed(f"trial {trial.number}: {err}") from None
         finally:
             # the trial's MLflow run becomes a child of the study's run, however it ended
-            if (out / "run.json").exists():
-                tracker.attach(json.loads((out / "run.json").read_text())["run_id"])
+            marker = read_run(out, "tune.run_dir", "a trial's run dir is the tune stage's alone")
+            if marker is not None:
+                tracker.attach(marker["run_id"])
                 trial.set_user_attr("run_id", tracker.run_id)
                 tracker.tag(self._child_tags(trial))
         value, m = evaluate(load_policy(out / "policy.pt", "tune.run_dir"), cfg)

@@ -86,6 +86,14 @@ def finished_run(finished, tmp):
     return ["algo=ddpg"]
 
 
+def run_json_seed_text(finished, tmp):
+    """The finished run's run.json with its seed as text: off its declaration (envs/files.yaml), so not known ours."""
+    out = _copy_finished(finished, tmp)
+    doc = json.loads((out / "run.json").read_text())
+    (out / "run.json").write_text(json.dumps({**doc, "seed": str(doc["seed"])}) + "\n")
+    return ["algo=ddpg"]
+
+
 def truncated_checkpoint(finished, tmp):
     out = _copy_finished(finished, tmp)
     data = (out / "checkpoint.pt").read_bytes()
@@ -220,6 +228,8 @@ TRAIN = [
     ("foreign-folder", foreign_folder, [], "train.run_dir"),
     ("our-run-without-resume", finished_run, [], "train.run_dir"),
     ("truncated-checkpoint", truncated_checkpoint, ["resume=true"], "resume = True"),
+    ("run-json-off-its-declaration-resume", run_json_seed_text, ["resume=true"], "train.run_dir"),
+    ("run-json-off-its-declaration-overwrite", run_json_seed_text, ["train.overwrite=true"], "train.run_dir"),
     ("pickled-checkpoint", pickled_checkpoint, ["resume=true"], "resume = True"),
     # issue 35, items 2 and 3: resume continues the run it was, in its own folder, or nothing
     ("resume-precision-changed", finished_run, ["resume=true", "train.precision=bf16"], "train.precision = 'bf16'"),
