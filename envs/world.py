@@ -12,10 +12,11 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
+import torch
 from omegaconf import DictConfig
 
 from envs.config import is_int, is_real, require, to_dict
-from envs.geometry import Shape, check_shapes, shape_from_cfg
+from envs.geometry import Shape, check_shapes, free, shape_from_cfg
 
 
 @dataclass(frozen=True)
@@ -147,6 +148,12 @@ class World:
         check_shapes(tuple(shapes), keys, half, half + a["wall_thickness"])
         for key, (x, y) in (("env.goal.first", g["first"]), ("env.robot.spawn", r["spawn"][:2])):
             require(max(abs(x), abs(y)) < half, key, [x, y], f"must lie inside the arena |x|, |y| < {half}")
+        if not r.get("randomize_spawn"):  # a fixed spawn inside an obstacle collides at every episode's first step
+            margin = float(c["collision_range"]) + abs(float(lid["mount_offset"]))  # every beam starts within the mount
+            spawn = torch.tensor([[float(r["spawn"][0]), float(r["spawn"][1])]], dtype=torch.float64)
+            require(bool(free(tuple(shapes), half, spawn, margin)[0]), "env.robot.spawn", list(r["spawn"]),
+                    f"must lie at least {margin:g} m (env.collision_range + |env.lidar.mount_offset|) from every "
+                    "obstacle surface and wall at t = 0, or every episode from it collides at its first step")
 
         # Walls: four boxes whose inner faces bound the interior; long enough to close the corners.
         t, h = a["wall_thickness"], a["wall_height"]

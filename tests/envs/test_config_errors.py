@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 import pytest
+import torch
 
 import envs
 from tests.conftest import make_env
@@ -38,6 +39,21 @@ def test_bad_env_config(env_cfg, overrides, message):
         make_env(env_cfg, 1, **overrides)
     assert message in str(err.value)
     assert str(err.value).count("\n") == 0
+
+
+def test_a_spawn_an_obstacle_covers_is_refused_and_one_clear_of_it_collides_not_at_its_first_step(env_cfg):
+    """By hand: a cylinder of radius 0.15 centred 0.27 m from the spawn has its surface 0.12 m away, under the 0.13 m
+    collision range: every episode would end at its first step (issue 35: 12 one-step collisions). 0.29 m leaves
+    0.14 m: accepted, and the first step's scan reads that 0.14 m, no collision."""
+    covered = [[0.27, 0.0], [0.6, 0.6], [-0.6, -0.6], [0.6, -0.6]]
+    with pytest.raises(envs.ConfigError) as err:
+        make_env(env_cfg, 1, **{"obstacles.positions": covered})
+    assert str(err.value).startswith("env.robot.spawn = [0.0, 0.0, 0.0] is invalid: must lie at least 0.13 m")
+    env = make_env(env_cfg, 1, **{"obstacles.positions": [[0.29, 0.0], *covered[1:]], "lidar.noise_std": 0.0})
+    env.reset()
+    assert float(env.ranges.min()) == pytest.approx(0.14, abs=2e-3)
+    _, _, dones, extras = env.step(torch.zeros(1, 2))
+    assert not bool(env.ranges.amin(1)[0] < env.collision_range)
 
 
 def test_bad_backend_and_num_envs(env_cfg):
