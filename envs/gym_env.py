@@ -15,6 +15,7 @@ from omegaconf import DictConfig
 
 import envs
 from envs import numpy_io
+from envs.numpy_io import check_seed
 from envs.config import load_env_cfg
 
 
@@ -44,6 +45,7 @@ class TurtleBot3NavEnv(gymnasium.Env):
         self._next_obs: np.ndarray | None = None  # after an ending step: the new episode's first observation
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        check_seed(seed)
         super().reset(seed=seed)
         if seed is not None:
             self.core.gen.manual_seed(seed)
@@ -55,7 +57,10 @@ class TurtleBot3NavEnv(gymnasium.Env):
         return obs, {}
 
     def step(self, action):
-        s = numpy_io.step(self.core, np.asarray(action, np.float32)[None])
+        action = np.asarray(action, np.float32)
+        if action.shape != (2,):  # the core would see (1, 3) or (1, 1, 2): say it in this env's own terms
+            raise ValueError(f"action of shape {action.shape} is invalid: must be (2,), one (v, w) in [-1, 1]^2.")
+        s = numpy_io.step(self.core, action[None])
         ended = bool(len(s.ended))
         # gymnasium wants the last observation of an ending episode (the core has already reset); on a step
         # where the goal respawns, the observation of the new goal, which the next action is chosen from

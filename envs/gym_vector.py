@@ -23,8 +23,9 @@ from omegaconf import DictConfig
 
 import envs
 from envs import numpy_io
-from envs.config import is_int, load_env_cfg, require
+from envs.config import load_env_cfg
 from envs.nav_env import NavVecEnv
+from envs.numpy_io import check_seed
 
 
 class NavVectorEnv(gymnasium.vector.VectorEnv):
@@ -43,9 +44,8 @@ class NavVectorEnv(gymnasium.vector.VectorEnv):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         """Every env to the spawn and the first goal; `seed` (an int: the N envs share one generator,
         NavVecEnv.gen) reseeds it first."""
+        check_seed(seed, f" (the {self.num_envs} envs share one generator)")
         if seed is not None:
-            require(is_int(seed) and seed >= 0, "seed", seed,
-                    f"must be an integer >= 0 or None (the {self.num_envs} envs share one generator)")
             self._np_random, self._np_random_seed = seeding.np_random(seed)
             self.env.gen.manual_seed(seed)
         return numpy_io.reset(self.env), {}

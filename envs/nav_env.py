@@ -24,7 +24,7 @@ from envs.world import World
 
 
 class NaNActionError(ValueError):
-    """An action was NaN: the policy that produced it has diverged."""
+    """An action was NaN or infinite: the policy that produced it has diverged."""
 
 
 class NavVecEnv(VecEnv):
@@ -157,12 +157,16 @@ class NavVecEnv(VecEnv):
         return TensorDict({"policy": self.obs}, batch_size=[n], device=self.device)
 
     def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict[str, Any]]:
-        """One 0.2 s control step for every env. actions [N, 2] in [-1, 1] (clipped); NaN is an error."""
+        """One 0.2 s control step for every env. actions [N, 2] in [-1, 1] (clipped); another shape, NaN or
+        infinity is an error."""
         if not self._initialised:
             self.reset()
         actions = torch.as_tensor(actions, dtype=torch.float32, device=self.device)
-        if torch.isnan(actions).any():
-            raise NaNActionError("actions contain NaN: every action must be a number in [-1, 1].")
+        if tuple(actions.shape) != (self.num_envs, 2):  # never broadcast or drop a column: one (v, w) per env
+            raise ValueError(f"actions of shape {tuple(actions.shape)} are invalid: must be ({self.num_envs}, 2), one "
+                             "action in [-1, 1]^2 per env.")
+        if not bool(torch.isfinite(actions).all()):  # +-inf too: a diverged policy's, not a command to clip
+            raise NaNActionError("actions contain NaN or infinity: every action must be a number in [-1, 1].")
         v, w = velocity(actions, self.v_min, self.v_max, self.w_max)  # clipped to [-1, 1] (envs/observation.py)
         self.move(v, w)
 

@@ -9,11 +9,13 @@ its adapter (which hands out numpy copies only).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import gymnasium
 import numpy as np
 import torch
 
+from envs.config import is_int, require
 from envs.nav_env import NavVecEnv
 
 
@@ -54,6 +56,16 @@ class NumpyStep:
     final_obs: np.ndarray  # [K, D] their last observation, before the reset
     episode_return: np.ndarray  # [K] float32: their episodes' undiscounted returns
     episode_length: np.ndarray  # [K] int64: and lengths in steps
+
+
+SEEDS = 2**64
+"""Seeds the env's torch generator takes: [0, 2^64)."""
+
+
+def check_seed(seed: Any, why: str = "") -> None:
+    """A reset's seed: None or an integer in [0, 2^64), else one sentence (torch's own is an overflow traceback)."""
+    require(seed is None or (is_int(seed) and 0 <= seed < SEEDS), "seed", seed,
+            f"must be an integer in [0, 2^64) or None{why}")
 
 
 def step(env: NavVecEnv, actions) -> NumpyStep:

@@ -24,6 +24,7 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices,
 from envs import numpy_io
 from envs.config import require
 from envs.nav_env import NavVecEnv
+from envs.numpy_io import check_seed
 
 # gymnasium.Env attributes SB3 asks every env for, which NavVecEnv does not have: nothing renders
 ENV_DEFAULTS: dict[str, Any] = {"render_mode": None}
@@ -43,6 +44,7 @@ class Sb3NavVecEnv(VecEnv):
     # ---- stepping -----------------------------------------------------------------------------
     def reset(self) -> VecEnvObs:
         # one generator draws for every env (NavVecEnv.gen): the first env's seed, seed() + 0, seeds it
+        check_seed(self._seeds[0])
         if self._seeds[0] is not None:
             self.env.gen.manual_seed(self._seeds[0])
         self._reset_seeds()

@@ -387,8 +387,10 @@ class Session:
                 old.finish("KILLED")
             for name in RUN_FILES:  # ours only: a file we did not write stays, and so does the lock we hold
                 (out / name).unlink(missing_ok=True)
-            for left in out.glob(f"{STAGING}*"):  # a write killed mid-way (pipeline.atomic): ours by its name
-                shutil.rmtree(left, ignore_errors=True)
+        # a write killed mid-way (pipeline.atomic; a kill in the ONNX export leaves its empty scratch folder): ours by
+        # its name, and no other writer's, since this process holds the run dir's lock; resumed or replaced alike
+        for left in out.glob(f"{STAGING}*"):
+            shutil.rmtree(left, ignore_errors=True)
         out.mkdir(parents=True, exist_ok=True)
         self._open_run(tracker)
         self._log_iterations(tracker)

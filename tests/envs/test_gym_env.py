@@ -99,3 +99,39 @@ def test_reset_mid_episode_restarts_and_reset_seed_reseeds_the_core():
         runs.append([env.reset(seed=seed)[0]] + [env.step(np.array([0.5, 0.5], np.float32))[0] for _ in range(50)])
     np.testing.assert_array_equal(np.stack(runs[0]), np.stack(runs[1]))
     assert not np.array_equal(runs[0][0], runs[2][0])
+
+
+# --- issue 35 (Low): the adapters take one action per env, finite, and a seed torch can hold ---------------------
+
+@pytest.mark.parametrize("action, says", [
+    (np.zeros(3), "action of shape (3,) is invalid: must be (2,)"),  # was stepped, its third column dropped
+    (np.zeros((1, 2)), "action of shape (1, 2) is invalid: must be (2,)"),  # was an IndexError
+    (np.zeros(1), "action of shape (1,) is invalid: must be (2,)"),
+    (np.array([np.inf, 0.0]), "actions contain NaN or infinity"),  # was clipped to v_max while NaN was refused
+])
+def test_the_single_env_refuses_an_action_that_is_not_one_finite_pair(action, says):
+    env = gymnasium.make("lyapnav/TurtleBot3Stage2-v0")
+    env.reset(seed=0)
+    with pytest.raises(ValueError) as err:
+        env.step(action)
+    assert str(err.value).startswith(says)
+
+
+@pytest.mark.parametrize("actions", [np.zeros((4, 3)), np.zeros((1, 2)), np.zeros(2)])
+def test_the_vector_env_neither_broadcasts_nor_drops_a_column(actions):
+    from envs.gym_vector import NavVectorEnv
+
+    venv = NavVectorEnv(envs.make(envs.load_env_cfg(), 4))
+    venv.reset(seed=1)
+    with pytest.raises(ValueError, match=rf"^actions of shape \({', '.join(map(str, actions.shape))},?\) are invalid: "
+                                         r"must be \(4, 2\)"):
+        venv.step(actions)
+    venv.step(np.zeros((4, 2)))  # the one shape it takes
+
+
+@pytest.mark.parametrize("seed", [2**64, -1, 1.5])
+def test_a_seed_torch_cannot_hold_is_one_sentence(seed):
+    env = gymnasium.make("lyapnav/TurtleBot3Stage2-v0")
+    with pytest.raises(envs.ConfigError, match=r"^seed = .* is invalid: must be an integer in \[0, 2\^64\) or None"):
+        env.reset(seed=seed)
+    env.reset(seed=2**64 - 1)  # the largest it takes

@@ -93,5 +93,5 @@ def test_reset_seed_is_one_int_for_all_envs():
     venv.step(np.zeros((NUM_ENVS, 2), np.float32))
     b, _ = venv.reset(seed=3)
     np.testing.assert_array_equal(a, b)
-    with pytest.raises(envs.ConfigError, match=r"seed = \[1, 2, 3, 4\] is invalid: must be an integer >= 0 or None"):
+    with pytest.raises(envs.ConfigError, match=r"seed = \[1, 2, 3, 4\] is invalid: must be an integer in \[0, 2\^64\) or None"):
         venv.reset(seed=[1, 2, 3, 4])

@@ -322,7 +322,11 @@ def test_a_run_stopped_after_a_checkpoint_resumes_bit_for_bit(tmp_path, algo):
 
     with pytest.raises(KeyboardInterrupt):
         train.run(cfg(tmp_path / "cut"), on_checkpoint=stop)
+    # and as a SIGKILL in the ONNX export leaves it (issue 35, Low): the staging folder goes with the resume
+    left = next((tmp_path / "cut" / "artifacts").rglob("run.json")).parent / ".staging-killed"
+    left.mkdir()
     resumed = train.run(cfg(tmp_path / "cut", "resume=true"))
+    assert not left.exists()
     # every episode, every column but the wall clock, and the final weights: as if never stopped
     assert strip_wall_time(episodes_csv(Path(resumed["run_dir"]))) == strip_wall_time(episodes_csv(Path(whole["run_dir"])))
     assert resumed["env_steps"] == whole["env_steps"]
