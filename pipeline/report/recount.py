@@ -198,9 +198,9 @@ def csv_rows(table: tables.Table) -> list[dict[str, str]]:
 
 
 def within_rounding(row: dict[str, str], column: str, value: str) -> bool:
-    """A difference that seeds.csv's 6-digit rounding of a measure that is not a count explains: a shift or mean of SPL
-    or the training-return AUC, 2e-6 apart at most (p-values and verdicts never qualify)."""
-    if row["measure"] in RATES or column not in ("mean_diff", "shift", "shift_ci_low", "shift_ci_high"):
+    """A difference that seeds.csv's 6-digit rounding of a measure that is not a count explains: a shift, mean or median
+    difference of SPL or the training-return AUC, 2e-6 apart at most (p-values and verdicts never qualify)."""
+    if row["measure"] in RATES or column not in ("mean_diff", "median_diff", "shift", "shift_ci_low", "shift_ci_high"):
         return False
     try:
         return abs(float(row[column]) - float(value)) <= 2e-6
