@@ -69,10 +69,10 @@ def observed(experiment: str, seeds_csv: Path | None) -> tuple[dict[str, np.ndar
                             f"its {m.key} {r['value']!r} of {r['variant']} seed {r['seed']} is no rate in [0, 1]")
                     found.setdefault(r["variant"], []).append(r["value"])
         except (OSError, ValueError) as err:  # UnicodeDecodeError is a ValueError; ConfigError says its own sentence
-            sys.exit(f"error: {err}" if isinstance(err, ConfigError) else f"error: --seeds-csv {str(seeds_csv)!r} "
+            sys.exit(f"error: {err}" if isinstance(err, ConfigError) else f"error: --seeds-csv = {str(seeds_csv)!r} "
                      f"is invalid: not a report's results/seeds.csv ({type(err).__name__}).")
         if not found:
-            sys.exit(f"error: --seeds-csv {str(seeds_csv)!r} is invalid: it holds no {m.key} of group {p.group}.")
+            sys.exit(f"error: --seeds-csv = {str(seeds_csv)!r} is invalid: it holds no {m.key} of group {p.group}.")
         return {k: np.array(v) for k, v in found.items()}, cfg, m
     done = [c for c in cells(cfg) if (c.eval_dir / "eval.json").is_file() and (c.run_dir / "episodes.csv").is_file()]
     if not done:

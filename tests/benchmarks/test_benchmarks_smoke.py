@@ -385,4 +385,4 @@ def test_verdict_power_refuses_a_damaged_seeds_csv_in_one_sentence(tmp_path, tex
     path.write_bytes(text)
     with pytest.raises(SystemExit) as exit_:
         verdict_power.observed("paper", path)
-    assert str(exit_.value.code).startswith(f"error: --seeds-csv '{path}' is invalid: ")
+    assert str(exit_.value.code).startswith(f"error: --seeds-csv = '{path}' is invalid: ")  # the ConfigError form

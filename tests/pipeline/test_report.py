@@ -532,7 +532,9 @@ def test_a_run_cut_at_a_row_boundary_is_refused_naming_its_cell_and_nothing_writ
                        rf"{cell.seed} holds 2 episodes .* asks for train.episodes = 4"):
         report.run(runs)
     path.write_text(text)
-    (cell.run_dir / "run.json").write_text(json.dumps({"run_id": "x", "finished": {"episodes": 5}}))
+    (cell.run_dir / "run.json").write_text(json.dumps({"run_id": "x", "run_dir": str(cell.run_dir), "seed": cell.seed,
+                                                        "tracking_uri": "sqlite:///mlflow.db",
+                                                        "finished": {"episodes": 5, "env_steps": 50}}))
     with pytest.raises(ConfigError, match=r"run.json says its run finished with 5 episodes, but it holds 4"):
         report.run(runs)
     (cell.run_dir / "run.json").unlink()
