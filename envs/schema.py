@@ -158,8 +158,9 @@ def plugin_declarations(doc: dict[str, Any]) -> tuple[Decl, ...]:
     out = []
     for key, spec in _flat(own):
         full = f"algo.{key}"
-        require(declaration(full) is None, f"{PLUGIN}.{key}", spec, f"may declare only keys {SCHEMA.name} does not "
-                f"({full} is declared there: {declaration(full).allowed if declaration(full) else ''})")
+        shared = declaration(full)
+        require(shared is None, f"{PLUGIN}.{key}", spec, f"may declare only keys {SCHEMA.name} does not "
+                f"({full} is declared there: {shared.allowed if shared else ''})")
         try:
             out.append(parse(full, spec))
         except ValueError:
@@ -242,8 +243,8 @@ def check_file(name: str, doc: Any, key: str, value: Any, where: Path | str, rem
             f"(a {type(doc).__name__}); {remedy}")
     for parts, v in _file_leaves(doc, (), decls):
         field = ".".join(parts)
-        d = next((d for d in decls if _fits(d, parts)), None)
-        require(d is not None or not any(_fits(d, parts, below=True) for d in decls), key, str(value),
+        d = next((c for c in decls if _fits(c, parts)), None)
+        require(d is not None or not any(_fits(c, parts, below=True) for c in decls), key, str(value),
                 f"{where} has {field} = {v!r}, which must be a mapping of its fields; {remedy}")
         require(d is not None, key, str(value), f"{where} has a field {field!r} that no {name} lyapnav writes "
                 f"has ({FILES.name} declares them); {remedy}")
