@@ -357,7 +357,7 @@ def repro_table(stages: list[dict], total: float, workdir: Path, all_stages: lis
             sim_total += sim
             sims[s["name"]] = sim
             # the cells' training loops (episodes.csv) against the stage's wall time: how busy the cores were
-            s["cells"], s["loop_s"] = len(found), sum(r["wall_s"] for r in found)
+            s["cells"], s["loop_s"], s["env_steps"] = len(found), sum(r["wall_s"] for r in found), steps
         rows.append(
             [
                 s["name"],
@@ -464,6 +464,51 @@ def time_profile(stages: list[dict], total: float, seeds: int, cores: int) -> st
         f"{seeds_per_minute(seeds, total):.2f} over the whole run, {60 / per_seed:.2f} at the margin.",
     ]
     return "\n".join(lines)
+
+
+def measure_floors(algos: list[str]) -> dict[str, dict]:
+    """Each algorithm's arithmetic floor per env step on this core (benchmarks/train_profile.py's `floor`: one
+    iteration of the default config's trainer, its matrix products replayed alone), measured in this process."""
+    from benchmarks import train_profile
+    from benchmarks.common import pin_threads
+
+    pin_threads(1)  # as the stage commands run: one thread per process
+    out = {}
+    for algo in algos:
+        trainer, _, log = train_profile.warmed(algo, 16, [])
+        out[algo] = train_profile.floor(trainer, log)
+    return out
+
+
+def floor_table(stages: list[dict], total: float, cores: int, floors: dict[str, dict]) -> str:
+    """Per algorithm, the train stages' env steps priced at the floor (on `cores` cores at once, as the stages run
+    their cells) against their measured wall time; then the whole pipeline's wall time over the trainings' floor."""
+    per: dict[str, dict] = {}
+    for st in stages:
+        stage, _, cell = st["name"].partition("@")
+        if stage == "train" and st.get("env_steps"):
+            a = per.setdefault(cell.split("-")[0], {"steps": 0, "wall": 0.0})
+            a["steps"] += st["env_steps"]
+            a["wall"] += st["wall_s"]
+    rows, floor_all = [], 0.0
+    for algo, a in per.items():
+        f = floors[algo]
+        floor_s = a["steps"] * f["floor_us"] * 1e-6 / cores
+        floor_all += floor_s
+        rows.append([algo, f"{a['steps']:,}", f"{f['mflop_per_step']:.2f}", f"{f['gflops']:.1f}", f"{f['floor_us']:.0f}",
+                     f"{floor_s / 60:.1f}", f"{a['wall'] / 60:.1f}", f"{a['wall'] / floor_s:.2f}"])
+    rows.append(["**whole pipeline**", f"{sum(a['steps'] for a in per.values()):,}", "", "", "", f"{floor_all / 60:.1f}",
+                 f"{total / 60:.1f}", f"{total / floor_all:.2f}" if floor_all else "–"])
+    return "\n".join([
+        "",
+        "The floor (benchmarks/floor.py, measured in this invocation): each algorithm's matrix products per env step "
+        "(forward while acting, the update's forward and backward, targets), as one iteration of its default trainer "
+        f"ran them, replayed alone on this core at their own shapes; its minutes are the matrix's env steps at that "
+        f"floor on {cores} cores. Measured: the train stages' wall time (the whole pipeline's in the last row).",
+        "",
+        markdown_table(["algo", "env steps", "MFLOP / env step", "matmul GFLOP/s at its shapes", "floor µs / env step",
+                        "floor min", "measured min", "measured ÷ floor"], rows),
+    ])
 
 
 def seeds_per_minute(seeds: int, total_s: float) -> float:
@@ -608,6 +653,9 @@ def main(argv: list[str] | None = None) -> None:
             if a.full_repro:
                 seeds = len(compose([], where).report.matrix.seed)
                 body += "\n" + time_profile(stages, total, seeds, os.cpu_count() or 1)
+                algos = sorted({st["name"].partition("@")[2].split("-")[0] for st in stages
+                                if st["name"].startswith("train@") and st.get("env_steps")})
+                body += "\n" + floor_table(stages, total, os.cpu_count() or 1, measure_floors(algos))
             if a.baseline is not None:
                 # the full run's figures first, so that a failure in the comparison does not lose them
                 print("\n".join([*head, body]), flush=True)

@@ -6,6 +6,9 @@
 Runs each algorithm's trainer (the runner its conf/algo/<algo>.yaml names, on the paper config,
 batched engine) for about --env-steps env steps after a warm-up, timing env.step and the learning
 update through public seams (an env wrapper, and the runner's LogWriter: Perf/learning_time). "act" is the rest: policy forward passes, storage, shaping, bookkeeping.
+Beside it, each algorithm's arithmetic floor (benchmarks/floor.py): the matrix products of one further iteration, at
+the configured networks, batch and epochs, replayed alone at their own shapes in this process; µs per env step, and
+the measured time over it. Writes the section "floor" of reports/benchmarks.md (--no-write: print only).
 With several --precision values each (algo, precision) runs --repeats times, interleaved in this one process, and
 the last table gives each precision's speed over the first's (median and range over the repeats, each ratio
 within one repeat).
@@ -23,7 +26,8 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/ is not an installed package
 
 import envs
-from benchmarks.common import spread
+from benchmarks.common import command_line, machine_line, markdown_table, spread, write_section
+from benchmarks.floor import MatmulLog, replay_seconds
 from pipeline import params
 from pipeline.precision import PRECISIONS
 from pipeline.recorder import EpisodeLog, EpisodeRecorder, PassThrough
@@ -64,15 +68,21 @@ def updates(trainer) -> int:
     return trainer.current_learning_iteration * trainer.alg.num_learning_epochs * trainer.alg.num_mini_batches
 
 
-def profile(algo: str, env_steps: int, num_envs: int, overrides: list[str], precision: str = "fp32") -> dict:
+def warmed(algo: str, num_envs: int, overrides: list[str], precision: str = "fp32"):
+    """The algorithm's trainer on the paper config (batched engine, seed 0), past its warm-up: DDPG's
+    random-action phase, one PPO iteration. (trainer, its timed env, its episode log)"""
     cfg = params.config([f"algo={algo}", f"train.num_envs={num_envs}", f"train.precision={precision}", *overrides])
     torch.manual_seed(0)
     env = TimedEnv(envs.make(cfg.env, num_envs, backend=cfg.backend, seed=0))
     log = EpisodeLog()
     trainer = runner_class(cfg).for_stage(EpisodeRecorder(env, log), cfg, "cpu")
-    # warm-up: past DDPG's random-action phase, and one PPO iteration
     while log.env_steps < int(cfg.algo.get("num_warmup_steps", 0)) + 2000:
         trainer.advance()
+    return trainer, env, log
+
+
+def profile(algo: str, env_steps: int, num_envs: int, overrides: list[str], precision: str = "fp32") -> dict:
+    trainer, env, log = warmed(algo, num_envs, overrides, precision)
     trainer.logger.log_into({"class_name": "benchmarks.train_profile:LearnTime"})
     env.seconds, start_updates = 0.0, updates(trainer)
     start_steps, t0 = log.env_steps, time.perf_counter()
@@ -82,7 +92,21 @@ def profile(algo: str, env_steps: int, num_envs: int, overrides: list[str], prec
     steps, learn, n = log.env_steps - start_steps, trainer.logger.sink.seconds, updates(trainer) - start_updates
     act = wall - env.seconds - learn
     return {"algo": algo, "precision": precision, "steps_per_s": steps / wall, "wall": wall, "env": env.seconds / wall,
-            "act": act / wall, "learn": learn / wall, "updates": n, "ms_per_update": 1e3 * learn / max(n, 1)}
+            "act": act / wall, "learn": learn / wall, "updates": n, "ms_per_update": 1e3 * learn / max(n, 1),
+            **floor(trainer, log)}
+
+
+def floor(trainer, log: EpisodeLog) -> dict:
+    """The trainer's arithmetic floor per env step: one more iteration with its matrix products recorded
+    (benchmarks/floor.py), those products replayed alone on this core, over the env steps that iteration made.
+    paper_speedup.py prices the default pipeline's env steps with it: floor(*warmed(algo, ...)[::2])."""
+    before = log.env_steps
+    with MatmulLog() as products:
+        trainer.advance()
+    steps = log.env_steps - before
+    seconds = replay_seconds(products.calls)
+    return {"mflop_per_step": products.flops / steps / 1e6, "floor_us": 1e6 * seconds / steps,
+            "gflops": products.flops / seconds / 1e9}
 
 
 def main() -> None:
@@ -94,28 +118,49 @@ def main() -> None:
     ap.add_argument("--precision", nargs="+", default=["fp32"], choices=sorted(PRECISIONS),
                     help="train.precision values to compare (the first is the ratios' baseline)")
     ap.add_argument("--repeats", type=int, default=1, help="interleaved rounds of every (algo, precision)")
+    ap.add_argument("--no-write", action="store_true", help="print only; leave the report alone")
+    ap.add_argument("--report", type=Path, help="markdown file to write (default reports/benchmarks.md)")
     ap.add_argument("overrides", nargs="*", help="Hydra overrides, e.g. shaping=none")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     rounds = [[profile(a, args.env_steps, args.num_envs, args.overrides, p) for a in args.algos for p in args.precision]
               for _ in range(max(args.repeats, 1))]
-    print(f"paper config, {args.num_envs} batched envs, torch threads {args.threads}, ~{args.env_steps} env steps each"
-          f", {len(rounds)} round(s)\n")
-    print("| algo | precision | env-steps/s | env step | act (forward, storage) | learn (update) | updates | ms / update |")
-    print("|---|---|---:|---:|---:|---:|---:|---:|")
-    for rows in rounds:
-        for r in rows:
-            print(f"| {r['algo']} | {r['precision']} | {r['steps_per_s']:,.0f} | {r['env']:.0%} | {r['act']:.0%} "
-                  f"| {r['learn']:.0%} | {r['updates']} | {r['ms_per_update']:.2f} |")
+    rows = []
+    for r in (r for rs in rounds for r in rs):
+        us = 1e6 / r["steps_per_s"]
+        rows.append([r["algo"], r["precision"], f"{r['steps_per_s']:,.0f}", f"{r['env']:.0%}", f"{r['act']:.0%}",
+                     f"{r['learn']:.0%}", r["updates"], f"{r['ms_per_update']:.2f}", f"{r['mflop_per_step']:.2f}",
+                     f"{r['gflops']:.1f}", f"{r['floor_us']:.0f}", f"{us:.0f}", f"{us / r['floor_us']:.2f}"])
+    text = [
+        "## 5. Training against its arithmetic floor, per algorithm",
+        "",
+        f"Command: `{command_line()}`  ",
+        f"Machine: {machine_line()}.",
+        "",
+        f"Paper config{' + ' + ' '.join(args.overrides) if args.overrides else ''}, {args.num_envs} batched envs, "
+        f"torch threads {args.threads}, ~{args.env_steps:,} env steps per row after the warm-up, {len(rounds)} "
+        "round(s). Env step, act and learn: shares of the measured wall time. The floor (benchmarks/floor.py): the "
+        "matrix products one further iteration ran (acting, the update's forward and backward, the targets), each "
+        "distinct shape replayed alone on this core, over that iteration's env steps; measured ÷ floor is how far "
+        "the trainer runs above its arithmetic.",
+        "",
+        markdown_table(["algo", "precision", "env-steps/s", "env step", "act (forward, storage)", "learn (update)",
+                        "updates", "ms / update", "MFLOP / env step", "matmul GFLOP/s at its shapes",
+                        "floor µs / env step", "measured µs / env step", "measured ÷ floor"], rows),
+    ]
     if len(args.precision) > 1:
-        base = args.precision[0]
-        print(f"\n| algo | precision | env-steps/s over {base} | update time, {base} over it |\n|---|---|---:|---:|")
+        base, ratio_rows = args.precision[0], []
         for a in args.algos:
             for p in args.precision[1:]:
-                pairs = [({r["precision"]: r for r in rows if r["algo"] == a}) for rows in rounds]
+                pairs = [({r["precision"]: r for r in rs if r["algo"] == a}) for rs in rounds]
                 speed = [x[p]["steps_per_s"] / x[base]["steps_per_s"] for x in pairs]
                 update = [x[base]["ms_per_update"] / x[p]["ms_per_update"] for x in pairs]
-                print(f"| {a} | {p} | {spread(speed)} | {spread(update)} |")
+                ratio_rows.append([a, p, spread(speed), spread(update)])
+        text += ["", markdown_table(["algo", "precision", f"env-steps/s over {base}", f"update time, {base} over it"],
+                                    ratio_rows)]
+    print("\n".join(text))
+    if not args.no_write:
+        write_section("floor", "\n".join(text), args.report)
 
 
 if __name__ == "__main__":

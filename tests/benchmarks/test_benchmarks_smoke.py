@@ -197,6 +197,23 @@ def test_time_profile_hand_computed():
     assert "Seeds per minute (per variant, trained and evaluated): 0.80 over the whole run, 1.00 at the margin" in text
 
 
+def test_floor_table_hand_computed():
+    # ppo: 600,000 env steps at a 100 us floor on 2 cores = 30 s (0.5 min) against 120 s of train stages: 4x;
+    # ddpg: 160,000 at 75 us / 2 = 6 s (0.1 min) against 30 s: 5x; the pipeline's 360 s over the 36 s floor: 10x
+    stages = [
+        {"name": "train@ppo-none", "wall_s": 60.0, "env_steps": 300_000},
+        {"name": "train@ppo-lyapunov", "wall_s": 60.0, "env_steps": 300_000},
+        {"name": "train@ddpg-none", "wall_s": 30.0, "env_steps": 160_000},
+        {"name": "evaluate@ppo-none", "wall_s": 20.0},
+    ]
+    floors = {"ppo": {"floor_us": 100.0, "mflop_per_step": 8.4, "gflops": 84.0},
+              "ddpg": {"floor_us": 75.0, "mflop_per_step": 6.0, "gflops": 80.0}}
+    rows = {r[0]: r[1:] for r in table_rows(paper_speedup.floor_table(stages, 360.0, 2, floors), "algo")}
+    assert rows["ppo"] == ["600,000", "8.40", "84.0", "100", "0.5", "2.0", "4.00"]
+    assert rows["ddpg"] == ["160,000", "6.00", "80.0", "75", "0.1", "0.5", "5.00"]
+    assert rows["**whole pipeline**"] == ["760,000", "", "", "", "0.6", "6.0", "10.00"]
+
+
 def test_baseline_table_hand_computed():
     # the same 2-seed matrix: the old code 300 s (train 200), this tree 150 s (train 100): 2x, 0.40 -> 0.80 seeds/min
     old = ([{"name": "train@ppo-none", "start_s": 10.0, "wall_s": 200.0, "peak_rss_mb": 700.0},
@@ -386,3 +403,44 @@ def test_verdict_power_refuses_a_damaged_seeds_csv_in_one_sentence(tmp_path, tex
     with pytest.raises(SystemExit) as exit_:
         verdict_power.observed("paper", path)
     assert str(exit_.value.code).startswith(f"error: --seeds-csv = '{path}' is invalid: ")  # the ConfigError form
+
+
+def test_floor_counts_every_product_of_a_forward_and_backward_by_hand():
+    """benchmarks/floor.py (issue 36): a 26-512-2 tanh MLP on a batch of 32, input without grad. By hand, 2 m k n a
+    product: forward 32x26 @ 26x512 and 32x512 @ 512x2; backward, layer 2's grad input (32x2 @ 2x512) and grad
+    weight (2x32 @ 32x512), layer 1's grad weight only (512x32 @ 32x26; the input needs none)."""
+    import torch
+
+    from benchmarks.floor import MatmulLog, product_flops, replay_seconds
+
+    torch.manual_seed(0)
+    net = torch.nn.Sequential(torch.nn.Linear(26, 512), torch.nn.Tanh(), torch.nn.Linear(512, 2))
+    x = torch.randn(32, 26)
+    with MatmulLog() as log:
+        net(x).square().sum().backward()
+    forward = 2 * 32 * 26 * 512 + 2 * 32 * 512 * 2
+    backward = 2 * 32 * 2 * 512 + 2 * 2 * 32 * 512 + 2 * 512 * 32 * 26
+    assert log.flops == forward + backward == 1_900_544
+    assert sum(log.calls.values()) == 5
+    with MatmulLog() as batched:  # a bmm counts its batch: 3 x 2 m k n
+        torch.bmm(torch.randn(3, 4, 5), torch.randn(3, 5, 6))
+    assert batched.flops == 3 * 2 * 4 * 5 * 6 == product_flops((3, 4, 5), (3, 5, 6))
+    seconds = replay_seconds(log.calls, repeats=1, min_calls=2)
+    assert 0 < seconds < 1
+
+
+def test_train_profile_writes_the_floor_beside_the_measured(tmp_path, monkeypatch):
+    """train_profile's section has, per algorithm, MFLOP per env step, the matmul rate at its shapes, the floor and
+    measured / floor (issue 36), on a tiny budget."""
+    from benchmarks import train_profile
+
+    report = tmp_path / "bench.md"
+    monkeypatch.setattr(sys, "argv", ["train_profile.py", "experiment=smoke", "--report", str(report),
+                                      "--env-steps", "600", "--algos", "ppo", "ddpg"])
+    train_profile.main()
+    rows = table_rows(section(report, "floor"), "algo")
+    assert [r[0] for r in rows] == ["ppo", "ddpg"]
+    for r in rows:
+        mflop, gflops, floor_us, measured_us, ratio = (float(x.replace(",", "")) for x in r[-5:])
+        assert mflop > 0 and gflops > 0 and 0 < floor_us
+        assert ratio == pytest.approx(measured_us / floor_us, rel=0.02, abs=0.01)
