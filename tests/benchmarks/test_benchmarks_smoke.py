@@ -444,3 +444,32 @@ def test_train_profile_writes_the_floor_beside_the_measured(tmp_path, monkeypatc
         mflop, gflops, floor_us, measured_us, ratio = (float(x.replace(",", "")) for x in r[-5:])
         assert mflop > 0 and gflops > 0 and 0 < floor_us
         assert ratio == pytest.approx(measured_us / floor_us, rel=0.02, abs=0.01)
+
+
+def test_compile_trial_tiny(tmp_path):
+    """compile_trial (issue 36) writes a row per path: the LiDAR cast at N = 1 and 16, two actors' forward, the
+    update of each algorithm asked for; eager and compiled times, a warm-up and the bit-identity column."""
+    from benchmarks import compile_trial
+
+    report = tmp_path / "bench.md"
+    compile_trial.main(["--seconds", "0.05", "--updates", "2", "--algos", "ddpg", "--report", str(report)])
+    rows = table_rows(section(report, "compile"), "path")
+    assert [r[0].split(" (")[0].split(",")[0] for r in rows] == [
+        "LiDAR cast", "LiDAR cast", "ppo actor forward", "ddpg actor forward", "ddpg update"]
+    for r in rows:
+        assert float(r[1].split()[0]) > 0 and float(r[2].split()[0]) > 0 and float(r[4]) > 0
+        assert r[5] == "yes" or r[5].startswith("no (")
+
+
+def test_compile_trial_compares_outputs_exactly():
+    """versus() calls 0 a bit-identical pair and reports the largest difference otherwise."""
+    import torch
+
+    from benchmarks import compile_trial
+
+    x = torch.tensor([1.0, 2.0])
+    same = compile_trial.versus(lambda t: t * 3, lambda t: t * 3, (x,), 0.01, rounds=1)
+    off = compile_trial.versus(lambda t: t * 3, lambda t: t * 3 + 0.25, (x,), 0.01, rounds=1)
+    assert same["diff"] == 0 and off["diff"] == 0.25
+    assert compile_trial.row("p", same, 1e6, "µs")[-1] == "yes"
+    assert compile_trial.row("p", off, 1e6, "µs")[-1] == "no (2.5e-01)"
