@@ -80,9 +80,13 @@ class Decl:
             return above and below
         return True
 
-    def matches(self, key: str) -> bool:
-        mine, theirs = self.key.split("."), key.split(".")
-        return len(mine) == len(theirs) and all(m in ("*", t) for m, t in zip(mine, theirs))
+    def matches(self, key: str | tuple[str, ...], below: bool = False) -> bool:
+        """Whether this line declares `key` (below: a key under it). A config key is dotted text; a file's field
+        is a tuple of names, since an eval.json start mode is named <start>.<world>."""
+        mine, parts = self.key.split("."), tuple(key.split(".")) if isinstance(key, str) else key
+        if below:
+            mine = mine[: len(parts)] if len(mine) > len(parts) else []
+        return len(mine) == len(parts) and all(m in ("*", t) for m, t in zip(mine, parts))
 
 
 def _num(x: float) -> str:
@@ -126,10 +130,8 @@ def declaration(key: str, decls: tuple[Decl, ...] | None = None) -> Decl | None:
     return next((d for d in decls if d.key == key), None) or next((d for d in decls if d.matches(key)), None)
 
 
-def _has_children(key: str, decls: tuple[Decl, ...]) -> bool:
-    depth = key.count(".") + 1
-    return any(d.key.count(".") >= depth and Decl(".".join(d.key.split(".")[:depth]), "any").matches(key)
-               for d in decls)
+def _has_children(key: str | tuple[str, ...], decls: tuple[Decl, ...]) -> bool:
+    return any(d.matches(key, below=True) for d in decls)
 
 
 def leaves(node: Any, prefix: str = "", decls: tuple[Decl, ...] | None = None) -> list[tuple[str, Any]]:
@@ -219,17 +221,8 @@ def _required(doc: dict[str, Any], parts: list[str], decl: Decl, found: str = ""
     return missing
 
 
-def _fits(decl: Decl, parts: tuple[str, ...], below: bool = False) -> bool:
-    """Whether `decl` declares the field at `parts` (below: a field under it). Paths as tuples, not dotted text: an
-    eval.json start mode is named <start>.<world>."""
-    mine = decl.key.split(".")
-    if below:
-        mine = mine[: len(parts)] if len(mine) > len(parts) else []
-    return len(mine) == len(parts) and all(m in ("*", t) for m, t in zip(mine, parts))
-
-
 def _file_leaves(node: Any, parts: tuple[str, ...], decls: tuple[Decl, ...]) -> list[tuple[tuple[str, ...], Any]]:
-    if isinstance(node, dict) and (not parts or any(_fits(d, parts, below=True) for d in decls)):
+    if isinstance(node, dict) and (not parts or _has_children(parts, decls)):
         return [leaf for k, v in node.items() for leaf in _file_leaves(v, (*parts, str(k)), decls)]
     return [(parts, node)]
 
@@ -243,8 +236,8 @@ def check_file(name: str, doc: Any, key: str, value: Any, where: Path | str, rem
             f"(a {type(doc).__name__}); {remedy}")
     for parts, v in _file_leaves(doc, (), decls):
         field = ".".join(parts)
-        d = next((c for c in decls if _fits(c, parts)), None)
-        require(d is not None or not any(_fits(c, parts, below=True) for c in decls), key, str(value),
+        d = next((c for c in decls if c.matches(parts)), None)
+        require(d is not None or not _has_children(parts, decls), key, str(value),
                 f"{where} has {field} = {v!r}, which must be a mapping of its fields; {remedy}")
         require(d is not None, key, str(value), f"{where} has a field {field!r} that no {name} lyapnav writes "
                 f"has ({FILES.name} declares them); {remedy}")
