@@ -1,4 +1,4 @@
-"""The arithmetic floor of training: the matrix products a trainer really runs, timed alone at their own shapes.
+"""The arithmetic floor of training: the matrix products a trainer really runs, timed alone at their own layouts.
 
     from benchmarks.floor import MatmulLog, replay_seconds
     with MatmulLog() as log:
@@ -10,7 +10,8 @@ Counting is done by intercepting the ATen calls (a TorchDispatchMode, as torch.u
 the configured networks, batch sizes and epochs as they ran: forward passes while acting, the update's forward
 and backward, the target networks' passes. Only the products are counted: the element-wise work, optimizer and
 buffers are what the measured time adds above the floor. Replaying each distinct shape alone (min over repeats,
-fresh random operands, the same dtype and thread count) gives this core's matmul rate at exactly those shapes.
+fresh random operands in the same shapes and strides, the same dtype and thread count) gives this core's matmul
+rate at exactly those products.
 """
 
 from __future__ import annotations
@@ -26,8 +27,10 @@ aten = torch.ops.aten
 _PRODUCTS = {aten.mm.default: (0, 1), aten.addmm.default: (1, 2), aten.bmm.default: (0, 1),
              aten.baddbmm.default: (1, 2)}
 
-Call = tuple[str, tuple[int, ...], tuple[int, ...], torch.dtype]
-"""One product: "mm" or "bmm", the two factors' shapes, their dtype."""
+Layout = tuple[tuple[int, ...], tuple[int, ...]]
+"""A factor's shape and strides: autograd's backward multiplies transposed views, which run at their own speed."""
+Call = tuple[str, Layout, Layout, torch.dtype]
+"""One product: "mm" or "bmm", the two factors' layouts, their dtype."""
 
 
 def product_flops(a: tuple[int, ...], b: tuple[int, ...]) -> int:
@@ -47,12 +50,23 @@ class MatmulLog(TorchDispatchMode):
         which = _PRODUCTS.get(func)
         if which is not None:
             a, b = (args[i] for i in which)
-            self.calls[("bmm" if a.dim() == 3 else "mm", tuple(a.shape), tuple(b.shape), a.dtype)] += 1
+            self.calls[("bmm" if a.dim() == 3 else "mm", _layout(a), _layout(b), a.dtype)] += 1
         return func(*args, **(kwargs or {}))
 
     @property
     def flops(self) -> int:
-        return sum(n * product_flops(a, b) for (_, a, b, _), n in self.calls.items())
+        return sum(n * product_flops(a[0], b[0]) for (_, a, b, _), n in self.calls.items())
+
+
+def _layout(t: torch.Tensor) -> Layout:
+    return tuple(t.shape), tuple(t.stride())
+
+
+def _operand(layout: Layout, dtype: torch.dtype) -> torch.Tensor:
+    """Random numbers in `layout` (a transposed view stays one), over storage of just the size it spans."""
+    shape, stride = layout
+    span = 1 + sum((n - 1) * s for n, s in zip(shape, stride, strict=True) if n > 0)
+    return torch.randn(span).to(dtype).as_strided(shape, stride)
 
 
 def replay_seconds(calls: Counter[Call], repeats: int = 5, min_calls: int = 20) -> float:
@@ -61,7 +75,7 @@ def replay_seconds(calls: Counter[Call], repeats: int = 5, min_calls: int = 20) 
     total = 0.0
     with torch.inference_mode():
         for (kind, sa, sb, dtype), n in calls.items():
-            a, b = torch.randn(sa).to(dtype), torch.randn(sb).to(dtype)
+            a, b = _operand(sa, dtype), _operand(sb, dtype)
             run = torch.bmm if kind == "bmm" else torch.mm
             k = max(n, min_calls)
             best = float("inf")

@@ -425,6 +425,7 @@ def test_floor_counts_every_product_of_a_forward_and_backward_by_hand():
     with MatmulLog() as batched:  # a bmm counts its batch: 3 x 2 m k n
         torch.bmm(torch.randn(3, 4, 5), torch.randn(3, 5, 6))
     assert batched.flops == 3 * 2 * 4 * 5 * 6 == product_flops((3, 4, 5), (3, 5, 6))
+    assert any(a[1] != (a[0][1], 1) for _, a, _, _ in log.calls)  # a transposed factor is replayed as one
     seconds = replay_seconds(log.calls, repeats=1, min_calls=2)
     assert 0 < seconds < 1
 
