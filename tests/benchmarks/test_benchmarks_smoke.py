@@ -474,3 +474,12 @@ def test_compile_trial_compares_outputs_exactly():
     assert same["diff"] == 0 and off["diff"] == 0.25
     assert compile_trial.row("p", same, 1e6, "µs")[-1] == "yes"
     assert compile_trial.row("p", off, 1e6, "µs")[-1] == "no (2.5e-01)"
+
+
+def test_paper_speedup_measures_each_algorithms_floor_in_process():
+    """--full-repro prices the matrix at floors measured in its own process: the default config's trainer."""
+    floors = paper_speedup.measure_floors(["ddpg"])
+    f = floors["ddpg"]
+    assert set(floors) == {"ddpg"} and f["floor_us"] > 0 and f["gflops"] > 0
+    # DDPG at the paper's networks, batch 32, one update per vector step of 16 envs: ~6 MFLOP per env step
+    assert 4 < f["mflop_per_step"] < 8
