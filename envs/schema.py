@@ -29,11 +29,11 @@ from envs.config import ConfigError, is_int, require, to_dict
 
 SCHEMA = Path(__file__).with_name("schema.yaml")
 SPEC = re.compile(
-    r"^(?P<type>int|float|bool|str|path|uri|any|list(?:\[(?P<item>int|float|str)\])?|one of (?P<names>[^|\[(]+?))"
+    r"^(?P<type>int|float|bool|str|name|path|uri|any|list(?:\[(?P<item>int|float|str|point)\])?|one of (?P<names>[^|\[(]+?))"
     r"\s*(?:(?P<lo_b>[\[(])\s*(?P<lo>[^,]+?)\s*,\s*(?P<hi>[^\])]+?)\s*(?P<hi_b>[\])]))?\s*(?P<null>\|\s*null)?$")
-WORDS = {"int": "an integer", "float": "a number", "bool": "true or false", "str": "a string", "path": "a path",
-         "uri": "a URI", "any": "any value"}
-ITEMS = {"int": "integers", "float": "numbers", "str": "strings"}
+WORDS = {"int": "an integer", "float": "a number", "bool": "true or false", "str": "a string",
+         "name": "a non-empty name", "path": "a path", "uri": "a URI", "any": "any value"}
+ITEMS = {"int": "integers", "float": "numbers", "str": "strings", "point": "[x, y] points (two numbers each)"}
 
 
 @dataclass(frozen=True)
@@ -102,7 +102,9 @@ def _is(kind: str, v: Any) -> bool:
         return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
     if kind == "bool":
         return isinstance(v, bool)
-    return isinstance(v, str) and (kind == "str" or bool(v))  # a path or URI is never empty
+    if kind == "point":  # [x, y] in the world's metres (a goal, an obstacle's centre)
+        return isinstance(v, list | tuple) and len(v) == 2 and all(_is("float", c) for c in v)
+    return isinstance(v, str) and (kind == "str" or bool(v))  # a name, path or URI is never empty
 
 
 def parse(key: str, spec: str) -> Decl:

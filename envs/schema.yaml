@@ -9,10 +9,11 @@
 # A spec is one of:
 #   int [lo, hi]       an integer (not a bool) within the bounds; ( ) exclude a bound; inf is no bound
 #   float [lo, hi]     a finite number (an int too) within the bounds; NaN is never one
-#   bool | str | path | uri
+#   bool | str | name | path | uri   (a name, path or URI is never the empty string)
 #   one of a, b, c     one of these strings (a str whose names are a table in code, the one `choose` reads,
 #                      says where in a comment: that table is their declaration)
-#   list | list[int] | list[float] | list[str]   a list (of that item type)
+#   list | list[int] | list[float] | list[str] | list[point]   a list (of that item type; a point is [x, y], two
+#                      finite numbers)
 #   any                a value another validator reads whole (a nested list or a mapping, or null)
 # and may end in `| null` (the key may be null). A resource key's upper bound is what keeps a run inside a
 # machine's memory (a beam, an env or an episode costs memory in proportion: see envs/schema.py, estimate).
@@ -22,7 +23,7 @@ backend: str  # names: envs.BACKENDS
 device: str
 artifacts_dir: path
 reports_dir: path
-experiment_name: str
+experiment_name: name
 resume: bool
 
 env.name: str
@@ -50,10 +51,10 @@ env.lidar.range_max: float (0, 100]
 env.lidar.range_min: float [0, 100]
 env.observation.obstacle_info: bool
 env.obstacles.height: float (0, 10]
-env.obstacles.positions: any
+env.obstacles.positions: list[point]
 env.obstacles.radius: float (0, 10]
 env.obstacles.shapes: any
-env.goal.exclude_centres: any
+env.goal.exclude_centres: list[point] | null
 env.goal.first: list[float]
 env.goal.grid.high: float [-100, 100]
 env.goal.grid.low: float [-100, 100]
@@ -64,7 +65,7 @@ env.goal.obstacle_clearance: float [0, 10] | null
 env.goal.on_failure: str  # names: envs/world.py
 env.goal.on_reach: str  # names: envs/world.py
 env.goal.origin_clearance: float [0, 10] | null
-env.goal.points: any
+env.goal.points: list[point] | null
 env.goal.reach_distance: float (0, 10]
 env.layout.randomize: bool
 env.layout.stream: str  # names: envs/layout.py STREAMS
@@ -171,7 +172,7 @@ build_world.goal: list[float]
 build_world.out_dir: path
 build_world.pose: list[float]
 
-tracking.experiment: str
+tracking.experiment: name
 tracking.model: str  # names: pipeline/models.py MODES
 tracking.uri: uri
 
@@ -218,8 +219,8 @@ tune.name: str
 tune.n_trials: int [1, 100000]
 tune.seed: int [0, 9223372036854775807]
 tune.storage: uri
-tune.study_name: str
-tune.mlflow_experiment: str
+tune.study_name: name
+tune.mlflow_experiment: name
 tune.out_dir: path
 tune.run_dir: path
 tune.enqueue: any

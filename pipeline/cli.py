@@ -15,6 +15,7 @@ import os
 import re
 import sys
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 from omegaconf import DictConfig
@@ -201,6 +202,16 @@ def stage_main(run: Callable[[DictConfig], dict[str, Any]], aliases: dict[str, s
     hydra_main(hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name="config")(main))
 
 
+def _hydras_own(err: BaseException) -> bool:
+    """Whether Hydra itself raised `err` (its innermost frame is in the hydra package), not the stage it ran."""
+    import hydra
+
+    tb = err.__traceback__
+    while tb is not None and tb.tb_next is not None:
+        tb = tb.tb_next
+    return tb is not None and Path(tb.tb_frame.f_code.co_filename).is_relative_to(Path(hydra.__file__).parent)
+
+
 def hydra_main(main: Callable[[], None]) -> None:
     """Run a stage's @hydra.main function; a config that cannot be composed is one sentence and exit 2.
 
@@ -222,6 +233,12 @@ def hydra_main(main: Callable[[], None]) -> None:
             fail(err, EXIT_CODES[ConfigError])
         except (HydraException, OmegaConfBaseException, YAMLError) as err:
             fail(composition_error(err), EXIT_CODES[ConfigError])
+        except ValueError as err:
+            if not _hydras_own(err):  # a stage's ValueError is its own bug: its traceback stays
+                raise
+            # Hydra refuses its own flags this way (-m with --cfg job: "Only one of --run, --multirun, ...")
+            fail(ConfigError(f"the command line's flags {' '.join(a for a in argv[1:] if a.startswith('-'))!r} are "
+                             f"invalid: {' '.join(str(err).split()).rstrip('.')}."), EXIT_CODES[ConfigError])
         finally:
             sys.stdout, sys.stderr = streams
             sys.argv = argv

@@ -317,8 +317,9 @@ def check_complete(cell: Cell, episodes: int, evaluation: dict[str, Any]) -> Non
     for key, want in trained.items():
         got = evaluation.get(key)
         require(got is None or want is None or got == want, "evaluate.out_dir", str(cell.eval_dir),
-                f"{name} was trained with {key} {want!r} and its eval.json evaluated {key} {got!r} (other worlds "
-                "are evaluated with evaluate.worlds); evaluate this cell's run in its own world")
+                f"{name} was trained with {key} {want!r} and its eval.json evaluated {key} {got!r}: another "
+                "cell's evaluation, or another world's (other worlds are evaluated with evaluate.worlds); evaluate "
+                "this cell's own run in its own world")
 
 
 def json_dict(path: Path) -> dict[str, Any]:

@@ -224,6 +224,9 @@ TRAIN = [
     ("tracking-file-store", none, ["tracking.uri=./mlruns"], "tracking.uri = './mlruns'"),
     ("tracking-not-a-database", text_file_as_store, [], "tracking.uri"),
     ("tracking-password", none, [f"tracking.uri={PG}"], "tracking.uri = 'postgresql://***@"),
+    # a raw @ in the password: the userinfo ends at the URI's last @, so the sentence names host and port whole
+    ("tracking-password-with-at", none, [f"tracking.uri=postgresql://alice:{SECRET}@x@127.0.0.1:1/db"],
+     "tracking.uri = 'postgresql://***@127.0.0.1:1/db'"),
     ("tracking-model-mode", none, ["tracking.model=pickle"], "tracking.model = 'pickle'"),
     ("foreign-folder", foreign_folder, [], "train.run_dir"),
     ("our-run-without-resume", finished_run, [], "train.run_dir"),
@@ -242,6 +245,14 @@ TRAIN = [
     ("resume-budget-kind-changed", finished_run, ["resume=true", "train.episodes=null", "train.env_steps=900"],
      "train.env_steps = 900"),
     ("resume-copied-run-dir", copied_to_seed_5, ["resume=true"], "resume = True"),
+    # the fingerprint compares every key but the few declared to change: a sample of the rest
+    ("resume-gamma-changed", finished_run, ["resume=true", "algo.algorithm.gamma=0.95"], "algo.algorithm.gamma = 0.95"),
+    # (another shaping is another run dir: named here, the finished run's own)
+    ("resume-shaping-changed", finished_run, ["resume=true", "shaping=none",
+                                              "train.run_dir=${artifacts_dir}/runs/smoke/ddpg-lyapunov/s0"],
+     "resume=true continues a run only with the config it was trained with"),
+    ("resume-env-changed", finished_run, ["resume=true", "env=turtlebot3_stage1"],
+     "resume=true continues a run only with the config it was trained with"),
     ("resume-checkpoint-without-config", old_checkpoint, ["resume=true"], "resume = True"),
     # issue 22, item 7: each of these wrote a run and then raised, raised a traceback, or was accepted
     ("potential-scale-nan", none, ["shaping=potential", "shaping.scale=nan"], "shaping.scale"),
@@ -279,7 +290,8 @@ TRAIN = [
     ("tracking-damaged-store", damaged_store_train, [], "tracking.uri"),
     # issue 35, Stores
     ("tracking-foreign-sqlite", foreign_sqlite_train, [], "tracking.uri"),
-    ("tracking-locked-store", locked_store, [], "tracking.uri"),
+    # locked is not damaged: the sentence says which (wait or retry), not "restore it from a backup"
+    ("tracking-locked-store", locked_store, [], "is locked by another process"),
     ("lyapunov-value-without-critic-hook", none, ["algo.algorithm.class_name=rsl_rl.algorithms:PPO",
                                                   "shaping=lyapunov_value"], "shaping.name = 'lyapunov_value'"),
     # issue 35, one schema (envs/schema.yaml): silent nonsense and unbounded resources, refused by their declaration
@@ -298,6 +310,14 @@ TRAIN = [
     ("replay-buffer-past-memory", none, ["algo=ddpg", "algo.algorithm.buffer_size=100000000", "env.lidar.beams=4096"],
      "algo.algorithm.buffer_size = 100000000"),
     ("undeclared-key", none, ["+train.speed=9"], "train.speed = 9"),
+    # issue 35, the trial's rows that had no test: a traceback after writing mlflow.db, YAML's .nan read as text
+    ("tracking-experiment-empty", none, ["tracking.experiment=''"], "tracking.experiment = ''"),
+    ("goal-points-yaml-nan", none, ["env.goal.points=[[.nan,0.0]]"], "env.goal.points = [['.nan', 0.0]]"),
+    ("goal-points-one-number", none, ["env.goal.points=[[1.0]]"], "env.goal.points = [[1.0]]"),
+    ("reward-weight-nan", none, ["env.reward.terms.progress.weight=nan"], "env.reward.terms.progress.weight = nan"),
+    ("reward-weight-inf", none, ["env.reward.terms.progress.weight=inf"], "env.reward.terms.progress.weight = inf"),
+    ("beams-a-hundred-thousand", none, ["env.lidar.beams=100000"], "env.lidar.beams = 100000"),
+    ("range-max-nan", none, ["env.lidar.range_max=nan"], "env.lidar.range_max = nan"),
 ]
 
 
@@ -464,6 +484,50 @@ def episodes_csv_off_its_declaration(tmp: Path) -> list[str]:
     fields = lines[1].rstrip("\n").split(",")
     fields[5] = "2"
     path.write_text("".join([lines[0], ",".join(fields) + "\n", *lines[2:]]))
+    return []
+
+
+def evaluated(tmp: Path) -> list[str]:
+    """The smoke matrix trained and evaluated, whole: a refusal is then the key's, not the missing runs'."""
+    return evaluated_runs(tmp, lambda entry: None)
+
+
+def eval_json_an_array(tmp: Path) -> list[str]:
+    (_first_cell(tmp).eval_dir / "eval.json").write_text("[1, 2]\n")
+    return []
+
+
+def eval_rate_as_text(tmp: Path) -> list[str]:
+    path = _first_cell(tmp).eval_dir / "eval.json"
+    doc = json.loads(path.read_text())
+    entry = next(iter(doc["starts"].values()))
+    entry["success_rate"] = str(entry["success_rate"])
+    path.write_text(json.dumps(doc))
+    return []
+
+
+def episodes_csv_of_random_bytes(tmp: Path) -> list[str]:
+    (_first_cell(tmp).run_dir / "episodes.csv").write_bytes(bytes(range(256)) * 4)
+    return []
+
+
+def episodes_csv_header_only(tmp: Path) -> list[str]:
+    path = _first_cell(tmp).run_dir / "episodes.csv"
+    path.write_text(path.read_text().splitlines(keepends=True)[0])
+    return []
+
+
+def another_variants_eval_dir(tmp: Path) -> list[str]:
+    """The first cell's evaluate.out_dir holding the second variant's evaluation (issue 35: the report read it as
+    the first's): copied over, as `evaluate.out_dir=<another variant's eval dir>` would have written it."""
+    from tests.pipeline.test_report import fake_runs
+
+    from pipeline.cells import cells
+
+    cfg = composed(tmp)
+    fake_runs(cfg)
+    first, other = cells(cfg)[0], next(c for c in cells(cfg) if c.variant != cells(cfg)[0].variant)
+    shutil.copy2(other.eval_dir / "eval.json", first.eval_dir / "eval.json")
     return []
 
 
@@ -637,6 +701,10 @@ OTHERS = [
                                                                '"{run_dir}", "seed": "0", "tracking_uri": "x"}'), [],
      "evaluate.run_dir"),
     ("report-damaged-store", _report_run, damaged_store, [], "tracking.uri"),
+    # issue 35: the resource bounds hold in every stage (evaluate crashed on these after train refused them)
+    ("evaluate-episodes-100000", _evaluate_run, None, ["evaluate.episodes=100000"], "evaluate.episodes = 100000"),
+    ("evaluate-mesh-segments-1e8", _evaluate_run, None, ["env.pybullet.mesh_segments=100000000"],
+     "env.pybullet.mesh_segments = 100000000"),
     ("tune-storage-foreign-sqlite", tune.run, lambda tmp: foreign_sqlite(tmp, "optuna.db"), [], "tune.storage"),
     # issue 33: eval.json's outcome counts (pipeline/outcomes.py)
     ("report-eval-without-counts", _report_run, eval_without_counts, [], "evaluate.out_dir"),
@@ -647,6 +715,17 @@ OTHERS = [
     ("report-run-json-off-its-declaration", _report_run, run_json_off_its_declaration, [], "train.run_dir"),
     ("report-episodes-csv-off-its-declaration", _report_run, episodes_csv_off_its_declaration, [], "train.run_dir"),
     ("report-evaluated-in-another-world", _report_run, evaluated_in_another_world, [], "evaluate.out_dir"),
+    # issue 35, the trial's report tracebacks, and an evaluation of another variant read as this one's
+    ("report-eval-json-an-array", _report_run, eval_json_an_array, [], "evaluate.out_dir"),
+    ("report-eval-rate-as-text", _report_run, eval_rate_as_text, [], "evaluate.out_dir"),
+    ("report-episodes-csv-random-bytes", _report_run, episodes_csv_of_random_bytes, [], "train.run_dir"),
+    ("report-episodes-csv-header-only", _report_run, episodes_csv_header_only, [], "train.run_dir"),
+    ("report-primary-null", _report_run, evaluated, ["report.verdict.primary=null"], "report.verdict.primary"),
+    ("report-primary-group-train", _report_run, evaluated, ["report.verdict.primary.group=train"],
+     "report.verdict.primary"),
+    ("report-primary-margin-deleted", _report_run, evaluated, ["~report.verdict.margins.success_rate"],
+     "report.verdict.margins"),
+    ("report-another-variants-eval-dir", _report_run, another_variants_eval_dir, [], "evaluate.out_dir"),
     *ROS,
 ]
 
@@ -684,6 +763,32 @@ def test_hydra_errors_are_one_sentence_from_the_command_line(tmp_path):
     assert lines == ["error: algo = 'nope' is invalid: must be one of ddpg, ppo, sac, td3."]
     assert sorted(tmp_path.iterdir()) == []
 
+
+
+@pytest.mark.parametrize("flags", [["-m", "--cfg", "job"], ["--info", "-m"]])
+def test_hydras_own_flag_conflicts_are_one_sentence(tmp_path, monkeypatch, capsys, flags):
+    """Issue 35: `-m --cfg job` was Hydra's ValueError traceback ("Only one of --run, --multirun, --cfg, ...")."""
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(sys, "argv", [train.__file__, *flags, "experiment=smoke", f"tracking.uri={PG}"])
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as exit_:
+        cli.stage_main(train.run)
+    assert exit_.value.code == 2
+    named = " ".join(f for f in flags if f.startswith("-"))
+    line = _one_sentence(capsys.readouterr().err, f"the command line's flags {named!r} are invalid")
+    assert "Only one of --run, --multirun, --cfg" in line
+    assert sorted(tmp_path.iterdir()) == []
+
+
+def test_a_stages_own_value_error_keeps_its_traceback(monkeypatch):
+    """Only Hydra's own ValueError is a command-line sentence: a stage's is its bug, raised as it is."""
+    def run(cfg):
+        raise ValueError("a stage's bug")
+
+    monkeypatch.setattr(sys, "argv", [train.__file__, "experiment=smoke", "hydra/job_logging=none",
+                                      "hydra/hydra_logging=none", "hydra.run.dir=."])
+    with pytest.raises(ValueError, match="a stage's bug"):
+        cli.hydra_main(lambda: run(None))
 
 
 def test_a_store_is_told_locked_damaged_or_foreign(tmp_path, monkeypatch):

@@ -359,6 +359,35 @@ def test_a_second_writer_is_refused_naming_the_holders_pid_and_changes_nothing(t
     assert result["run_id"] and not (out / "eval.json").exists()
 
 
+def test_a_killed_writers_pid_is_never_named_and_its_lock_died_with_it(tmp_path):
+    """Issue 35 (Low): a SIGKILLed writer leaves its pid in .lock (nothing runs to empty it). Its flock died with it,
+    so the next writer goes ahead and empties the file; a holder's sentence names a pid only while that process
+    lives (README: the flock on the folder is the lock, never the file)."""
+    import fcntl
+
+    from pipeline.lock import _holder, one_writer
+
+    folder = tmp_path / "s0"
+    code = ("import sys; from pathlib import Path; from pipeline.lock import one_writer\n"
+            "with one_writer(Path(sys.argv[1]), 'train.run_dir'):\n    print('held', flush=True); input()\n")
+    writer = subprocess.Popen([sys.executable, "-c", code, str(folder)], cwd=ROOT, stdin=subprocess.PIPE,
+                              stdout=subprocess.PIPE, text=True)
+    assert writer.stdout.readline().strip() == "held"
+    assert (folder / ".lock").read_text().strip() == str(writer.pid)
+    assert _holder(folder) == f"another process (pid {writer.pid}) is writing it"
+    writer.send_signal(signal.SIGKILL)
+    writer.wait()
+    assert (folder / ".lock").read_text().strip() == str(writer.pid)  # the dead writer's pid stays in the file
+    assert "pid" not in _holder(folder)  # but it is never named: that process is gone
+    fd = os.open(folder, os.O_RDONLY)
+    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)  # its lock died with it: free at once
+    fcntl.flock(fd, fcntl.LOCK_UN)
+    os.close(fd)
+    with one_writer(folder, "train.run_dir"):
+        assert (folder / ".lock").read_text().strip() == str(os.getpid())
+    assert (folder / ".lock").read_text() == ""
+
+
 def test_a_failed_writer_leaves_no_folder_it_created(tmp_path):
     from pipeline.lock import one_writer
 
