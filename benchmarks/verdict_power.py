@@ -2,6 +2,7 @@
 
     python benchmarks/verdict_power.py [--experiment paper] [--sims 1000] [--seeds 10 20] [--seq-sims 200]
     python benchmarks/verdict_power.py --seeds-csv reports/pooled/results/seeds.csv   # from a committed report
+    python benchmarks/verdict_power.py --seeds --seq-sims 2500 --seeds-csv ...       # AdaStop's rates alone
 
 Reads each variant's per-seed primary measure (report.verdict.primary: success from random starts) from the
 experiment's evaluated runs (dvc repro first), then simulates studies by drawing seeds with replacement from them
@@ -188,7 +189,8 @@ def main() -> None:
     ap.add_argument("--experiment", default="paper")
     ap.add_argument("--sims", type=int, default=1000, help="simulated fixed-design studies per row")
     ap.add_argument("--seq-sims", type=int, default=200, help="simulated sequential studies per row")
-    ap.add_argument("--seeds", type=int, nargs="+", default=[10, 20], help="seeds a side of the fixed design")
+    ap.add_argument("--seeds", type=int, nargs="*", default=[10, 20],
+                    help="seeds a side of the fixed design (none given: the sequential design alone)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--seeds-csv", type=Path, default=None,
                     help="a report's results/seeds.csv instead of the experiment's runs (e.g. reports/pooled/...)")

@@ -374,6 +374,9 @@ def test_verdict_power_from_a_reports_seeds_csv(tmp_path):
     assert all(c.endswith("%") for c in (fixed[1], fixed[2], fixed[5]))
     ddpg, ppo = (float(x.rstrip("%")) for x in fixed[3].split(" · "))
     assert ddpg >= 50.0 and 0.0 <= ppo <= 100.0 and float(fixed[4]) == 10.0
+    # no --seeds values: AdaStop's row alone (its rates, without the fixed designs' hours of exact tests)
+    alone = table_rows(_verdict_power(tmp_path, "--seq-sims", "3", "--seeds").stdout, "design")
+    assert [r[0] for r in alone] == ["sequential (AdaStop, 5 per interim, <= 5)"]
 
 
 def test_update_batching_tiny(capsys):
