@@ -56,6 +56,11 @@ def versus(eager, compiled, args, seconds: float, rounds: int = 3) -> dict:
                strict=True)
     diff = max(float((a.double() - b.double()).abs().max()) for a, b in outs)
     times = [(per_call(eager, args, seconds / 2), per_call(compiled, args, seconds / 2)) for _ in range(rounds)]
+    return summary(times, warm, diff)
+
+
+def summary(times: list[tuple[float, float]], warm: float, diff: float) -> dict:
+    """A row's figures: the median (eager, compiled) time over the interleaved rounds, the warm-up, the difference."""
     return {"eager": statistics.median(t[0] for t in times), "compiled": statistics.median(t[1] for t in times),
             "warm": warm, "diff": diff}
 
@@ -116,9 +121,8 @@ def update_rows(algos: list[str], updates: int) -> list[list]:
             diff = max(diff, *(float((a - b).abs().max()) for x, y in zip(first, outs, strict=True)
                                for a, b in zip(x, y, strict=True)))
             times.append(pair)
-        r = {"eager": statistics.median(t[0] for t in times), "compiled": statistics.median(t[1] for t in times),
-             "warm": warm, "diff": diff}
-        rows.append(row(f"{algo} update, batch 32 ({updates} a round, losses compared)", r, 1e3, "ms"))
+        rows.append(row(f"{algo} update, batch 32 ({updates} a round, losses compared)", summary(times, warm, diff),
+                        1e3, "ms"))
     return rows
 
 

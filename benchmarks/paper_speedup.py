@@ -48,6 +48,7 @@ from benchmarks.common import (
     command_line,
     machine_line,
     markdown_table,
+    pin_threads,
     write_section,
 )
 
@@ -470,7 +471,6 @@ def measure_floors(algos: list[str]) -> dict[str, dict]:
     """Each algorithm's arithmetic floor per env step on this core (benchmarks/train_profile.py's `floor`: one
     iteration of the default config's trainer, its matrix products replayed alone), measured in this process."""
     from benchmarks import train_profile
-    from benchmarks.common import pin_threads
 
     pin_threads(1)  # as the stage commands run: one thread per process
     out = {}
@@ -480,16 +480,22 @@ def measure_floors(algos: list[str]) -> dict[str, dict]:
     return out
 
 
+def train_by_algo(stages: list[dict]) -> dict[str, dict]:
+    """The train stages that counted env steps, summed per algorithm (stage_kind's train@<algo>): steps and wall s."""
+    per: dict[str, dict] = {}
+    for st in stages:
+        stage, _, algo = stage_kind(st["name"]).partition("@")
+        if stage == "train" and st.get("env_steps"):
+            a = per.setdefault(algo, {"steps": 0, "wall": 0.0})
+            a["steps"] += st["env_steps"]
+            a["wall"] += st["wall_s"]
+    return per
+
+
 def floor_table(stages: list[dict], total: float, cores: int, floors: dict[str, dict]) -> str:
     """Per algorithm, the train stages' env steps priced at the floor (on `cores` cores at once, as the stages run
     their cells) against their measured wall time; then the whole pipeline's wall time over the trainings' floor."""
-    per: dict[str, dict] = {}
-    for st in stages:
-        stage, _, cell = st["name"].partition("@")
-        if stage == "train" and st.get("env_steps"):
-            a = per.setdefault(cell.split("-")[0], {"steps": 0, "wall": 0.0})
-            a["steps"] += st["env_steps"]
-            a["wall"] += st["wall_s"]
+    per = train_by_algo(stages)
     rows, floor_all = [], 0.0
     for algo, a in per.items():
         f = floors[algo]
@@ -653,9 +659,8 @@ def main(argv: list[str] | None = None) -> None:
             if a.full_repro:
                 seeds = len(compose([], where).report.matrix.seed)
                 body += "\n" + time_profile(stages, total, seeds, os.cpu_count() or 1)
-                algos = sorted({st["name"].partition("@")[2].split("-")[0] for st in stages
-                                if st["name"].startswith("train@") and st.get("env_steps")})
-                body += "\n" + floor_table(stages, total, os.cpu_count() or 1, measure_floors(algos))
+                floors = measure_floors(sorted(train_by_algo(stages)))
+                body += "\n" + floor_table(stages, total, os.cpu_count() or 1, floors)
             if a.baseline is not None:
                 # the full run's figures first, so that a failure in the comparison does not lose them
                 print("\n".join([*head, body]), flush=True)

@@ -526,7 +526,8 @@ def another_variants_eval_dir(tmp: Path) -> list[str]:
 
     cfg = composed(tmp)
     fake_runs(cfg)
-    first, other = cells(cfg)[0], next(c for c in cells(cfg) if c.variant != cells(cfg)[0].variant)
+    first, *rest = cells(cfg)
+    other = next(c for c in rest if c.variant != first.variant)
     shutil.copy2(other.eval_dir / "eval.json", first.eval_dir / "eval.json")
     return []
 
