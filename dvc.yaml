@@ -57,7 +57,6 @@ stages:
       - artifacts/params_checked.txt
       - envs
       - pipeline/__init__.py
-      - pipeline/atomic.py
       - pipeline/algorithms
       - pipeline/cells.py
       - pipeline/checkpoint.py
@@ -102,7 +101,6 @@ stages:
       - artifacts/runs/${experiment_name}/${item.algo}-${item.shaping}
       - envs
       - pipeline/__init__.py
-      - pipeline/atomic.py
       - pipeline/cells.py
       - pipeline/cli.py
       - pipeline/drive.py
@@ -136,7 +134,6 @@ stages:
       - reports/figures/world.png
       - envs
       - pipeline/__init__.py
-      - pipeline/atomic.py
       - pipeline/cells.py
       - pipeline/cli.py
       - pipeline/errors.py

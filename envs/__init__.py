@@ -17,7 +17,7 @@ import gymnasium
 from omegaconf import DictConfig
 
 from envs.batched import BatchedNavEnv
-from envs.config import ConfigError, choose, load_env_cfg
+from envs.config import ConfigError, choose, load_env_cfg, require
 from envs.nav_env import NaNActionError, NavVecEnv
 from envs.observation import observation_size
 from envs.pybullet_engine import PybulletNavEnv
@@ -27,11 +27,21 @@ BACKENDS: dict[str, type[NavVecEnv]] = {"batched": BatchedNavEnv, "pybullet": Py
 
 
 def make(
-    cfg: DictConfig | dict[str, Any], num_envs: int, backend: str = "batched", seed: int = 0, device: str = "cpu"
+    cfg: DictConfig | dict[str, Any], num_envs: int, backend: str = "batched", seed: int = 0, device: str = "cpu",
+    compile: bool = False,
 ) -> NavVecEnv:
-    """Build `num_envs` envs of the composed env config `cfg` on `backend` ("batched" or "pybullet")."""
+    """Build `num_envs` envs of the composed env config `cfg` on `backend` ("batched" or "pybullet").
+
+    compile: run the step's pure part as one AOTInductor call (envs/step_kernel.py; batched only): several times
+    faster at few envs, equal to eager to float32 rounding rather than bit for bit. Training never uses it."""
+    require(isinstance(compile, bool), "compile", compile, "must be true or false")
     engine = choose(BACKENDS, "backend", backend)
-    return engine(World.from_cfg(cfg), num_envs, seed=seed, device=device)
+    env = engine(World.from_cfg(cfg), num_envs, seed=seed, device=device)
+    if compile:
+        from envs.step_kernel import compile_step  # torch.export and inductor load only when asked for
+
+        compile_step(env)
+    return env
 
 
 gymnasium.register(

@@ -20,6 +20,7 @@ plugins read std::chrono::steady_clock from when they loaded, and its reset_burg
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
@@ -71,10 +72,16 @@ class Waypoints:
     def period_s(self) -> float:
         return float(self._legs()[2].sum()) / self.speed
 
+    @functools.cached_property
+    def _loop_length(self) -> float:
+        # the path's length as a number, computed once from the data: pose_at uses it as a constant, so a traced
+        # step (envs/step_kernel.py) reads no tensor's value
+        return float(torch.cumsum(self._legs()[2], 0)[-1])
+
     def pose_at(self, x: float, y: float, yaw: float, t: torch.Tensor) -> tuple[torch.Tensor, ...]:
         p, q, length = self._legs()
         ends = torch.cumsum(length, 0)
-        dist = torch.remainder(t.to(torch.float64) * self.speed, float(ends[-1]))
+        dist = torch.remainder(t.to(torch.float64) * self.speed, self._loop_length)
         k = torch.searchsorted(ends, dist, right=True).clamp(max=len(ends) - 1)
         start = ends[k] - length[k]
         f = ((dist - start) / length[k].clamp_min(1e-12)).unsqueeze(-1)

@@ -1,6 +1,8 @@
 """One env as a gymnasium.Env, for CleanRL-style single-env loops: `gymnasium.make("lyapnav/TurtleBot3Stage2-v0")`.
 
-It steps `envs.make(cfg, 1, backend)`, the one task core, so its episodes are that VecEnv's step for step. For
+It steps `envs.make(cfg, 1, backend)`, the one task core, so its episodes are that VecEnv's step for step.
+`gymnasium.make(..., compile=True)` runs that core's step compiled (envs/step_kernel.py): ~5x the steps/s, the
+same episodes to float32 rounding (benchmarks/env_throughput.py --compiled measures both). For
 many envs at once use the adapters over the same core at any N: `gymnasium.make_vec(...,
 vectorization_mode="vector_entry_point")` (envs/gym_vector.py) or, for Stable-Baselines3, envs/sb3.py.
 """
@@ -38,8 +40,9 @@ class TurtleBot3NavEnv(gymnasium.Env):
         env: str = "turtlebot3_stage2",
         reward: str = "progress",
         backend: str = "batched",
+        compile: bool = False,
     ):
-        self.core = envs.make(cfg if cfg is not None else load_env_cfg(env, reward), 1, backend)
+        self.core = envs.make(cfg if cfg is not None else load_env_cfg(env, reward), 1, backend, compile=compile)
         self.observation_space = numpy_io.observation_space(self.core)
         self.action_space = numpy_io.action_space()
         self._next_obs: np.ndarray | None = None  # after an ending step: the new episode's first observation

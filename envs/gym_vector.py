@@ -86,7 +86,9 @@ def make_vector_env(
     reward: str = "progress",
     backend: str = "batched",
     seed: int = 0,
+    compile: bool = False,
 ) -> NavVectorEnv:
-    """`gymnasium.make_vec`'s vector entry point: `envs.make(cfg, num_envs, backend, seed)`, the config
-    conf/env/<env>.yaml with reward <reward> when `cfg` is None (the gym env's keywords)."""
-    return NavVectorEnv(envs.make(cfg if cfg is not None else load_env_cfg(env, reward), num_envs, backend, seed))
+    """`gymnasium.make_vec`'s vector entry point: `envs.make(cfg, num_envs, backend, seed, compile=compile)`, the
+    config conf/env/<env>.yaml with reward <reward> when `cfg` is None (the gym env's keywords)."""
+    cfg = cfg if cfg is not None else load_env_cfg(env, reward)
+    return NavVectorEnv(envs.make(cfg, num_envs, backend, seed, compile=compile))

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from abc import abstractmethod
-from typing import Any
+from typing import Any, NamedTuple
 
 import torch
 from rsl_rl.env import VecEnv
@@ -27,10 +27,52 @@ class NaNActionError(ValueError):
     """An action was NaN or infinite: the policy that produced it has diverged."""
 
 
+NAN_ACTIONS = "actions contain NaN or infinity: every action must be a number in [-1, 1]."
+
+
+class StepIn(NamedTuple):
+    """What one step reads of the env's state ([N, ...] tensors; layout: envs.layout's per-env obstacles or None)."""
+
+    pose: torch.Tensor
+    goal: torch.Tensor
+    d_prev: torch.Tensor
+    d0: torch.Tensor
+    length: torch.Tensor  # episode_length_buf
+    sim_steps: torch.Tensor
+    world_steps: torch.Tensor
+    ep_return: torch.Tensor
+    ep_goals: torch.Tensor
+    layout: dict[str, torch.Tensor] | None
+
+
+class StepOut(NamedTuple):
+    """What one step computes (NavVecEnv.advance), before any env is reset."""
+
+    pose: torch.Tensor
+    sim_steps: torch.Tensor
+    world_steps: torch.Tensor
+    ranges: torch.Tensor
+    d: torch.Tensor
+    obs: torch.Tensor
+    length: torch.Tensor
+    ep_return: torch.Tensor
+    ep_goals: torch.Tensor
+    rewards: torch.Tensor
+    collision: torch.Tensor
+    reached: torch.Tensor
+    time_outs: torch.Tensor
+    dones: torch.Tensor
+    respawn: torch.Tensor
+    flags: torch.Tensor  # [2] bool: every action finite; some env ended or reached its goal (the resets to do)
+    log: tuple[torch.Tensor, ...]  # each reward term's mean over the envs, in Reward.names' order
+
+
 class NavVecEnv(VecEnv):
     """N TurtleBot3 envs: per-env auto-reset, ROBOTIS goal respawn, collision, goal and timeout."""
 
     num_actions = 2
+    #: whether the engine's LiDAR (`_lidar_at`) reads only its arguments and writes nothing: then `advance` is pure
+    pure_lidar = False
     #: the attributes holding one row per env ([N, ...] tensors): the state adapters may read or set env by env
     PER_ENV = ("pose", "goal", "ranges", "d0", "d_prev", "episode_length_buf", "sim_steps", "world_steps",
                "ep_return", "ep_goals", "obs")
@@ -55,6 +97,7 @@ class NavVecEnv(VecEnv):
         self.obstacle_info = bool(c["observation"]["obstacle_info"])
         self.num_obs = observation_size(c)
         self.reward = Reward(c["reward"])
+        self._advance = self.advance  # the step's pure part; envs/step_kernel.py swaps in its compiled form
         self.gen = torch.Generator(device=self.device).manual_seed(int(seed))
 
         kw = {"device": self.device, "dtype": torch.float32}
@@ -129,8 +172,13 @@ class NavVecEnv(VecEnv):
     def motion_times(self, ids: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
         """Each motion clock's time (s, float64) for the envs `ids`: "episode" (sim_time) and "world" (since the env
         was created). [N] or [len(ids)] each"""
-        world = self.world_steps if ids is None else self.world_steps[ids]
-        return {"episode": self.sim_time(ids).double(), "world": (world.to(torch.float32) * self.dt).double()}
+        sel = slice(None) if ids is None else ids
+        return self.clock_times(self.sim_steps[sel], self.world_steps[sel])
+
+    def clock_times(self, sim_steps: torch.Tensor, world_steps: torch.Tensor) -> dict[str, torch.Tensor]:
+        """motion_times of the envs at those step counts [K] (each clock's seconds, float64)."""
+        return {"episode": (sim_steps.to(torch.float32) * self.dt).double(),
+                "world": (world_steps.to(torch.float32) * self.dt).double()}
 
     def reset_to(self, poses: torch.Tensor, goals: torch.Tensor, steps: torch.Tensor | None = None,
                  world_steps: torch.Tensor | None = None) -> TensorDict:
@@ -159,34 +207,30 @@ class NavVecEnv(VecEnv):
     def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict[str, Any]]:
         """One 0.2 s control step for every env. actions [N, 2] in [-1, 1] (clipped); another shape, NaN or
         infinity is an error."""
+        obs, rewards, dones, extras = self.step_tensors(actions)
+        return TensorDict({"policy": obs}, batch_size=[self.num_envs], device=self.device), rewards, dones, extras
+
+    def step_tensors(self, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, dict[str, Any]]:
+        """`step` with the observations as the bare [N, D] tensor (the numpy adapters need no TensorDict)."""
         if not self._initialised:
             self.reset()
         actions = torch.as_tensor(actions, dtype=torch.float32, device=self.device)
         if tuple(actions.shape) != (self.num_envs, 2):  # never broadcast or drop a column: one (v, w) per env
             raise ValueError(f"actions of shape {tuple(actions.shape)} are invalid: must be ({self.num_envs}, 2), one "
                              "action in [-1, 1]^2 per env.")
-        if not bool(torch.isfinite(actions).all()):  # +-inf too: a diverged policy's, not a command to clip
-            raise NaNActionError("actions contain NaN or infinity: every action must be a number in [-1, 1].")
-        v, w = velocity(actions, self.v_min, self.v_max, self.w_max)  # clipped to [-1, 1] (envs/observation.py)
-        self.move(v, w)
-
-        d, heading = self._goal_geometry(self.pose, self.goal)
-        collision = self.ranges.amin(1) < self.collision_range
-        reached = d < self.reach
-        s = StepData(heading, d, self.d_prev, self.d0, w, reached, collision, self.v_max, self.dt)
-        rewards, parts = self.reward(s)
-
-        self.episode_length_buf += 1
-        self.ep_return += rewards
-        self.ep_goals += reached.float()
-        terminated = collision | (reached & (not self.respawn_goal))
-        time_outs = (self.episode_length_buf >= self.max_episode_length) & ~terminated
-        dones = terminated | time_outs
-        self.d_prev = d
-        self.obs = self._observe(self.pose, self.goal, self.ranges, d, heading)
+        # +-inf too: a diverged policy's, not a command to clip. advance says so in its flags; where something would
+        # change before they are read (a LiDAR noise draw, an engine that moves its bodies), it is checked first
+        if (self.noise_std > 0 or not self.pure_lidar) and not bool(torch.isfinite(actions).all()):
+            raise NaNActionError(NAN_ACTIONS)
+        # the pure part of the step (envs/step_kernel.py may run it compiled), then its results made the state
+        out = self._advance(self._step_in(), actions, self._noise())
+        finite, any_end = out.flags.tolist()  # one read of two values: each read of a tensor costs ~5 us here
+        if not finite:
+            raise NaNActionError(NAN_ACTIONS)
+        self._commit(out)
         terminal_obs, terminal_pose, episode = self.obs, self.pose, None
-        respawn = reached & ~dones
-        if bool((dones | respawn).any()):
+        collision, reached, dones = out.collision, out.reached, out.dones
+        if any_end:
             terminal_obs, terminal_pose = self.obs.clone(), self.pose.clone()
             ended = dones.nonzero().squeeze(1)
             # the one count of episode totals: the episodes that end here, in the order of dones.nonzero()
@@ -196,31 +240,85 @@ class NavVecEnv(VecEnv):
                 "goals": self.ep_goals[ended].clone(),
                 "collision": collision[ended].float(),
             }
-            self._respawn_goals(respawn.nonzero().squeeze(1))
+            self._respawn_goals(out.respawn.nonzero().squeeze(1))
             self._reset_envs(ended, reached[ended])
         extras = {
-            "time_outs": time_outs,
+            "time_outs": out.time_outs,
             "goal_reached": reached,
             "collision": collision,
             "terminal_obs": terminal_obs,
             "terminal_pose": terminal_pose,
             # each reward term's mean over the envs this step (rsl_rl's Logger averages them per iteration)
-            "log": {f"reward/{k}": v.mean() for k, v in parts.items()},
+            "log": {f"reward/{k}": v for k, v in zip(self.reward.names, out.log, strict=True)},
         }
         if episode is not None and len(episode["return"]):
             extras["episode"] = episode  # only on steps where episodes end: nothing zero-filled to average in
-        obs = TensorDict({"policy": self.obs}, batch_size=[self.num_envs], device=self.device)
-        return obs, rewards, dones, extras
+        return self.obs, out.rewards, dones, extras
+
+    def advance(self, s: StepIn, actions: torch.Tensor, noise: torch.Tensor | None) -> StepOut:
+        """The step as a pure function of the state `s`: motion, LiDAR, reward, ends and observation, no reset and
+        no write to the env (the batched engine's LiDAR reads nothing else either, so envs/step_kernel.py can
+        compile it). `noise`: the LiDAR noise [N, beams] drawn for this step, None without any."""
+        v, w = velocity(actions, self.v_min, self.v_max, self.w_max)  # clipped to [-1, 1] (envs/observation.py)
+        pose, sim_steps, world_steps, ranges = self._motion(s, v, w, noise)
+        d, heading = self._goal_geometry(pose, s.goal)
+        collision = ranges.amin(1) < self.collision_range
+        reached = d < self.reach
+        rewards, parts = self.reward(StepData(heading, d, s.d_prev, s.d0, w, reached, collision, self.v_max, self.dt))
+        length = s.length + 1
+        terminated = collision | (reached & (not self.respawn_goal))
+        time_outs = (length >= self.max_episode_length) & ~terminated
+        dones = terminated | time_outs
+        respawn = reached & ~dones
+        return StepOut(
+            pose, sim_steps, world_steps, ranges, d, self._observe(pose, s.goal, ranges, d, heading), length,
+            s.ep_return + rewards, s.ep_goals + reached.float(), rewards, collision, reached, time_outs, dones,
+            respawn, torch.stack((torch.isfinite(actions).all(), (dones | respawn).any())),
+            tuple(v.mean() for v in parts.values()))
+
+    def _motion(self, s: StepIn, v: torch.Tensor, w: torch.Tensor, noise: torch.Tensor | None):
+        """Every robot driven at v (m/s) and omega (rad/s) [N] for one control step from `s`: its new pose, clocks
+        and (clipped) LiDAR ranges there."""
+        pose = self._integrate(s.pose, v, w)
+        sim_steps, world_steps = s.sim_steps + 1, s.world_steps + 1
+        ranges = self._lidar_at(pose, sim_steps, world_steps, s.layout)
+        if noise is not None:
+            ranges = ranges + self.noise_std * noise
+        return pose, sim_steps, world_steps, clip_ranges(ranges, self.range_min, self.range_max)
+
+    def _step_in(self) -> StepIn:
+        layout = self.layout.tensors(None) if self.layout is not None else None
+        return StepIn(self.pose, self.goal, self.d_prev, self.d0, self.episode_length_buf, self.sim_steps,
+                      self.world_steps, self.ep_return, self.ep_goals, layout)
+
+    def _noise(self) -> torch.Tensor | None:
+        # drawn where the LiDAR is read: the generator's stream is the same whichever way the step runs
+        if self.noise_std > 0:
+            return torch.randn((self.num_envs, self.beams), generator=self.gen, device=self.device)
+        return None
+
+    def _commit(self, out: StepOut) -> None:
+        # the step's new tensors become the state, as the observations always did: a tensor handed out (extras'
+        # terminal_pose, an observation) is never written by a later step; resets then write into these new ones
+        self.pose, self.sim_steps, self.world_steps = out.pose, out.sim_steps, out.world_steps
+        self.episode_length_buf, self.ep_return, self.ep_goals = out.length, out.ep_return, out.ep_goals
+        self.ranges, self.d_prev, self.obs = out.ranges, out.d, out.obs
 
     def move(self, v: torch.Tensor, w: torch.Tensor) -> None:
         """The motion half of `step`: every robot driven at v (m/s) and omega (rad/s) [N] for one control step, the
         clocks advanced, its LiDAR read at the new pose; no reward, end or observation. pipeline.ros_world moves its
         robot with it at the commanded velocities themselves, which an action recovered from them would round."""
-        self._integrate(v, w)
-        self.sim_steps += 1
-        self.world_steps += 1
+        self.pose, self.sim_steps, self.world_steps, self.ranges = self._motion(self._step_in(), v, w, self._noise())
+
+    def _lidar_at(self, pose: torch.Tensor, sim_steps: torch.Tensor, world_steps: torch.Tensor,
+                  layout: dict[str, torch.Tensor] | None) -> torch.Tensor:
+        """Raw ranges [N, beams] of every env at `pose` and those clocks. An engine whose LiDAR reads its own bodies
+        (pybullet) puts the env there first; the batched engine casts them without writing anything."""
+        self.pose.copy_(pose)
+        self.sim_steps.copy_(sim_steps)
+        self.world_steps.copy_(world_steps)
         self._place(None)
-        self.ranges = self._read_lidar(None)
+        return self._cast(None)
 
     def close(self) -> None:
         """Free the engine's resources (pybullet: its client); the batched engine holds none."""
@@ -256,15 +354,15 @@ class NavVecEnv(VecEnv):
         self._initialised = True
 
     # ---- task internals -------------------------------------------------------------------------
-    def _integrate(self, v: torch.Tensor, w: torch.Tensor) -> None:
+    def _integrate(self, pose: torch.Tensor, v: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
+        """The poses [N, 3] after driving at v, omega [N] for one control step from `pose`."""
         # exact unicycle arc over dt: chord = v dt sinc(w dt / 2) along yaw + w dt / 2
         # (torch.sinc(x) = sin(pi x) / (pi x), hence the 2*pi)
         half_turn = w * (0.5 * self.dt)
         chord = v * self.dt * torch.sinc(half_turn / math.pi)
-        mid = self.pose[:, 2] + half_turn
-        self.pose[:, 0] += chord * torch.cos(mid)
-        self.pose[:, 1] += chord * torch.sin(mid)
-        self.pose[:, 2] = wrap_angle(self.pose[:, 2] + 2 * half_turn)
+        mid = pose[:, 2] + half_turn
+        return torch.stack((pose[:, 0] + chord * torch.cos(mid), pose[:, 1] + chord * torch.sin(mid),
+                            wrap_angle(pose[:, 2] + 2 * half_turn)), 1)
 
     def _read_lidar(self, ids: torch.Tensor | None) -> torch.Tensor:
         ranges = self._cast(ids)

@@ -71,21 +71,23 @@ def check_seed(seed: Any, why: str = "") -> None:
 def step(env: NavVecEnv, actions) -> NumpyStep:
     """Step every env with `actions` [N, 2] (numpy or torch) and hand the results back as numpy."""
     with torch.inference_mode():
-        td, reward, done, extras = env.step(torch.as_tensor(np.asarray(actions), dtype=torch.float32))
+        obs, reward, done, extras = env.step_tensors(torch.from_numpy(np.ascontiguousarray(actions, np.float32)))
     # the env computes these tensors afresh every step and never writes them again: no copies needed, but of
     # the observations, the env's own buffer (NavVecEnv.obs)
     truncated = extras["time_outs"].cpu().numpy()
     done = done.cpu().numpy()
-    ended = np.flatnonzero(done)
-    if len(ended):
+    if "episode" in extras:  # some env ended (the env reports episodes only then); most steps end none
+        ended = np.flatnonzero(done)
+        terminated = done & ~truncated
         episode = extras["episode"]  # its rows follow dones.nonzero(): ascending, as `ended`
         final_obs = extras["terminal_obs"][torch.from_numpy(ended)].cpu().numpy()
         ret, length = episode["return"].cpu().numpy(), episode["length"].cpu().numpy().astype(np.int64)
-    else:
+    else:  # nothing ended: nothing terminated, without a numpy op (each costs ~4 us on arrays of one env)
+        ended, terminated = np.zeros(0, np.int64), np.zeros(env.num_envs, bool)
         final_obs = np.zeros((0, env.num_obs), np.float32)
         ret, length = np.zeros(0, np.float32), np.zeros(0, np.int64)
     return NumpyStep(
-        obs=td["policy"].cpu().numpy().copy(), reward=reward.cpu().numpy(), terminated=done & ~truncated,
+        obs=obs.cpu().numpy().copy(), reward=reward.cpu().numpy(), terminated=terminated,
         truncated=truncated, goal_reached=extras["goal_reached"].cpu().numpy(),
         collision=extras["collision"].cpu().numpy(), ended=ended, final_obs=final_obs,
         episode_return=ret, episode_length=length,

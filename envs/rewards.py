@@ -79,6 +79,7 @@ class Reward:
             (name, choose(TERMS, f"env.reward.terms.{name}.fn", t["fn"]), float(t["weight"]), t.get("params") or {})
             for name, t in reward_cfg["terms"].items()
         ]
+        self.names = tuple(name for name, *_ in self.terms)
 
     def __call__(self, s: StepData) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
         parts = {name: weight * fn(s, **params) for name, fn, weight, params in self.terms}

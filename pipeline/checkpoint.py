@@ -1,7 +1,7 @@
 """The one checkpoint writer and reader of the train stage (every runner's state goes through them).
 
 A checkpoint holds tensors, numbers, strings and plain containers only, so `read` loads it with
-``weights_only=True``: a checkpoint cannot run code. `write` is the one atomic write (``pipeline.atomic``): a
+``weights_only=True``: a checkpoint cannot run code. `write` is the one atomic write (``envs.atomic``): a
 kill mid-write leaves the previous checkpoint intact.
 """
 
@@ -12,7 +12,7 @@ from typing import Any
 
 import torch
 
-from pipeline.atomic import staged
+from envs.atomic import staged
 
 
 def write(state: Any, path: Path) -> None:

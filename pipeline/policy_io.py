@@ -16,7 +16,7 @@ from pathlib import Path
 import torch
 
 from envs.config import ConfigError
-from pipeline.atomic import staged
+from envs.atomic import staged
 
 
 def load_policy(path: str | os.PathLike, key: str = "evaluate.run_dir") -> torch.jit.ScriptModule:

@@ -25,7 +25,7 @@ from mlflow.tracking import MlflowClient
 from rsl_rl.utils.log_writer import LogWriter
 
 from envs.config import ConfigError, require
-from pipeline.atomic import staged
+from envs.atomic import staged
 from pipeline.uri import redacted, redacted_config, scrub
 
 T = TypeVar("T")

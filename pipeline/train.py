@@ -34,7 +34,7 @@ from tqdm import tqdm
 import envs
 from envs.config import CONF_DIR, ConfigError, load_group_file, choose, is_int, require, to_dict
 from pipeline import checkpoint
-from pipeline.atomic import STAGING, staged
+from envs.atomic import STAGING, staged
 from pipeline.cli import stage_main
 from pipeline.lock import contents, one_writer
 from pipeline.errors import NaNError
@@ -387,7 +387,7 @@ class Session:
                 old.finish("KILLED")
             for name in RUN_FILES:  # ours only: a file we did not write stays, and so does the lock we hold
                 (out / name).unlink(missing_ok=True)
-        # a write killed mid-way (pipeline.atomic; a kill in the ONNX export leaves its empty scratch folder): ours by
+        # a write killed mid-way (envs.atomic; a kill in the ONNX export leaves its empty scratch folder): ours by
         # its name, and no other writer's, since this process holds the run dir's lock; resumed or replaced alike
         for left in out.glob(f"{STAGING}*"):
             shutil.rmtree(left, ignore_errors=True)

@@ -40,7 +40,7 @@ from optuna.trial import FrozenTrial, Trial, TrialState  # noqa: E402
 from envs import BACKENDS  # noqa: E402
 from envs.config import ConfigError, choose, is_int, is_real, require, to_dict  # noqa: E402
 from pipeline import train  # noqa: E402
-from pipeline.atomic import staged  # noqa: E402
+from envs.atomic import staged  # noqa: E402
 from pipeline.cli import stage_main  # noqa: E402
 from pipeline.evaluate import metrics, rollout  # noqa: E402
 from pipeline.policy_io import load_policy  # noqa: E402

@@ -28,7 +28,7 @@ from pipeline.report.arms import Sequential, Spec
 from pipeline.report.inputs import load, validate
 from pipeline.report.mlflow_log import log_report
 from pipeline.report.summary import summarise
-from pipeline.atomic import STAGING, staged
+from envs.atomic import STAGING, staged
 from pipeline.lock import one_writer, readers
 from pipeline.tracking import check_uri
 

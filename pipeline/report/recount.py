@@ -42,7 +42,7 @@ from envs.schema import check_row
 from pipeline.cli import run_stage
 from pipeline.outcomes import OUTCOMES
 from pipeline.params import recompose
-from pipeline.atomic import staged
+from envs.atomic import staged
 from pipeline.report import design, hypotheses, inputs, markdown, render, stats, tables
 from pipeline.report.arms import CONTRAST, SHAPING, Contrast, Question, Spec, algorithm_questions, shaping_questions
 from pipeline.report.measures import MEASURES, measure
@@ -266,7 +266,7 @@ def splice(text: str, top: str, part: str, lead: str, headings: tuple[str, ...],
 def rewrite(rep: Committed, summary: Summary, n: int) -> None:
     """A committed report's verdict part re-rendered from `summary` (exact counts, with the which-algorithm family):
     report.md's verdict sections and design note, results/' verdict and failing tables, metrics.json's verdicts.
-    Everything is rendered before anything is written; each file is replaced whole (pipeline.atomic)."""
+    Everything is rendered before anything is written; each file is replaced whole (envs.atomic)."""
     cfg, kind = rep.cfg, summary.spec.kind
     template, lead, headings = PARTS[kind]
     if kind == CONTRAST:

@@ -19,7 +19,6 @@ stages:
       - artifacts/params_checked.txt
       - envs
       - pipeline/__init__.py
-      - pipeline/atomic.py
       - pipeline/algorithms
       - pipeline/checkpoint.py
       - pipeline/cli.py

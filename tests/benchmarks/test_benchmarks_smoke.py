@@ -486,3 +486,24 @@ def test_paper_speedup_measures_each_algorithms_floor_in_process():
     assert set(floors) == {"ddpg"} and f["floor_us"] > 0 and f["gflops"] > 0
     # DDPG at the paper's networks, batch 32, one update per vector step of 16 envs: ~6 MFLOP per env step
     assert 4 < f["mflop_per_step"] < 8
+
+
+def test_compiled_step_tiny(tmp_path):
+    """compiled_step (issue 36) writes, per world, the four paths eager beside compiled (gym at N = 1, the VecEnv
+    at N = 1 and 16, gym's make_vec at 16) and each kernel's cold build, load and agreement with eager."""
+    from benchmarks import compiled_step
+
+    report = tmp_path / "bench.md"
+    compiled_step.main(["--seconds", "0.02", "--rounds", "1", "--envs", "turtlebot3_stage2", "--agree", "30",
+                        "--report", str(report)])
+    text = section(report, "compiled_step")
+    rows = table_rows(text, "world")
+    assert [r[1].split(" (")[0] for r in rows] == ["gymnasium.make, N = 1", "VecEnv step, N = 1",
+                                                   "VecEnv step, N = 16", "gymnasium.make_vec, N = 16"]
+    for r in rows:
+        assert float(r[2].replace(",", "")) > 0 and float(r[3].replace(",", "")) > 0 and r[4].endswith(")")
+    warm = table_rows(text, "kernel of")
+    assert [w[1] for w in warm] == ["1", "16"]
+    for w in warm:
+        # a cold build compiles (seconds); a load reads the package; eager and compiled agree to float32 rounding
+        assert float(w[2]) > float(w[3]) > 0 and float(w[4]) < 1e-3 and w[5] == "yes"

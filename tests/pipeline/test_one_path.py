@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from pipeline.atomic import STAGING, staged
+from envs.atomic import STAGING, staged
 
 ROOT = Path(__file__).resolve().parents[2]
 SOURCES = sorted(p for d in ("envs", "pipeline", "benchmarks") for p in (ROOT / d).rglob("*.py"))
@@ -36,7 +36,7 @@ def calls(path: Path, name: str) -> list[int]:
 
 def test_only_the_atomic_module_renames_files_into_place():
     renames = {str(p.relative_to(ROOT)): calls(p, "os.replace") for p in SOURCES}
-    assert {p: lines for p, lines in renames.items() if lines} == {"pipeline/atomic.py": renames["pipeline/atomic.py"]}
+    assert {p: lines for p, lines in renames.items() if lines} == {"envs/atomic.py": renames["envs/atomic.py"]}
 
 
 def test_staged_replaces_on_success_and_leaves_the_folder_as_it_was_on_error(tmp_path):

@@ -5,7 +5,8 @@ renamed into place, so a reader (or a kill mid-write) sees the previous file or 
         (tmp / "run.json").write_text(...)      # any number of files and folders
     # here out/run.json is the new one; an error inside the block leaves out/ as it was
 
-Every checkpoint, run marker, exported policy, report, tuning output and new MLflow store goes through `staged`.
+Every checkpoint, run marker, exported policy, report, tuning output, new MLflow store and compiled step
+(envs/step_kernel.py) goes through `staged`.
 """
 
 from __future__ import annotations
