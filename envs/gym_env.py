@@ -1,8 +1,8 @@
 """One env as a gymnasium.Env, for CleanRL-style single-env loops: `gymnasium.make("lyapnav/TurtleBot3Stage2-v0")`.
 
 It steps `envs.make(cfg, 1, backend)`, the one task core, so its episodes are that VecEnv's step for step.
-`gymnasium.make(..., compile=True)` runs that core's step compiled (envs/step_kernel.py): ~5x the steps/s, the
-same episodes to float32 rounding (benchmarks/env_throughput.py --compiled measures both). For
+`gymnasium.make(..., compile=True)` runs that core's step compiled (envs/step_kernel.py): 7-10x the steps/s, the
+same episodes to float32 rounding (benchmarks/compiled_step.py measures both). For
 many envs at once use the adapters over the same core at any N: `gymnasium.make_vec(...,
 vectorization_mode="vector_entry_point")` (envs/gym_vector.py) or, for Stable-Baselines3, envs/sb3.py.
 """

@@ -5,7 +5,7 @@
 
 Why AOTInductor and not torch.compile: at one env a step is ~145 tiny ops (~3.5 us of dispatch each), and a
 torch.compile'd call costs ~40 us of guards and wrapper on this CPU even for `x * 2 + 1`, while a loaded
-AOTInductor package's `loader.run` costs ~2 us (benchmarks/compile_trial.py measures the step both ways).
+AOTInductor package's `loader.run` costs ~2 us (benchmarks/compiled_step.py measures the step both ways).
 
 What is compiled is the one task: torch.export traces `advance` itself (motion, the batched engine's cast,
 reward, ends, observation), so there is no second copy to keep equal. Inductor fuses and reorders float math,
