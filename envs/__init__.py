@@ -40,7 +40,11 @@ def make(
     if compile:
         from envs.step_kernel import compile_step  # torch.export and inductor load only when asked for
 
-        compile_step(env)
+        try:
+            compile_step(env)
+        except BaseException:
+            env.close()  # a refused or failed build leaves no engine behind (pybullet's client)
+            raise
     return env
 
 

@@ -47,6 +47,10 @@ run.json:
   tracking_uri: str            # redacted (pipeline.uri): never the real one
   finished.episodes: int [0, inf) | null
   finished.env_steps: int [0, inf) | null
+  machine.cpu: str | null      # the machine that last wrote it (envs/machine.py); null: written before it was kept
+  machine.isa: str | null      # the vector ISA torch dispatches its kernels for
+  machine.blas: str | null
+  machine.torch: str | null
 
 # pipeline.recorder's rows, one per finished training episode, read by the report (the reward curves)
 episodes.csv:

@@ -28,7 +28,7 @@ import torch
 import torch.utils._pytree as pytree
 
 from envs.atomic import staged
-from envs.config import require
+from envs.config import ConfigError, require
 from envs.nav_env import NavVecEnv, StepIn, StepOut
 
 
@@ -69,11 +69,18 @@ class CompiledAdvance:
     """`advance` of one env as a loaded AOTInductor package; called as env.advance is."""
 
     def __init__(self, env: NavVecEnv, cache_dir: Path | None = None):
-        require(env.pure_lidar, "backend", type(env).__name__, "must be batched (BatchedNavEnv) to compile the step: "
-                "pybullet's LiDAR is its own C++ engine, read body by body")
+        from envs import BACKENDS  # the engines by the name a user gave (envs/__init__ imports this module lazily)
+
+        backend = next((k for k, v in BACKENDS.items() if type(env) is v), type(env).__name__)
+        require(env.pure_lidar, "backend", backend, "must be batched to compile the step: pybullet's LiDAR is its "
+                "own C++ engine, read body by body")
         require(env.device.type == "cpu", "device", str(env.device), "must be cpu to compile the step")
         cache = Path(cache_dir) if cache_dir is not None else default_cache_dir()
-        cache.mkdir(mode=0o700, parents=True, exist_ok=True)
+        try:
+            cache.mkdir(mode=0o700, parents=True, exist_ok=True)
+        except OSError as e:
+            raise ConfigError(f"step kernel cache = {str(cache)!r} is invalid: it cannot be created ({e.strerror}); "
+                              "set LYAPNAV_CACHE to a directory of this user's.") from None
         _private(cache)
         # traced on copies made outside inference mode: an env already stepped in it holds inference tensors
         with torch.inference_mode(False), torch.no_grad():

@@ -35,6 +35,7 @@ import envs
 from envs.config import CONF_DIR, ConfigError, load_group_file, choose, is_int, require, to_dict
 from pipeline import checkpoint
 from envs.atomic import STAGING, staged
+from envs.machine import machine
 from pipeline.cli import stage_main
 from pipeline.lock import contents, one_writer
 from pipeline.errors import NaNError
@@ -202,7 +203,8 @@ def read_marker(out: Path) -> dict[str, Any] | None:
 
 
 def _write_marker(out: Path, cfg: DictConfig, run_id: str | None, finished: dict[str, int] | None = None) -> None:
-    doc = {**binding(out, cfg.seed, run_id), "tracking_uri": redacted(cfg.tracking.uri)}
+    # the machine that wrote it: its numbers are this config and seed's on this CPU (envs/machine.py)
+    doc = {**binding(out, cfg.seed, run_id), "tracking_uri": redacted(cfg.tracking.uri), "machine": machine()}
     with staged(out) as tmp:
         (tmp / "run.json").write_text(json.dumps({**doc, **({"finished": finished} if finished else {})}) + "\n")
 

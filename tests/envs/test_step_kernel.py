@@ -137,8 +137,8 @@ def test_gymnasium_make_compile_runs_the_eager_episodes(cache_root, monkeypatch)
 def test_what_cannot_be_compiled_or_loaded_safely_is_one_sentence(tmp_path, env_cfg):
     with pytest.raises(ConfigError, match=r"^compile = 'yes' is invalid: must be true or false\.$"):
         envs.make(env_cfg, 1, compile="yes")
-    with pytest.raises(ConfigError, match=r"^backend = 'PybulletNavEnv' is invalid: must be batched"):
-        compile_step(envs.make(env_cfg, 1, "pybullet"), tmp_path / "k")
+    with pytest.raises(ConfigError, match=r"^backend = 'pybullet' is invalid: must be batched to compile the step"):
+        envs.make(env_cfg, 1, "pybullet", compile=True)
     # a cache others can write could hold their code, which loading a package would run
     shared = tmp_path / "shared"
     shared.mkdir()
@@ -148,4 +148,8 @@ def test_what_cannot_be_compiled_or_loaded_safely_is_one_sentence(tmp_path, env_
                                           r"and writable by nobody else"):
         compile_step(env, shared)
     assert list(shared.iterdir()) == []  # refused before anything is traced or built
+    blocked = tmp_path / "a-file"
+    blocked.write_text("")
+    with pytest.raises(ConfigError, match=r"^step kernel cache = '.*a-file/k' is invalid: it cannot be created"):
+        compile_step(env, blocked / "k")
     assert env._advance == env.advance  # the env steps eagerly as before

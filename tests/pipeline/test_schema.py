@@ -150,7 +150,8 @@ def _eval_doc() -> dict:
 
 def _run_doc() -> dict:
     return {"run_id": "abc", "run_dir": "artifacts/runs/paper/ppo-none/s0", "seed": 0,
-            "tracking_uri": "sqlite:///mlflow.db", "finished": {"episodes": 1000, "env_steps": 300000}}
+            "tracking_uri": "sqlite:///mlflow.db", "finished": {"episodes": 1000, "env_steps": 300000},
+            "machine": {"cpu": "AMD EPYC", "isa": "AVX2", "blas": "MKL 2024.2", "torch": "2.13.0+cpu"}}
 
 
 def _set(doc: dict, path: tuple, value) -> dict:
@@ -190,6 +191,8 @@ def test_a_file_off_its_declaration_is_one_sentence_naming_the_field(name, make,
 def test_a_run_json_without_finished_passes_and_a_list_does_not():
     doc = _run_doc()
     del doc["finished"]  # a run still training: every field below `finished` may be null, so it may be missing
+    schema.check_file("run.json", doc, "k", "v", "f", "redo it")
+    del doc["machine"]  # written before the machine was recorded
     schema.check_file("run.json", doc, "k", "v", "f", "redo it")
     with pytest.raises(ConfigError, match=r"^k = 'v' is invalid: f is not the JSON object lyapnav writes as run.json "
                                           r"\(a list\); redo it.$"):

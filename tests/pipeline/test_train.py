@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import json
 import os
 import signal
 import subprocess
@@ -11,10 +12,12 @@ import time
 from pathlib import Path
 
 import pytest
+import torch
 from hydra import compose, initialize_config_dir
 from mlflow.tracking import MlflowClient
 
 from envs.config import ConfigError
+from envs.machine import machine
 from pipeline import train
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -63,6 +66,10 @@ def test_train_writes_outputs_and_one_mlflow_run(tmp_path, algo):
     for f in ("config.yaml", "episodes.csv", "checkpoint.pt", "policy.pt", "policy.onnx", "run.json"):
         assert (out / f).stat().st_size > 0, f
     assert len(read_returns(out)) == 12
+    # the machine behind its numbers: this CPU, the ISA torch dispatches for, the BLAS, torch
+    marker = json.loads((out / "run.json").read_text())
+    assert marker["machine"] == machine() and marker["machine"]["torch"] == torch.__version__
+    assert marker["machine"]["isa"] == torch.backends.cpu.get_cpu_capability() and marker["machine"]["cpu"]
     client, found = runs(tmp_path)
     assert len(found) == 1
     run = found[0]
