@@ -2,7 +2,12 @@
 
 Robot motion, goals, rewards, terminations and observations live here, in torch, for N envs at
 once. An engine only supplies the LiDAR: `_cast(ids)` returns ranges for the envs `ids` at their
-current poses, and `_place(ids)` moves its bodies there (pybullet) or does nothing (batched).
+current poses, and `_place(ids)` moves its bodies there (pybullet) or does nothing (batched);
+`_lidar_at(pose, ...)` reads every env at given poses (the batched engine's reads nothing else).
+
+A step is `advance`, a pure function of the state (motion, LiDAR, reward, ends, observation), then its results
+written as the new state, then the resets of the envs that ended. With the batched engine `advance` can be
+compiled ahead of time (envs/step_kernel.py); the resets, rare and drawing from the generator, stay eager.
 """
 
 from __future__ import annotations
@@ -281,20 +286,24 @@ class NavVecEnv(VecEnv):
         and (clipped) LiDAR ranges there."""
         pose = self._integrate(s.pose, v, w)
         sim_steps, world_steps = s.sim_steps + 1, s.world_steps + 1
-        ranges = self._lidar_at(pose, sim_steps, world_steps, s.layout)
+        return pose, sim_steps, world_steps, self._sensed(self._lidar_at(pose, sim_steps, world_steps, s.layout), noise)
+
+    def _sensed(self, ranges: torch.Tensor, noise: torch.Tensor | None) -> torch.Tensor:
+        """What the LiDAR reads from raw hit distances: plus its noise (env.lidar.noise_std), clipped to its range."""
         if noise is not None:
             ranges = ranges + self.noise_std * noise
-        return pose, sim_steps, world_steps, clip_ranges(ranges, self.range_min, self.range_max)
+        return clip_ranges(ranges, self.range_min, self.range_max)
 
     def _step_in(self) -> StepIn:
         layout = self.layout.tensors(None) if self.layout is not None else None
         return StepIn(self.pose, self.goal, self.d_prev, self.d0, self.episode_length_buf, self.sim_steps,
                       self.world_steps, self.ep_return, self.ep_goals, layout)
 
-    def _noise(self) -> torch.Tensor | None:
-        # drawn where the LiDAR is read: the generator's stream is the same whichever way the step runs
+    def _noise(self, k: int | None = None) -> torch.Tensor | None:
+        """The LiDAR noise of k envs' next reading (default: every env), None without any. Drawn before the step's
+        pure part, where a reading is made: the generator's stream is the same whichever way the step runs."""
         if self.noise_std > 0:
-            return torch.randn((self.num_envs, self.beams), generator=self.gen, device=self.device)
+            return torch.randn((self.num_envs if k is None else k, self.beams), generator=self.gen, device=self.device)
         return None
 
     def _commit(self, out: StepOut) -> None:
@@ -366,9 +375,7 @@ class NavVecEnv(VecEnv):
 
     def _read_lidar(self, ids: torch.Tensor | None) -> torch.Tensor:
         ranges = self._cast(ids)
-        if self.noise_std > 0:
-            ranges = ranges + self.noise_std * torch.randn(ranges.shape, generator=self.gen, device=self.device)
-        return clip_ranges(ranges, self.range_min, self.range_max)
+        return self._sensed(ranges, self._noise(len(ranges)))
 
     def lidar_origins(self, pose: torch.Tensor) -> torch.Tensor:
         """Where the beams start: the robot centre moved `mount_offset` along its heading. [N, 2]"""
