@@ -25,7 +25,7 @@ def eval_seed() -> int:
 # Where each side's time goes: (module, class or None for a module attribute, method, category).
 # Ours: these rows, plus the methods below of the algorithm class conf/algo/<algo>.yaml names.
 PROFILE_OURS = [
-    ("envs.nav_env", "NavVecEnv", "step", "env"),
+    ("envs.nav_env", "NavVecEnv", "step_tensors", "env"),
     ("pipeline.recorder", "EpisodeRecorder", "step", "logging"),
     ("pipeline.tracking", "Tracker", "metrics", "logging"),
     ("pipeline.tracking", "Tracker", "flush", "logging"),
@@ -39,7 +39,7 @@ ALGORITHM_METHODS = {
 }
 # SB3: these rows, the loop kind's rows below, and the SB3 class's own `train` (learn)
 PROFILE_SB3 = [
-    ("envs.nav_env", "NavVecEnv", "step", "env"),
+    ("envs.nav_env", "NavVecEnv", "step_tensors", "env"),
     # the adapter's own share: numpy arrays, SB3's infos and Monitor's episode records
     ("envs.sb3", "Sb3NavVecEnv", "step_wait", "env"),
     ("stable_baselines3.common.logger", "Logger", "record", "logging"),
@@ -168,10 +168,11 @@ class Clock:
 
 def instrument(prof: Profile, clock: Clock, table: list[tuple[str, str | None, str, str]]) -> list[str]:
     """Wrap the profiled methods; count training env steps and episodes at the one engine step both sides
-    take, NavVecEnv.step (SB3 reaches it through its VecEnv adapter)."""
+    take, NavVecEnv.step_tensors (rsl_rl's runners reach it through NavVecEnv.step, SB3 through its VecEnv
+    adapter)."""
     from envs.nav_env import NavVecEnv
 
-    vec_step = NavVecEnv.step
+    vec_step = NavVecEnv.step_tensors
 
     def counted_step(self, actions):
         out = vec_step(self, actions)
@@ -180,7 +181,7 @@ def instrument(prof: Profile, clock: Clock, table: list[tuple[str, str | None, s
             clock.episodes += int(out[2].sum())
         return out
 
-    prof.patch(NavVecEnv, "step", counted_step)
+    prof.patch(NavVecEnv, "step_tensors", counted_step)
     missing = []
     for module, owner, attr, category in [*table, *PROFILE_TORCH]:
         mod = importlib.import_module(module)
