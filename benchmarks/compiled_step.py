@@ -43,12 +43,13 @@ GYM_ID = "lyapnav/TurtleBot3Stage2-v0"
 
 
 def gym_rate(env, actions: np.ndarray, seconds: float) -> float:
-    """Steps/s of a gymnasium env over `seconds` (whole batches of 100 steps), resetting on an end."""
+    """Steps/s of a gymnasium env over `seconds` (whole batches of 100 steps): a single env is reset by the caller
+    when its episode ends, a vector env resets its own envs in the same step."""
     n, t0 = 0, time.perf_counter()
     while n == 0 or time.perf_counter() - t0 < seconds:
         for i in range(100):
             _, _, terminated, truncated, _ = env.step(actions[(n + i) % len(actions)])
-            if np.all(terminated | truncated) if np.ndim(terminated) else (terminated or truncated):
+            if np.ndim(terminated) == 0 and (terminated or truncated):
                 env.reset()
         n += 100
     return n / (time.perf_counter() - t0)

@@ -171,7 +171,10 @@ class NavVecEnv(VecEnv):
 
     def sim_time(self, ids: torch.Tensor | None = None) -> torch.Tensor:
         """Simulated seconds since each env's last reset (where its moving obstacles are). [N] or [len(ids)]"""
-        steps = self.sim_steps if ids is None else self.sim_steps[ids]
+        return self._seconds(self.sim_steps if ids is None else self.sim_steps[ids])
+
+    def _seconds(self, steps: torch.Tensor) -> torch.Tensor:
+        # control steps as simulated seconds, in float32 as a clock has always been read (then widened for motions)
         return steps.to(torch.float32) * self.dt
 
     def motion_times(self, ids: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
@@ -182,8 +185,7 @@ class NavVecEnv(VecEnv):
 
     def clock_times(self, sim_steps: torch.Tensor, world_steps: torch.Tensor) -> dict[str, torch.Tensor]:
         """motion_times of the envs at those step counts [K] (each clock's seconds, float64)."""
-        return {"episode": (sim_steps.to(torch.float32) * self.dt).double(),
-                "world": (world_steps.to(torch.float32) * self.dt).double()}
+        return {"episode": self._seconds(sim_steps).double(), "world": self._seconds(world_steps).double()}
 
     def reset_to(self, poses: torch.Tensor, goals: torch.Tensor, steps: torch.Tensor | None = None,
                  world_steps: torch.Tensor | None = None) -> TensorDict:

@@ -98,7 +98,7 @@ class CompiledAdvance:
         # the package takes its inputs in torch.export's flattened order, written out by hand in _flat (a pytree
         # walk costs ~45 us a step, a third of it): checked once on the traced example
         leaves = [t for t in pytree.tree_leaves(example) if t is not None]
-        flat = _flat(*example)
+        flat = _flat(StepIn(*example[0]), *example[1:])
         if len(flat) != len(leaves) or any(a is not b for a, b in zip(flat, leaves)):
             raise RuntimeError("the compiled step's inputs are not in torch.export's order (envs/step_kernel._flat)")
 
@@ -108,9 +108,8 @@ class CompiledAdvance:
         return StepOut(*outs[:head], tuple(outs[head:]))
 
 
-def _flat(s: StepIn | tuple, actions: torch.Tensor, noise: torch.Tensor | None) -> list[torch.Tensor]:
+def _flat(s: StepIn, actions: torch.Tensor, noise: torch.Tensor | None) -> list[torch.Tensor]:
     """The package's inputs: the state's tensors in StepIn's order (a layout's in its dict's), actions, noise."""
-    s = StepIn(*s)
     out = [*s[:-1], *(s.layout.values() if s.layout is not None else ()), actions]
     return out if noise is None else [*out, noise]
 
